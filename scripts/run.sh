@@ -1,0 +1,148 @@
+#!/usr/bin/env bash
+# Brings up the asim node graph: sim, template MPC, interface, whole-body controller, recorder.
+#
+# Usage: scripts/run.sh [options]
+#   --framework proposed|standard   control framework (default: proposed)
+#   --mode realtime|lockstep        realtime: physics paced to the wall clock;
+#                                   lockstep: each step waits for its torque answer (default: realtime)
+#   --duration S                    stop after S seconds of simulation time (default: until Ctrl-C)
+#   --bag-dir DIR                   where the recorder writes its bag (default: bags/)
+#   --no-record                     do not start the recorder
+#   --only NODE[,NODE...]           start only these nodes (sim, mpc, interface, wbc, recorder)
+#   --set NODE.PARAM=VALUE          override one ROS parameter of one node (repeatable),
+#                                   e.g. --set sim.friction=0.3
+#   -h, --help                      this text
+#
+# Every process started here is stopped on Ctrl-C, SIGTERM, the end of --duration or when any
+# node exits; the recorder is stopped last so that it keeps every message. The ROS domain is
+# $ROS_DOMAIN_ID (default 0); DDS traffic stays on loopback.
+set -euo pipefail
+
+ASIM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+usage() { sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; }
+
+FRAMEWORK=proposed
+MODE=realtime
+DURATION=0
+BAG_DIR="$ASIM_ROOT/bags"
+RECORD=1
+ONLY=""
+declare -a SETS=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --framework) FRAMEWORK="${2:?--framework needs a value}"; shift 2 ;;
+    --mode) MODE="${2:?--mode needs a value}"; shift 2 ;;
+    --duration) DURATION="${2:?--duration needs a value}"; shift 2 ;;
+    --bag-dir) BAG_DIR="${2:?--bag-dir needs a value}"; shift 2 ;;
+    --no-record) RECORD=0; shift ;;
+    --only) ONLY="${2:?--only needs a value}"; shift 2 ;;
+    --set) SETS+=("${2:?--set needs NODE.PARAM=VALUE}"); shift 2 ;;
+    -h|--help) usage; exit 0 ;;
+    *) echo "run.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
+  esac
+done
+case "$FRAMEWORK" in proposed|standard) ;; *) echo "run.sh: --framework must be proposed or standard, got '$FRAMEWORK'" >&2; exit 2 ;; esac
+case "$MODE" in realtime|lockstep) ;; *) echo "run.sh: --mode must be realtime or lockstep, got '$MODE'" >&2; exit 2 ;; esac
+if ! [[ "$DURATION" =~ ^[0-9]+([.][0-9]+)?$ ]]; then
+  echo "run.sh: --duration must be a non-negative number of seconds, got '$DURATION'" >&2; exit 2
+fi
+
+"$ASIM_ROOT/scripts/setup.sh"
+# shellcheck disable=SC1091
+source "$ASIM_ROOT/scripts/env.sh"
+
+# The graph of each framework (the standard one has no approximate-simulation interface).
+if [ "$FRAMEWORK" = proposed ]; then NODES=(sim mpc interface wbc); else NODES=(sim mpc wbc); fi
+[ "$RECORD" = 1 ] && NODES+=(recorder)
+if [ -n "$ONLY" ]; then IFS=',' read -r -a NODES <<< "$ONLY"; fi
+
+package_of() {
+  case "$1" in
+    sim|recorder) echo asim_sim ;;
+    mpc) echo asim_mpc ;;
+    interface) echo asim_interface ;;
+    wbc) echo asim_wbc ;;
+    *) echo "run.sh: unknown node '$1' (sim, mpc, interface, wbc, recorder)" >&2; return 1 ;;
+  esac
+}
+
+mkdir -p "$BAG_DIR"
+BAG_PATH="$BAG_DIR/$(date +%Y%m%d-%H%M%S)_${FRAMEWORK}.mcap"
+ROBOT_YAML="$ASIM_ROOT/src/asim_sim/config/sim.yaml"
+
+declare -A PIDS=()
+node_args() {
+  local node="$1" pkg="$2"
+  local -a args=(--ros-args -r "__node:=$node")
+  [ -f "$ASIM_ROOT/src/$pkg/config/$node.yaml" ] && args+=(--params-file "$ASIM_ROOT/src/$pkg/config/$node.yaml")
+  # The robot's physical limits live in the sim's file; controllers read the ones they need.
+  [ "$node" != sim ] && args+=(--params-file "$ROBOT_YAML" -p use_sim_time:=true)
+  args+=(-p "framework:=$FRAMEWORK" -p "mode:=$MODE")
+  [ "$node" = sim ] && args+=(-p "duration:=$DURATION")
+  [ "$node" = recorder ] && args+=(-p "bag_path:=$BAG_PATH")
+  local s
+  for s in "${SETS[@]+"${SETS[@]}"}"; do
+    if [ "${s%%.*}" = "$node" ]; then
+      local kv="${s#*.}"
+      args+=(-p "${kv%%=*}:=${kv#*=}")
+    fi
+  done
+  printf '%s\n' "${args[@]}"
+}
+
+stop_all() {
+  trap - INT TERM EXIT
+  local order=(sim mpc interface wbc recorder) node pid
+  for node in "${order[@]}"; do
+    pid="${PIDS[$node]:-}"
+    [ -n "$pid" ] || continue
+    if kill -0 "$pid" 2>/dev/null; then
+      kill -INT "$pid" 2>/dev/null || true
+      for _ in $(seq 1 100); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+      if kill -0 "$pid" 2>/dev/null; then
+        echo "[run.sh] $node did not stop within 10 s; killing it" >&2
+        kill -KILL "$pid" 2>/dev/null || true
+      fi
+    fi
+    wait "$pid" 2>/dev/null || true
+  done
+  echo "[run.sh] all nodes stopped" >&2
+}
+trap 'stop_all; exit 130' INT
+trap 'stop_all; exit 143' TERM
+trap 'stop_all' EXIT
+
+echo "[run.sh] framework=$FRAMEWORK mode=$MODE duration=${DURATION}s domain=$ROS_DOMAIN_ID nodes: ${NODES[*]}" >&2
+for node in "${NODES[@]}"; do
+  pkg=$(package_of "$node")
+  exe="$ASIM_ROOT/install/$pkg/lib/$pkg/$node"
+  if [ ! -x "$exe" ]; then
+    echo "run.sh: node '$node' is not built ($exe missing)" >&2
+    exit 1
+  fi
+  mapfile -t args < <(node_args "$node" "$pkg")
+  # Each node in its own session, so that a terminal Ctrl-C reaches only this script, which
+  # then stops the nodes in order.
+  setsid "$exe" "${args[@]}" < /dev/null &
+  PIDS[$node]=$!
+  # Tests use this list to make sure no node outlives them.
+  [ -n "${ASIM_PID_FILE:-}" ] && echo "$node ${PIDS[$node]}" >> "$ASIM_PID_FILE"
+done
+[ "$RECORD" = 1 ] && [ -z "$ONLY" ] && echo "[run.sh] recording to $BAG_PATH" >&2
+
+# Run until the sim finishes (--duration) or any node exits.
+status=0
+set +e
+wait -n "${PIDS[@]}"
+status=$?
+set -e
+for node in "${!PIDS[@]}"; do
+  if ! kill -0 "${PIDS[$node]}" 2>/dev/null; then
+    if [ "$node" = sim ] && [ "$status" = 0 ]; then
+      echo "[run.sh] simulation finished" >&2
+    else
+      echo "[run.sh] node '$node' exited (status $status); stopping the graph" >&2
+    fi
+  fi
+done
+exit "$status"

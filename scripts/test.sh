@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Runs all asim tests: the unit tests of each package (plain Python, no ROS graph) and the
+# integration tests that start the graph through scripts/run.sh in their own ROS domains.
+# Usage: scripts/test.sh [pytest arguments]   e.g. scripts/test.sh -k push -x
+set -euo pipefail
+ASIM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+case "${1:-}" in -h|--help) sed -n '2,5p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;; esac
+"$ASIM_ROOT/scripts/setup.sh"
+# shellcheck disable=SC1091
+source "$ASIM_ROOT/scripts/env.sh"
+cd "$ASIM_ROOT"
+# A domain of its own for this run unless the caller chose one; tests pick theirs per graph.
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 101 + $$ % 100 ))}"
+exec python -m pytest -p no:cacheprovider -W ignore::DeprecationWarning \
+  src/asim_sim/test src/asim_interface/test src/asim_mpc/test src/asim_wbc/test tests "$@"

@@ -1,0 +1,1 @@
+"""asim_interface."""

@@ -1,0 +1,88 @@
+"""Typed ROS parameters read from each package's YAML, the one place their values live.
+
+Nodes declare parameters by type only; the values come from `config/<node>.yaml` passed with
+--params-file. A parameter missing from the file, of the wrong type or out of range stops the
+node at start-up with a message naming it.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.parameter import Parameter
+
+
+class ParameterError(RuntimeError):
+    """A parameter is missing or out of range; the message names it."""
+
+
+_TYPES = {
+    float: Parameter.Type.DOUBLE,
+    int: Parameter.Type.INTEGER,
+    str: Parameter.Type.STRING,
+    bool: Parameter.Type.BOOL,
+    'floats': Parameter.Type.DOUBLE_ARRAY,
+    'strings': Parameter.Type.STRING_ARRAY,
+}
+
+
+_NUMERIC = (Parameter.Type.INTEGER, Parameter.Type.DOUBLE)
+_NUMERIC_ARRAYS = (Parameter.Type.INTEGER_ARRAY, Parameter.Type.DOUBLE_ARRAY)
+
+
+def declare(node, name: str, kind, description: str = '', check=None, why: str = ''):
+    """Declare `name` of the given kind and return its value, validated by `check`.
+
+    Numbers are accepted as integers or doubles (a YAML or command line `3` for `3.0`)."""
+    full = f'{node.get_name()}.{name}'
+    numeric = kind is float or kind == 'floats'
+    descriptor = ParameterDescriptor(description=description, dynamic_typing=numeric)
+    try:
+        if numeric:
+            node.declare_parameter(name, None, descriptor)
+        else:
+            node.declare_parameter(name, _TYPES[kind], descriptor)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises several types for a bad override
+        raise ParameterError(f'parameter {full}: {exc}') from exc
+    param = node.get_parameter(name)
+    if param.type_ == Parameter.Type.NOT_SET:
+        raise ParameterError(f'parameter {full} is not set '
+                             f'(pass the package config with --params-file)')
+    value = param.value
+    if kind is float:
+        if param.type_ not in _NUMERIC:
+            raise ParameterError(f'parameter {full}={value!r} must be a number')
+        value = float(value)
+    elif kind == 'floats':
+        if param.type_ not in _NUMERIC_ARRAYS:
+            raise ParameterError(f'parameter {full}={value!r} must be a list of numbers')
+        value = [float(x) for x in value]
+    if kind is float and not math.isfinite(value):
+        raise ParameterError(f'parameter {full}={value} must be finite')
+    if kind == 'floats' and not all(math.isfinite(x) for x in value):
+        raise ParameterError(f'parameter {full}={value} must be finite')
+    if check is not None and not check(value):
+        raise ParameterError(f'parameter {full}={value!r} is out of range'
+                             + (f': {why}' if why else ''))
+    return value
+
+
+def config_file(package: str, node: str) -> Path:
+    """Path of `config/<node>.yaml` of an asim package, installed or in the source tree."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = Path(get_package_share_directory(package)) / 'config' / f'{node}.yaml'
+        if path.exists():
+            return path
+    except Exception:  # noqa: BLE001 - fall back to the source tree
+        pass
+    return Path(__file__).resolve().parents[2] / package / 'config' / f'{node}.yaml'
+
+
+def read_yaml_params(package: str, node: str) -> dict:
+    """The `ros__parameters` of `node` in its package YAML, for ROS-free code and tests."""
+    import yaml
+
+    with open(config_file(package, node)) as f:
+        return yaml.safe_load(f)[node]['ros__parameters']

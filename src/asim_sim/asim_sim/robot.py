@@ -1,0 +1,116 @@
+"""The planar balancer, read from its one description file by MuJoCo and by pinocchio.
+
+Conventions used across asim (all planar, world x-z plane, rotations about +y):
+- The MuJoCo model has a free foot (foot_x, foot_z, foot_pitch) and four actuated hinges.
+- The pinocchio *fixed-foot* model locks the foot to the ground: its configuration is the
+  four actuated joints only, in ACTUATED_JOINTS order.
+- "Moving" quantities (mass, CoM, momentum) cover link2..link5, the bodies that move while
+  the foot is flat. The foot and the knob (link1) are welded to the ground in that case: their
+  weight enters the contact wrench, but they carry no momentum. pinocchio's centerOfMass on
+  the fixed-foot model is the moving CoM (bodies welded to the universe are left out), while
+  MuJoCo's whole-robot CoM (subtree of the foot) includes them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+MODEL_PATH = Path(__file__).resolve().parent / 'models' / 'balancer.xml'
+
+GRAVITY = 9.81
+ACTUATED_JOINTS = ('joint1', 'joint2', 'joint3', 'joint4')
+FOOT_JOINTS = ('foot_x', 'foot_z', 'foot_pitch')
+BODIES = ('foot', 'link1', 'link2', 'link3', 'link4', 'link5')
+FIXED_BODIES = ('foot', 'link1')
+MOVING_ROOT = 'link2'
+FOOT_GEOM = 'foot_sole'
+GROUND_GEOM = 'ground'
+# Nominal posture: trunk (link2, link3) vertical, arms at -45 and +45 degrees from link3.
+NOMINAL_POSTURE = (0.0, 0.0, -np.pi / 4, np.pi / 4)
+
+
+@dataclass(frozen=True)
+class SoleGeometry:
+    """Sole extent along x relative to the foot origin O (sole centre)."""
+
+    x_heel: float
+    x_toe: float
+
+    @property
+    def half_length(self) -> float:
+        return 0.5 * (self.x_toe - self.x_heel)
+
+    @property
+    def centre(self) -> float:
+        return 0.5 * (self.x_toe + self.x_heel)
+
+
+def load_mujoco(friction: float | None = None, timestep: float | None = None):
+    """MuJoCo model of the free-foot robot. `friction` overrides the sliding friction of
+    every geom pair involving the sole (MuJoCo takes the max of the two geoms)."""
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_path(str(MODEL_PATH))
+    if timestep is not None:
+        model.opt.timestep = timestep
+    if friction is not None:
+        model.geom_friction[:, 0] = friction
+    return model
+
+
+def sole_geometry(mj_model=None) -> SoleGeometry:
+    """Sole extent read from the foot box in the description."""
+    import mujoco
+
+    model = mj_model if mj_model is not None else load_mujoco()
+    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FOOT_GEOM)
+    centre = float(model.geom_pos[gid][0])
+    half = float(model.geom_size[gid][0])
+    return SoleGeometry(centre - half, centre + half)
+
+
+def load_pinocchio_full():
+    """pinocchio model with the foot free in the plane (one composite joint first)."""
+    import pinocchio as pin
+
+    return pin.buildModelFromMJCF(str(MODEL_PATH))
+
+
+def load_pinocchio_fixed_foot():
+    """pinocchio model with the foot locked flat at the origin: 4 actuated joints.
+
+    The MJCF reader merges the foot's slide/slide/hinge into one composite joint; locking it
+    at zero welds the foot and the knob to the universe.
+    """
+    import pinocchio as pin
+
+    full = load_pinocchio_full()
+    if full.njoints != len(ACTUATED_JOINTS) + 2:
+        raise RuntimeError(f'unexpected joint layout in {MODEL_PATH}: {list(full.names)}')
+    reduced = pin.buildReducedModel(full, [1], pin.neutral(full))
+    names = tuple(reduced.names[1:])
+    if names != ACTUATED_JOINTS:
+        raise RuntimeError(f'fixed-foot model joints {names} differ from {ACTUATED_JOINTS}')
+    return reduced
+
+
+def moving_mass(pin_fixed) -> float:
+    """Mass of the bodies that move while the foot is flat (link2..link5)."""
+    return float(sum(pin_fixed.inertias[i].mass for i in range(1, pin_fixed.njoints)))
+
+
+def fixed_mass_and_com(pin_fixed) -> tuple[float, np.ndarray]:
+    """Mass and world CoM of the parts welded to the ground (foot + knob) in the fixed model."""
+    inertia = pin_fixed.inertias[0]
+    return float(inertia.mass), np.array(inertia.lever)
+
+
+def nominal_com_height(pin_fixed, posture=NOMINAL_POSTURE) -> float:
+    """Height of the moving CoM at the nominal posture: the template's h."""
+    import pinocchio as pin
+
+    data = pin_fixed.createData()
+    com = pin.centerOfMass(pin_fixed, data, np.asarray(posture, dtype=float))
+    return float(com[2])

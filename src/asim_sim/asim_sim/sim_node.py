@@ -1,0 +1,303 @@
+"""The sim node: owns physics and time, publishes ground truth, applies torques and pushes.
+
+Time: the node publishes /clock from the simulation. In `realtime` mode a control step is taken
+at each wall-clock deadline with whatever torque has arrived (zero-order hold, late answers
+counted). In `lockstep` mode the next step waits until the torque answering the current state has
+arrived (up to `lockstep_timeout` of wall time; a missing answer is counted and the last torque is
+held), so a run is deterministic and as fast as the graph can go.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import rclpy
+from asim_msgs.msg import JointTorque, PushEvent, RobotState
+from asim_msgs.srv import Push
+from builtin_interfaces.msg import Time
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from . import robot
+from .balance import FallThresholds
+from .params import ParameterError, declare
+from .simulation import BalancerSim, SimConfig
+
+STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def stamp_from_ns(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def ns_from_stamp(stamp: Time) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class TorqueInbox:
+    """Validates incoming torque commands and keeps the latest good one (by stamp)."""
+
+    def __init__(self, joint_names):
+        self.joint_names = tuple(joint_names)
+        self.latest: np.ndarray | None = None
+        self.latest_stamp_ns = -1
+        self.rejected: dict[str, int] = {}
+        self.accepted = 0
+
+    def _reject(self, reason: str) -> str:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        return reason
+
+    def offer(self, msg: JointTorque, current_stamp_ns: int) -> str:
+        """Empty string when accepted, otherwise the reason it was dropped (and counted)."""
+        if len(msg.name) != len(msg.effort):
+            return self._reject('length mismatch')
+        if sorted(msg.name) != sorted(self.joint_names):
+            return self._reject('unknown or missing joint names')
+        effort = dict(zip(msg.name, msg.effort))
+        tau = np.array([effort[n] for n in self.joint_names], dtype=float)
+        if not np.all(np.isfinite(tau)):
+            return self._reject('non-finite effort')
+        stamp = ns_from_stamp(msg.header.stamp)
+        if stamp > current_stamp_ns:
+            return self._reject('stamp from the future')
+        if stamp < self.latest_stamp_ns:
+            return self._reject('stamp older than the last command')
+        self.latest, self.latest_stamp_ns = tau, stamp
+        self.accepted += 1
+        return ''
+
+    def clear(self):
+        self.latest, self.latest_stamp_ns = None, -1
+
+
+class SimNode(Node):
+    def __init__(self):
+        super().__init__('sim')
+        self.mode = declare(self, 'mode', str, 'realtime or lockstep',
+                            lambda v: v in ('realtime', 'lockstep'), 'expected realtime or lockstep')
+        self.duration = declare(self, 'duration', float, 's of sim time, 0 = forever', lambda v: v >= 0)
+        self.lockstep_timeout = declare(self, 'lockstep_timeout', float, 's', lambda v: v > 0)
+        thresholds = FallThresholds(
+            max_foot_tilt=math.radians(declare(self, 'fall_max_foot_tilt_deg', float, 'deg',
+                                               lambda v: 0 < v < 90)),
+            min_com_height_ratio=declare(self, 'fall_min_com_height_ratio', float, '',
+                                         lambda v: 0 < v < 1))
+        try:
+            config = SimConfig(
+                physics_dt=declare(self, 'physics_dt', float, 's', lambda v: 0 < v <= 0.01),
+                control_period=declare(self, 'control_period', float, 's', lambda v: 0 < v <= 0.1),
+                friction=declare(self, 'friction', float, '', lambda v: 0 < v <= 5),
+                torque_limit=declare(self, 'torque_limit', float, 'N*m', lambda v: v > 0),
+                initial_posture=tuple(declare(self, 'initial_posture', 'floats', 'rad',
+                                              lambda v: len(v) == len(robot.ACTUATED_JOINTS))),
+                max_push_force=declare(self, 'max_push_force', float, 'N', lambda v: v > 0),
+                max_push_duration=declare(self, 'max_push_duration', float, 's', lambda v: v > 0),
+                thresholds=thresholds)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
+        self.sim = BalancerSim(config)
+        self.period_ns = int(round(config.control_period * 1e9))
+        self.step_index = 0
+        self.episode = 0
+        self.pending_reset = False
+        self.torque = TorqueInbox(robot.ACTUATED_JOINTS)
+        self.hold = np.zeros(len(robot.ACTUATED_JOINTS))
+        self.counters = {'steps': 0, 'answered': 0, 'late': 0, 'missing': 0}
+
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.joint_pub = self.create_publisher(JointState, '/joint_states', STATE_QOS)
+        self.state_pub = self.create_publisher(RobotState, '/asim/robot_state', STATE_QOS)
+        self.push_pub = self.create_publisher(PushEvent, '/asim/push_event', 10)
+        self.torque_sub = self.create_subscription(JointTorque, '/asim/joint_torque', self.on_torque, STATE_QOS)
+        self.create_service(Push, '/asim/push', self.on_push)
+        self.create_service(Trigger, '/asim/reset', self.on_reset)
+        self.get_logger().info(
+            f'sim ready: mode={self.mode}, physics {config.physics_dt * 1e3:.1f} ms, control '
+            f'{config.control_period * 1e3:.1f} ms, friction {config.friction}, torque limit '
+            f'{config.torque_limit} N*m, total mass {self.sim.total_mass:.2f} kg')
+
+    # --- time ------------------------------------------------------------------------------
+    @property
+    def stamp_ns(self) -> int:
+        return self.step_index * self.period_ns
+
+    @property
+    def answered(self) -> bool:
+        return self.torque.latest_stamp_ns == self.stamp_ns
+
+    @property
+    def finished(self) -> bool:
+        return self.duration > 0 and self.stamp_ns >= int(round(self.duration * 1e9))
+
+    # --- callbacks -------------------------------------------------------------------------
+    def on_torque(self, msg: JointTorque):
+        reason = self.torque.offer(msg, self.stamp_ns)
+        if reason:
+            self.get_logger().warn(f'torque command dropped: {reason}', throttle_duration_sec=2.0)
+
+    def on_push(self, request: Push.Request, response: Push.Response):
+        force = [request.force.x, request.force.y, request.force.z]
+        point = [request.point.x, request.point.y, request.point.z]
+        reason = self.sim.validate_push(request.body, force, point, request.duration)
+        if reason:
+            response.accepted, response.message = False, f'push rejected: {reason}'
+            self.get_logger().warn(response.message)
+            return response
+        push = self.sim.start_push(request.body, force, point, request.duration)
+        event = PushEvent()
+        event.header.stamp = stamp_from_ns(self.stamp_ns)
+        event.header.frame_id = 'world'
+        event.body = push.body
+        event.force = request.force
+        event.point = request.point
+        event.start = event.header.stamp
+        event.duration = push.duration
+        event.impulse.x, event.impulse.y, event.impulse.z = (push.force * push.duration).tolist()
+        self.push_pub.publish(event)
+        response.accepted = True
+        response.message = (f'push on {push.body}: force {push.force.tolist()} N for {push.duration:.3f} s '
+                            f'from t={self.stamp_ns / 1e9:.3f} s, impulse {np.linalg.norm(push.force) * push.duration:.3f} N*s')
+        self.get_logger().info(response.message)
+        return response
+
+    def on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        self.pending_reset = True
+        response.success = True
+        response.message = f'reset to the initial state at the next control step (episode {self.episode + 1})'
+        self.get_logger().info(response.message)
+        return response
+
+    # --- stepping --------------------------------------------------------------------------
+    def advance(self):
+        """Take one control step (or the pending reset) and publish the new state."""
+        if self.answered:
+            self.counters['answered'] += 1
+        elif self.torque.latest is None:
+            self.counters['missing'] += 1
+        else:
+            self.counters['late'] += 1
+        if self.torque.latest is not None:
+            self.hold = self.torque.latest
+        if self.pending_reset:
+            self.pending_reset = False
+            self.episode += 1
+            self.sim.reset()
+            self.torque.clear()
+            self.hold = np.zeros_like(self.hold)
+            self.step_index += 1
+            self.sim.data.time = self.stamp_ns / 1e9
+        else:
+            self.sim.step(self.hold)
+            self.step_index += 1
+        self.counters['steps'] += 1
+        self.publish_state()
+
+    def publish_state(self):
+        stamp = stamp_from_ns(self.stamp_ns)
+        self.clock_pub.publish(Clock(clock=stamp))
+        js = JointState()
+        js.header.stamp = stamp
+        js.name = list(robot.ACTUATED_JOINTS)
+        js.position = self.sim.joint_positions().tolist()
+        js.velocity = self.sim.joint_velocities().tolist()
+        js.effort = self.sim.applied_torque.tolist()
+        self.joint_pub.publish(js)
+        gt = self.sim.ground_truth()
+        s = RobotState()
+        s.header.stamp = stamp
+        s.header.frame_id = 'world'
+        s.foot_x, s.foot_z, s.foot_pitch = (float(x) for x in gt.foot)
+        s.foot_vx, s.foot_vz, s.foot_pitch_rate = (float(x) for x in gt.foot_vel)
+        s.com_x, s.com_z = (float(x) for x in gt.com)
+        s.com_total_x, s.com_total_z = (float(x) for x in gt.com_total)
+        s.k = gt.k
+        s.l_x, s.l_z = (float(x) for x in gt.l)
+        s.l_total_x, s.l_total_z = (float(x) for x in gt.l_total)
+        s.contact_fx, s.contact_fz = (float(x) for x in gt.contact_force)
+        s.contact_n = float(gt.contact_moment)
+        s.cop_x, s.cop_margin = float(gt.cop_x), float(gt.cop_margin)
+        s.in_contact = gt.in_contact
+        s.push_active = gt.push_active
+        s.fallen = gt.fallen
+        s.fallen_reason = gt.fallen_reason
+        s.episode = self.episode
+        self.state_pub.publish(s)
+        if gt.fallen and not getattr(self, '_fall_logged', False):
+            self._fall_logged = True
+            self.get_logger().warn(f'balance lost at t={self.stamp_ns / 1e9:.3f} s: {gt.fallen_reason}')
+        elif not gt.fallen:
+            self._fall_logged = False
+
+    def summary(self) -> str:
+        c = self.counters
+        return (f'{c["steps"]} steps: {c["answered"]} answered in time, {c["late"]} late (held), '
+                f'{c["missing"]} without any torque; dropped torque messages: {self.torque.rejected or 0}')
+
+
+def wait_for_controller(node: SimNode, executor: SingleThreadedExecutor):
+    """Lockstep starts only once a torque publisher and a joint-state subscriber are matched,
+    so that the first state is not lost to discovery and every run starts alike."""
+    last_note = time.monotonic()
+    while rclpy.ok() and not (node.torque_sub.get_publisher_count() > 0
+                              and node.joint_pub.get_subscription_count() > 0):
+        executor.spin_once(timeout_sec=0.01)
+        if time.monotonic() - last_note > 5.0:
+            last_note = time.monotonic()
+            node.get_logger().info('lockstep: waiting for a controller on /joint_states -> /asim/joint_torque')
+
+
+def run(node: SimNode, executor: SingleThreadedExecutor):
+    if node.mode == 'lockstep':
+        wait_for_controller(node, executor)
+    node.publish_state()
+    period = node.period_ns / 1e9
+    wall_start = time.monotonic()
+    while rclpy.ok() and not node.finished:
+        if node.mode == 'lockstep':
+            give_up = time.monotonic() + node.lockstep_timeout
+            while not node.answered and not node.pending_reset:
+                remaining = give_up - time.monotonic()
+                if remaining <= 0:
+                    break
+                executor.spin_once(timeout_sec=min(remaining, 0.05))
+            # Serve whatever else is queued (push or reset requests) before stepping.
+            executor.spin_once(timeout_sec=0.0)
+        else:
+            deadline = wall_start + (node.step_index + 1) * period
+            while True:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                executor.spin_once(timeout_sec=remaining)
+        node.advance()
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        run(node, executor)
+    except ParameterError as exc:
+        print(f'sim: {exc}', flush=True)
+        raise SystemExit(2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.get_logger().info(node.summary())
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == '__main__':
+    main()

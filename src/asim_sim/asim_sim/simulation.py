@@ -1,0 +1,306 @@
+"""MuJoCo simulation of the planar balancer, free of ROS: physics, pushes, ground truth.
+
+The sim steps physics at `physics_dt` and takes one torque command per control period. Torques
+are clamped to the torque limit. Ground truth is computed after a forward pass at the new state,
+so state, CoM, momentum and contact wrench all refer to the same instant.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from . import robot
+from .balance import FallThresholds
+
+
+@dataclass
+class SimConfig:
+    physics_dt: float = 0.001
+    control_period: float = 0.001
+    friction: float = 0.2
+    torque_limit: float = 50.0
+    initial_posture: tuple = robot.NOMINAL_POSTURE
+    max_push_force: float = 1000.0
+    max_push_duration: float = 5.0
+    thresholds: FallThresholds = field(default_factory=FallThresholds)
+
+    def __post_init__(self):
+        checks = {
+            'physics_dt': 0.0 < self.physics_dt <= 0.01,
+            'control_period': self.control_period >= self.physics_dt > 0.0,
+            'friction': 0.0 < self.friction <= 5.0,
+            'torque_limit': 0.0 < self.torque_limit <= 1e4,
+            'max_push_force': self.max_push_force > 0.0,
+            'max_push_duration': 0.0 < self.max_push_duration <= 60.0,
+            'initial_posture': len(self.initial_posture) == len(robot.ACTUATED_JOINTS)
+            and all(math.isfinite(x) for x in self.initial_posture),
+        }
+        bad = [name for name, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError('invalid simulation parameter(s): ' + ', '.join(
+                f'{name}={getattr(self, name)!r}' for name in bad))
+        ratio = self.control_period / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(f'control_period={self.control_period} must be a multiple of physics_dt={self.physics_dt}')
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.control_period / self.physics_dt))
+
+
+@dataclass
+class Push:
+    body: str
+    body_id: int
+    force: np.ndarray   # N, world
+    point: np.ndarray   # m, body frame
+    start: float        # s, sim time of the first step with the force
+    steps: int          # physics steps it lasts
+    dt: float           # s, physics step
+
+    @property
+    def duration(self) -> float:
+        return self.steps * self.dt
+
+
+@dataclass
+class GroundTruth:
+    time: float
+    foot: np.ndarray        # [x, z, pitch]
+    foot_vel: np.ndarray    # [vx, vz, pitch_rate]
+    com: np.ndarray         # moving CoM [x, z]
+    com_total: np.ndarray   # whole-robot CoM [x, z]
+    k: float
+    l: np.ndarray           # moving momentum [x, z]
+    l_total: np.ndarray     # whole-robot momentum [x, z]
+    contact_force: np.ndarray  # [fx, fz] on the foot, world
+    contact_moment: float      # about +y at the foot origin O
+    cop_x: float
+    cop_margin: float
+    in_contact: bool
+    push_active: bool
+    fallen: bool
+    fallen_reason: str
+
+
+class BalancerSim:
+    """The free-foot balancer in MuJoCo with pushes and ground-truth reporting."""
+
+    def __init__(self, config: SimConfig | None = None):
+        self.config = config or SimConfig()
+        self.model = robot.load_mujoco(friction=self.config.friction, timestep=self.config.physics_dt)
+        lim = self.config.torque_limit
+        self.model.actuator_ctrlrange[:] = [-lim, lim]
+        self.model.actuator_ctrllimited[:] = 1
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._joint_qpos = np.array([m.joint(n).qposadr[0] for n in robot.ACTUATED_JOINTS])
+        self._joint_dof = np.array([m.joint(n).dofadr[0] for n in robot.ACTUATED_JOINTS])
+        self._foot_qpos = np.array([m.joint(n).qposadr[0] for n in robot.FOOT_JOINTS])
+        self._foot_dof = np.array([m.joint(n).dofadr[0] for n in robot.FOOT_JOINTS])
+        self.body_ids = {name: m.body(name).id for name in robot.BODIES}
+        self._foot_body = self.body_ids['foot']
+        self._moving_root = self.body_ids[robot.MOVING_ROOT]
+        self._sole_geom = m.geom(robot.FOOT_GEOM).id
+        self._ground_geom = m.geom(robot.GROUND_GEOM).id
+        self.sole = robot.sole_geometry(m)
+        self.total_mass = float(m.body_subtreemass[self._foot_body])
+        self.moving_mass = float(m.body_subtreemass[self._moving_root])
+        self._force6 = np.zeros(6)
+        self.push: Push | None = None
+        self.applied_torque = np.zeros(len(robot.ACTUATED_JOINTS))
+        self.fallen_reason = ''
+        self.reset()
+        self.nominal_com_z = float(self.data.subtree_com[self._moving_root][2])
+
+    # --- state ---------------------------------------------------------------------------
+    def reset(self, time: float | None = None):
+        """Back to the initial posture at rest; simulation time keeps running unless given."""
+        keep_time = self.data.time if time is None else time
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self._joint_qpos] = self.config.initial_posture
+        self.data.time = keep_time
+        self.push = None
+        self.applied_torque[:] = 0.0
+        self.data.ctrl[:] = 0.0
+        self.fallen_reason = ''
+        self._settle()
+        self.data.time = keep_time
+        mujoco.mj_forward(self.model, self.data)
+        mujoco.mj_subtreeVel(self.model, self.data)
+
+    def _settle(self, duration: float = 0.3):
+        """Let the sole take the robot's weight with the joints held at the initial posture, so
+        that control starts from a loaded, resting contact instead of an unloaded sole."""
+        posture = np.asarray(self.config.initial_posture, dtype=float)
+        for _ in range(int(round(duration / self.config.physics_dt))):
+            mujoco.mj_step(self.model, self.data)
+            self.data.qpos[self._joint_qpos] = posture
+            self.data.qvel[self._joint_dof] = 0.0
+        self.data.qvel[:] = 0.0
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def joint_positions(self) -> np.ndarray:
+        return self.data.qpos[self._joint_qpos].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        return self.data.qvel[self._joint_dof].copy()
+
+    # --- stepping --------------------------------------------------------------------------
+    def step(self, torque: np.ndarray) -> None:
+        """One control period with `torque` (clamped) held over its physics substeps."""
+        lim = self.config.torque_limit
+        self.applied_torque = np.clip(np.asarray(torque, dtype=float), -lim, lim)
+        self.data.ctrl[:] = self.applied_torque
+        for _ in range(self.config.substeps):
+            self._apply_push_force()
+            mujoco.mj_step(self.model, self.data)
+        self._end_push_if_done()
+        # Recompute derived quantities at the new state so that everything reported agrees.
+        mujoco.mj_forward(self.model, self.data)
+        mujoco.mj_subtreeVel(self.model, self.data)
+        self._update_fallen()
+
+    def _push_active_at(self, t: float) -> bool:
+        p = self.push
+        dt = self.config.physics_dt
+        return p is not None and p.start - 0.5 * dt <= t < p.start + (p.steps - 0.5) * dt
+
+    def _apply_push_force(self):
+        self.data.xfrc_applied[:] = 0.0
+        p = self.push
+        if p is None or not self._push_active_at(self.data.time):
+            return
+        # xfrc_applied acts at the body's CoM: move the force from its point of application.
+        world_point = self.data.xpos[p.body_id] + self.data.xmat[p.body_id].reshape(3, 3) @ p.point
+        lever = world_point - self.data.xipos[p.body_id]
+        self.data.xfrc_applied[p.body_id, :3] = p.force
+        self.data.xfrc_applied[p.body_id, 3:] = np.cross(lever, p.force)
+
+    def _end_push_if_done(self):
+        p = self.push
+        if p is not None and self.data.time >= p.start + (p.steps - 0.5) * self.config.physics_dt:
+            self.push = None
+            self.data.xfrc_applied[:] = 0.0
+
+    @property
+    def push_active(self) -> bool:
+        return self.push is not None and self._push_active_at(self.data.time)
+
+    # --- pushes ----------------------------------------------------------------------------
+    def validate_push(self, body: str, force, point, duration: float) -> str:
+        """Empty string when the push is acceptable, otherwise the reason it is not."""
+        force = np.asarray(force, dtype=float)
+        point = np.asarray(point, dtype=float)
+        if body not in self.body_ids:
+            return f'unknown body {body!r}; valid bodies: {", ".join(robot.BODIES)}'
+        if not np.all(np.isfinite(force)):
+            return f'force must be finite, got {force.tolist()}'
+        if not np.all(np.isfinite(point)):
+            return f'point must be finite, got {point.tolist()}'
+        if not math.isfinite(duration):
+            return f'duration must be finite, got {duration}'
+        if duration <= 0.0:
+            return f'duration must be > 0 s, got {duration}'
+        if duration > self.config.max_push_duration:
+            return f'duration {duration} s exceeds the maximum {self.config.max_push_duration} s'
+        if duration < self.config.physics_dt * 0.5:
+            return f'duration {duration} s is shorter than one physics step ({self.config.physics_dt} s)'
+        magnitude = float(np.linalg.norm(force))
+        if magnitude > self.config.max_push_force:
+            return f'force magnitude {magnitude:.1f} N exceeds the maximum {self.config.max_push_force} N'
+        if force[1] != 0.0:
+            return f'the robot is planar (x-z): force.y must be 0, got {force[1]}'
+        if float(np.linalg.norm(point)) > 5.0:
+            return f'point {point.tolist()} is more than 5 m from the body origin'
+        if self.push is not None:
+            return 'another push is still active; wait until it ends (pushes are not queued)'
+        return ''
+
+    def start_push(self, body: str, force, point, duration: float) -> Push:
+        """Schedule a validated push to start with the next physics step."""
+        reason = self.validate_push(body, force, point, duration)
+        if reason:
+            raise ValueError(reason)
+        steps = max(1, int(round(duration / self.config.physics_dt)))
+        self.push = Push(body=body, body_id=self.body_ids[body], force=np.asarray(force, dtype=float).copy(),
+                         point=np.asarray(point, dtype=float).copy(), start=self.time, steps=steps,
+                         dt=self.config.physics_dt)
+        return self.push
+
+    # --- ground truth ----------------------------------------------------------------------
+    def _other_body_on_ground(self) -> str | None:
+        d = self.data
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if self._ground_geom in (g1, g2):
+                other = g2 if g1 == self._ground_geom else g1
+                if other != self._sole_geom:
+                    return self.model.body(self.model.geom_bodyid[other]).name
+        return None
+
+    def _update_fallen(self):
+        if self.fallen_reason:
+            return
+        pitch = float(self.data.qpos[self._foot_qpos[2]])
+        com_z = float(self.data.subtree_com[self._moving_root][2])
+        self.fallen_reason = self.config.thresholds.fall_reason(
+            pitch, com_z, self.nominal_com_z, self._other_body_on_ground())
+
+    @property
+    def fallen(self) -> bool:
+        return bool(self.fallen_reason)
+
+    def contact_wrench(self) -> tuple[np.ndarray, float, bool]:
+        """Total ground force on the sole (world [fx, fz]) and its moment about +y at the foot
+        origin O, with whether the sole touches the ground."""
+        d, m = self.data, self.model
+        origin = d.xpos[self._foot_body]
+        force = np.zeros(2)
+        moment = 0.0
+        touching = False
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if {g1, g2} != {self._sole_geom, self._ground_geom}:
+                continue
+            mujoco.mj_contactForce(m, d, i, self._force6)
+            # The contact frame's first row is the normal, pointing from geom1 to geom2; the
+            # force acts on geom2, so flip it when the sole is geom1.
+            f_world = c.frame.reshape(3, 3).T @ self._force6[:3]
+            if g1 == self._sole_geom:
+                f_world = -f_world
+            r = c.pos - origin
+            force += f_world[[0, 2]]
+            moment += r[2] * f_world[0] - r[0] * f_world[2]
+            touching = True
+        return force, moment, touching
+
+    def ground_truth(self) -> GroundTruth:
+        d = self.data
+        foot = d.qpos[self._foot_qpos].copy()
+        foot_vel = d.qvel[self._foot_dof].copy()
+        com = d.subtree_com[self._moving_root][[0, 2]].copy()
+        com_total = d.subtree_com[self._foot_body][[0, 2]].copy()
+        l = self.moving_mass * d.subtree_linvel[self._moving_root][[0, 2]]
+        l_total = self.total_mass * d.subtree_linvel[self._foot_body][[0, 2]]
+        k = float(d.subtree_angmom[self._moving_root][1])
+        force, moment, touching = self.contact_wrench()
+        origin_x = float(d.xpos[self._foot_body][0])
+        if touching and force[1] > 1e-6:
+            cop = origin_x - moment / force[1]
+            margin = min(cop - (origin_x + self.sole.x_heel), (origin_x + self.sole.x_toe) - cop)
+        else:
+            cop, margin = math.nan, math.nan
+        return GroundTruth(time=self.time, foot=foot, foot_vel=foot_vel, com=com, com_total=com_total,
+                           k=k, l=l, l_total=l_total, contact_force=force, contact_moment=moment,
+                           cop_x=cop, cop_margin=margin, in_contact=touching,
+                           push_active=self.push_active, fallen=self.fallen,
+                           fallen_reason=self.fallen_reason)

@@ -1,0 +1,15 @@
+# Parameters of the sim node (the physics, the robot's physical limits and time).
+sim:
+  ros__parameters:
+    mode: realtime              # realtime: paced to the wall clock; lockstep: waits for each torque answer
+    physics_dt: 0.001           # s, MuJoCo step
+    control_period: 0.001       # s, one torque command per period (a multiple of physics_dt)
+    duration: 0.0               # s of simulation time to run, 0 = until stopped
+    lockstep_timeout: 1.0       # s of wall time to wait for a torque answer before counting it missing
+    friction: 0.2               # sole/ground Coulomb friction coefficient
+    torque_limit: 50.0          # N*m, symmetric limit of every actuated joint (both frameworks)
+    initial_posture: [0.0, 0.0, -0.7853981633974483, 0.7853981633974483]  # rad, joint1..joint4
+    max_push_force: 1000.0      # N, larger pushes are rejected
+    max_push_duration: 5.0      # s, longer pushes are rejected
+    fall_max_foot_tilt_deg: 5.0       # deg, foot tilt beyond which balance is lost
+    fall_min_com_height_ratio: 0.75   # fallen when the CoM drops below this fraction of nominal

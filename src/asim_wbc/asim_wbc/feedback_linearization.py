@@ -1,0 +1,151 @@
+"""Whole-body controller of the proposed framework: feedback linearization of centroidal momentum.
+
+The anchor is the fixed-foot rigid-body model (4 actuated joints, foot welded flat to the ground):
+
+    M(q) q_ddot + C(q, v) v + tau_g(q) + D v = tau
+
+where D is the joint viscous damping of the robot description (the simulated robot has it too,
+so it is compensated rather than left as a disturbance). The momentum of the moving bodies
+(link2..link5, mass 4 kg; foot and knob carry none while the foot is flat) obeys
+
+    h_G_dot = A(q) q_ddot + a(q, v),   h_G_dot = [k_dot, l_x_dot, l_z_dot]   (u_task order)
+
+with A the planar rows of the centroidal momentum matrix and a = A_dot v (see
+asim_interface.centroidal). A is 3 x 4, so the joint acceleration that realises a commanded u_task
+is fixed up to a 1-D null space; that direction is spent on a PD posture task towards a nominal
+posture, projected so that it cannot change the realised momentum rate:
+
+    q_ddot = p + A^+ (u_task - a - A p),   p = Kp (q_nom - q) - Kd v.
+
+The torque is then tau = rnea(q, v, q_ddot) + D v. Friction and centre of pressure are not
+checked here: the upstream MPC keeps u_task inside the contact constraints.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from asim_interface.centroidal import CentroidalModel
+from asim_sim import robot
+
+# Posture task gains (1/s^2, 1/s): critically damped at 10 rad/s. Only the null-space
+# component acts, so they shape internal motion (arm counter-rotation), never the momentum.
+DEFAULT_KP_POSTURE = 100.0
+DEFAULT_KD_POSTURE = 20.0
+
+
+@dataclass(frozen=True)
+class FeedbackLinearizationResult:
+    """One controller answer.
+
+    tau: joint torques (N*m), joint1..joint4, already clipped to the torque limit.
+    q_ddot: joint accelerations the fixed-foot model has under `tau` (equal to the designed ones
+        unless saturated).
+    x_task: [x, z, k, l_x, l_z] of the moving bodies at the given state.
+    saturated: True when at least one torque was clipped.
+    u_task_error: realised minus commanded u_task on the model under the clipped torque; zeros
+        when not saturated (the command is then realised exactly).
+    """
+
+    tau: np.ndarray
+    q_ddot: np.ndarray
+    x_task: np.ndarray
+    saturated: bool
+    u_task_error: np.ndarray
+
+
+class FeedbackLinearization:
+    """Torques that make the fixed-foot model realise h_G_dot = u_task exactly.
+
+    Parameters
+    ----------
+    model: fixed-foot pinocchio model; loaded from the robot description when omitted.
+    nominal_posture: target of the null-space posture task (rad), joint1..joint4.
+    kp_posture, kd_posture: posture PD gains (scalars or one per joint).
+    torque_limit: symmetric bound |tau_i| <= limit (scalar or one per joint, N*m); None or inf
+        disables clipping.
+    joint_damping: viscous damping to compensate (N*m*s/rad); None takes the description's.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model | None = None,
+        *,
+        nominal_posture=robot.NOMINAL_POSTURE,
+        kp_posture=DEFAULT_KP_POSTURE,
+        kd_posture=DEFAULT_KD_POSTURE,
+        torque_limit=None,
+        joint_damping=None,
+    ):
+        self.centroidal = CentroidalModel(model)
+        self.model = self.centroidal.model
+        # One data object for every call: the centroidal maps are copied out before rnea/aba
+        # overwrite the shared buffers.
+        self.data = self.centroidal.data
+        nv = self.model.nv
+        self.nv = nv
+        self.mass = self.centroidal.mass  # moving mass: the one h_G refers to
+        self.nominal_posture = self._vector(nominal_posture, 'nominal_posture')
+        self.kp_posture = self._vector(kp_posture, 'kp_posture')
+        self.kd_posture = self._vector(kd_posture, 'kd_posture')
+        if joint_damping is None:
+            joint_damping = np.array(self.model.damping)
+        self.joint_damping = self._vector(joint_damping, 'joint_damping')
+        if torque_limit is None:
+            torque_limit = np.inf
+        self.torque_limit = self._vector(torque_limit, 'torque_limit', allow_inf=True)
+        if np.any(self.torque_limit <= 0.0):
+            raise ValueError('torque_limit must be positive')
+        self._limited = bool(np.any(np.isfinite(self.torque_limit)))
+        self._zero_error = np.zeros(3)
+        self._zero_error.setflags(write=False)
+
+    def _vector(self, value, name: str, allow_inf: bool = False) -> np.ndarray:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (self.nv,)).copy()
+        ok = ~np.isnan(arr) if allow_inf else np.isfinite(arr)
+        if not np.all(ok):
+            raise ValueError(f'{name} must be {"a number" if allow_inf else "finite"}')
+        return arr
+
+    def posture_acceleration(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Joint acceleration the posture PD asks for, before null-space projection."""
+        return self.kp_posture * (self.nominal_posture - q) - self.kd_posture * v
+
+    def compute(self, q, v, u_task) -> FeedbackLinearizationResult:
+        """Torques for joint positions q, velocities v (4 each) and u_task = [k_dot, l_x_dot,
+        l_z_dot] (N*m, N, N)."""
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(v, dtype=float)
+        u_task = np.asarray(u_task, dtype=float)
+        if q.shape != (self.nv,) or v.shape != (self.nv,) or u_task.shape != (3,):
+            raise ValueError(f'expected q, v of shape ({self.nv},) and u_task of shape (3,)')
+
+        x_task, A, a = self.centroidal.maps(q, v)
+        p = self.posture_acceleration(q, v)
+        # Least-norm correction of the posture acceleration: A q_ddot = u_task - a holds exactly
+        # and only p's null-space part survives. lstsq (SVD) stays defined near singular postures.
+        correction = np.linalg.lstsq(A, u_task - a - A @ p, rcond=None)[0]
+        q_ddot = p + correction
+
+        damping = self.joint_damping * v
+        tau = pin.rnea(self.model, self.data, q, v, q_ddot) + damping
+
+        if self._limited:
+            if (np.abs(tau) > self.torque_limit).any():
+                clipped = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
+                # What the model actually does under the clipped torque.
+                q_ddot_sat = pin.aba(self.model, self.data, q, v, clipped - damping).copy()
+                error = A @ q_ddot_sat + a - u_task
+                return FeedbackLinearizationResult(clipped, q_ddot_sat, x_task, True, error)
+
+        return FeedbackLinearizationResult(tau, q_ddot, x_task, False, self._zero_error)
+
+
+def damping_torque(v, damping) -> np.ndarray:
+    """Watchdog torque tau = -d v: pure joint damping, used when no fresh controller answer is
+    available (stale state, solver failure). It only removes energy, so it is safe whatever
+    the robot's state, but it does not balance: it slows the fall instead of preventing it."""
+    v = np.asarray(v, dtype=float)
+    return -np.asarray(damping, dtype=float) * v

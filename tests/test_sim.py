@@ -1,0 +1,200 @@
+"""The sim node started through scripts/run.sh: time, topics, pushes, bad input, reset, lockstep."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from asim_msgs.msg import JointTorque, PushEvent, RobotState
+from asim_msgs.srv import Push
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from asim_sim import robot
+
+PERIOD_NS = 1_000_000
+MOVING_JOINTS = list(robot.ACTUATED_JOINTS)
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def push_request(body='link3', fx=0.0, fy=0.0, fz=0.0, px=0.0, py=0.0, pz=0.0, duration=0.1):
+    req = Push.Request()
+    req.body = body
+    req.force.x, req.force.y, req.force.z = fx, fy, fz
+    req.point.x, req.point.y, req.point.z = px, py, pz
+    req.duration = duration
+    return req
+
+
+@pytest.fixture(scope='module')
+def standing(module_graphs):
+    """A realtime sim with no controller, from the exact nominal posture (an unstable
+    equilibrium that holds until something disturbs it)."""
+    graph, probe = module_graphs.start('--only', 'sim', '--set', 'sim.friction=1.0')
+    topics = {
+        'clock': probe.record(Clock, '/clock', depth=10),
+        'joints': probe.record(JointState, '/joint_states', depth=5000),
+        'state': probe.record(RobotState, '/asim/robot_state', depth=5000),
+        'push': probe.record(PushEvent, '/asim/push_event', depth=10),
+    }
+    probe.spin_until(lambda: len(topics['state']) > 50, 60, 'the first robot states')
+    return graph, probe, topics
+
+
+def test_clock_advances_and_joint_states_every_control_period(standing):
+    graph, probe, topics = standing
+    start = len(topics['joints'])
+    probe.spin_until(lambda: len(topics['joints']) > start + 500, 30, '500 joint states')
+    clocks = [c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in topics['clock']]
+    assert clocks[-1] > clocks[0]
+    stamps = np.array([stamp_ns(m) for m in topics['joints'][start:]])
+    # Reliable transport: every control period appears exactly once, in order.
+    assert np.all(np.diff(stamps) == PERIOD_NS), np.unique(np.diff(stamps))
+    js = topics['joints'][-1]
+    assert list(js.name) == MOVING_JOINTS
+    assert len(js.position) == len(js.velocity) == len(js.effort) == 4
+
+
+@pytest.mark.parametrize('request_kwargs, expected', [
+    (dict(fx=math.nan), 'finite'),
+    (dict(fx=math.inf), 'finite'),
+    (dict(px=math.nan), 'finite'),
+    (dict(pz=-math.inf), 'finite'),
+    (dict(duration=0.0), '> 0'),
+    (dict(duration=-1.0), '> 0'),
+    (dict(duration=6.0), 'exceeds the maximum'),
+    (dict(duration=math.nan), 'finite'),
+    (dict(fx=5000.0), 'exceeds the maximum'),
+    (dict(body='link9'), 'valid bodies: foot, link1, link2, link3, link4, link5'),
+    (dict(fy=10.0), 'planar'),
+])
+def test_bad_push_is_rejected_and_changes_nothing(standing, request_kwargs, expected):
+    graph, probe, topics = standing
+    before = len(topics['push'])
+    kwargs = dict(fx=10.0)
+    kwargs.update(request_kwargs)
+    response = probe.call(Push, '/asim/push', push_request(**kwargs))
+    assert not response.accepted
+    assert expected in response.message
+    # Still serving, and nothing was applied.
+    n = len(topics['state'])
+    probe.spin_until(lambda: len(topics['state']) > n + 20, 10, 'states after the rejected push')
+    assert not any(s.push_active for s in topics['state'][n:])
+    assert len(topics['push']) == before
+
+
+def test_malformed_torque_is_dropped_never_applied(standing):
+    graph, probe, topics = standing
+    pub = probe.node.create_publisher(JointTorque, '/asim/joint_torque', 10)
+    last = topics['joints'][-1].header.stamp
+    bad = [
+        (MOVING_JOINTS, [1.0, 2.0, 3.0]),                   # wrong length
+        (MOVING_JOINTS, [math.nan, 0.0, 0.0, 0.0]),         # NaN
+        (['a', 'b', 'c', 'd'], [1.0, 1.0, 1.0, 1.0]),       # unknown names
+        (MOVING_JOINTS[:3], [1.0, 1.0, 1.0]),               # a joint missing
+    ]
+    for names, effort in bad:
+        msg = JointTorque()
+        msg.header.stamp = last
+        msg.name, msg.effort = names, effort
+        pub.publish(msg)
+    n = len(topics['joints'])
+    probe.spin_until(lambda: len(topics['joints']) > n + 100, 10, 'joint states after the bad torques')
+    assert all(e == 0.0 for m in topics['joints'][n:] for e in m.effort)
+    probe.node.destroy_publisher(pub)
+
+
+def test_push_changes_momentum_by_impulse_plus_contact_and_gravity(standing):
+    graph, probe, topics = standing
+    n0 = len(topics['state'])
+    response = probe.call(Push, '/asim/push', push_request(fx=40.0, pz=1.0, duration=0.1))
+    assert response.accepted, response.message
+    probe.spin_until(lambda: len(topics['push']) >= 1, 10, 'the push event')
+    event = topics['push'][-1]
+    start = event.start.sec * 1_000_000_000 + event.start.nanosec
+    end = start + int(round(event.duration * 1e9))
+    probe.spin_until(lambda: stamp_ns(topics['state'][-1]) > end + 10 * PERIOD_NS, 10, 'the end of the push')
+    states = {stamp_ns(s): s for s in topics['state'][n0:]}
+    window = [states[t] for t in range(start, end + PERIOD_NS, PERIOD_NS)]
+    # The state at the start was published before the push was accepted.
+    assert all(s.push_active for s in window[1:-1]) and not window[-1].push_active
+    total_mass = 4.4
+    dt = PERIOD_NS / 1e9
+    contact = sum(np.array([s.contact_fx, s.contact_fz - total_mass * robot.GRAVITY]) * dt for s in window[:-1])
+    impulse = np.array([event.impulse.x, event.impulse.z])
+    change = np.array([window[-1].l_total_x - window[0].l_total_x, window[-1].l_total_z - window[0].l_total_z])
+    assert np.allclose(impulse, [4.0, 0.0])
+    assert np.linalg.norm(change - (impulse + contact)) <= 0.03 * np.linalg.norm(impulse), (change, impulse, contact)
+    # The push must have moved the robot: momentum changed by a good part of the impulse.
+    assert change[0] > 0.3 * impulse[0]
+
+
+def test_another_push_while_active_is_rejected(standing):
+    graph, probe, topics = standing
+    first = probe.call(Push, '/asim/push', push_request(fx=1.0, duration=2.0))
+    assert first.accepted, first.message
+    second = probe.call(Push, '/asim/push', push_request(fx=1.0, duration=0.1))
+    assert not second.accepted and 'another push' in second.message
+
+
+def test_zero_torque_falls_then_reset_restores_initial_state(standing):
+    graph, probe, topics = standing
+    # The pushes above tipped the uncontrolled robot over.
+    probe.spin_until(lambda: topics['state'][-1].fallen, 15, 'the robot to fall with zero torque')
+    assert topics['state'][-1].fallen_reason
+    episode = topics['state'][-1].episode
+    response = probe.call(Trigger, '/asim/reset', Trigger.Request())
+    assert response.success
+    probe.spin_until(lambda: topics['state'][-1].episode == episode + 1, 10, 'the reset')
+    reset_state = next(s for s in topics['state'] if s.episode == episode + 1)
+    t = stamp_ns(reset_state)
+    js = next(m for m in topics['joints'] if stamp_ns(m) == t)
+    assert np.allclose(js.position, robot.NOMINAL_POSTURE)
+    assert np.allclose(js.velocity, 0.0)
+    assert not reset_state.fallen
+    assert abs(reset_state.foot_x) < 1e-4 and abs(reset_state.foot_pitch) < 1e-4
+    # A new push is accepted after the reset: the node kept serving throughout.
+    assert probe.call(Push, '/asim/push', push_request(fx=5.0, duration=0.05)).accepted
+
+
+def test_zero_torque_from_a_perturbed_posture_falls_within_seconds(graph_factory):
+    graph, probe = graph_factory('--only', 'sim', '--set', 'sim.initial_posture=[0.02,0.0,-0.785398,0.785398]')
+    states = probe.record(RobotState, '/asim/robot_state', depth=10000)
+    probe.spin_until(lambda: states and states[-1].fallen, 60, 'fallen')
+    fall_time = stamp_ns(states[-1]) / 1e9
+    assert fall_time < 3.0, fall_time
+
+
+def run_lockstep_with_torque_sequence(graph_factory, steps: int) -> np.ndarray:
+    graph, probe = graph_factory('--only', 'sim', '--mode', 'lockstep')
+    pub = probe.node.create_publisher(JointTorque, '/asim/joint_torque', 100)
+    positions: dict[int, list] = {}
+
+    def answer(js: JointState):
+        t = stamp_ns(js)
+        positions[t] = list(js.position) + list(js.velocity)
+        k = t // PERIOD_NS
+        msg = JointTorque()
+        msg.header.stamp = js.header.stamp
+        msg.name = MOVING_JOINTS
+        # A fixed torque sequence: a PD hold plus a slow excitation.
+        q = np.array(js.position) - np.array(robot.NOMINAL_POSTURE)
+        tau = -60.0 * q - 6.0 * np.array(js.velocity) + 2.0 * math.sin(0.01 * k)
+        msg.effort = tau.tolist()
+        pub.publish(msg)
+
+    probe.node.create_subscription(JointState, '/joint_states', answer, 100)
+    probe.spin_until(lambda: len(positions) >= steps, 120, f'{steps} lockstep steps')
+    graph.stop()
+    return np.array([positions[t] for t in sorted(positions)[:steps]])
+
+
+def test_lockstep_runs_with_the_same_torques_are_identical(graph_factory):
+    first = run_lockstep_with_torque_sequence(graph_factory, 1500)
+    second = run_lockstep_with_torque_sequence(graph_factory, 1500)
+    assert np.abs(first).max() > 0
+    assert np.array_equal(first, second)
