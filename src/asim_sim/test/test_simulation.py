@@ -1,0 +1,85 @@
+"""The ROS-free simulation core: pushes, torque clamping, ground truth and fall detection."""
+import math
+
+import numpy as np
+import pytest
+
+from asim_sim import robot
+from asim_sim.balance import FallThresholds
+from asim_sim.simulation import BalancerSim, SimConfig
+
+
+@pytest.fixture
+def sim():
+    return BalancerSim(SimConfig(friction=1.0))
+
+
+def test_initial_state_rests_on_a_loaded_sole(sim):
+    gt = sim.ground_truth()
+    assert gt.in_contact and not gt.fallen
+    assert np.allclose(sim.joint_positions(), robot.NOMINAL_POSTURE)
+    assert abs(gt.foot[2]) < 1e-6
+    assert gt.contact_force[1] > 0.5 * sim.total_mass * robot.GRAVITY
+
+
+def test_torque_is_clamped_to_the_limit(sim):
+    sim.step(np.array([1e3, -1e3, 10.0, 0.0]))
+    assert np.allclose(sim.applied_torque, [50.0, -50.0, 10.0, 0.0])
+
+
+@pytest.mark.parametrize('body, force, point, duration, reason', [
+    ('link9', [1, 0, 0], [0, 0, 0], 0.1, 'unknown body'),
+    ('link3', [math.nan, 0, 0], [0, 0, 0], 0.1, 'finite'),
+    ('link3', [1, 0, 0], [0, math.inf, 0], 0.1, 'finite'),
+    ('link3', [1, 0, 0], [0, 0, 0], 0.0, '> 0'),
+    ('link3', [1, 0, 0], [0, 0, 0], 10.0, 'exceeds'),
+    ('link3', [1e4, 0, 0], [0, 0, 0], 0.1, 'exceeds'),
+    ('link3', [1, 1, 0], [0, 0, 0], 0.1, 'planar'),
+])
+def test_invalid_pushes_are_refused_with_a_reason(sim, body, force, point, duration, reason):
+    assert reason in sim.validate_push(body, force, point, duration)
+    with pytest.raises(ValueError):
+        sim.start_push(body, force, point, duration)
+    assert sim.push is None
+
+
+def test_push_lasts_its_duration_and_moves_the_robot(sim):
+    push = sim.start_push('link3', [20.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.05)
+    assert push.steps == 50
+    active = 0
+    while sim.push is not None:
+        active += sim.push_active
+        sim.step(np.zeros(4))
+    assert active == 50
+    assert sim.ground_truth().l_total[0] > 0.2   # part of the 1 N*s impulse remains as momentum
+
+
+def test_fall_thresholds():
+    th = FallThresholds()
+    assert th.fall_reason(0.0, 1.9, 1.9, None) == ''
+    assert 'tilted' in th.fall_reason(math.radians(6), 1.9, 1.9, None)
+    assert 'touched' in th.fall_reason(0.0, 1.9, 1.9, 'link4')
+    assert 'dropped' in th.fall_reason(0.0, 1.0, 1.9, None)
+    with pytest.raises(ValueError):
+        FallThresholds(max_foot_tilt=-1.0)
+
+
+def test_uncontrolled_robot_falls_and_reset_restores(sim):
+    sim.config.initial_posture = (0.02, 0.0, -math.pi / 4, math.pi / 4)
+    sim.reset()
+    for _ in range(3000):
+        sim.step(np.zeros(4))
+        if sim.fallen:
+            break
+    assert sim.fallen
+    t = sim.time
+    sim.reset()
+    assert not sim.fallen and sim.time == t
+    assert np.allclose(sim.joint_positions(), sim.config.initial_posture)
+
+
+def test_bad_configuration_is_refused():
+    with pytest.raises(ValueError, match='control_period'):
+        SimConfig(physics_dt=0.001, control_period=0.0015)
+    with pytest.raises(ValueError, match='friction'):
+        SimConfig(friction=-0.1)
