@@ -10,7 +10,8 @@
 #   --no-record                     do not start the recorder
 #   --only NODE[,NODE...]           start only these nodes (sim, mpc, interface, wbc, recorder)
 #   --set NODE.PARAM=VALUE          override one ROS parameter of one node (repeatable),
-#                                   e.g. --set sim.friction=0.3
+#                                   e.g. --set sim.initial_posture=[0.1,0,-0.78,0.78];
+#                                   NODE "all" sets it for every node, e.g. --set all.friction=0.3
 #   -h, --help                      this text
 #
 # Every process started here is stopped on Ctrl-C, SIGTERM, the end of --duration or when any
@@ -19,7 +20,7 @@
 set -euo pipefail
 
 ASIM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; }
 
 FRAMEWORK=proposed
 MODE=realtime
@@ -71,22 +72,42 @@ BAG_PATH="$BAG_DIR/$(date +%Y%m%d-%H%M%S)_${FRAMEWORK}.mcap"
 ROBOT_YAML="$ASIM_ROOT/src/asim_sim/config/sim.yaml"
 
 declare -A PIDS=()
+# Per-run parameters go into a last params file, so that they win over the packages' YAML
+# (a command-line -p is a wildcard rule, and a node's own YAML section would outrank it).
+OVERRIDES="$(mktemp "${TMPDIR:-/tmp}/asim-run-XXXXXX.yaml")"
+{
+  shared=0
+  for s in "${SETS[@]+"${SETS[@]}"}"; do
+    if [ "${s%%.*}" = all ]; then
+      [ "$shared" = 0 ] && { echo "/**:"; echo "  ros__parameters:"; shared=1; }
+      kv="${s#*.}"; echo "    ${kv%%=*}: ${kv#*=}"
+    fi
+  done
+  for node in sim mpc interface wbc recorder; do
+    echo "$node:"
+    echo "  ros__parameters:"
+    echo "    framework: $FRAMEWORK"
+    echo "    mode: $MODE"
+    case "$node" in
+      sim) echo "    duration: $DURATION" ;;
+      recorder) echo "    bag_path: \"$BAG_PATH\"" ;;
+      *) echo "    use_sim_time: true" ;;
+    esac
+    for s in "${SETS[@]+"${SETS[@]}"}"; do
+      [ "${s%%.*}" = "$node" ] && { kv="${s#*.}"; echo "    ${kv%%=*}: ${kv#*=}"; }
+    done
+  done
+} > "$OVERRIDES"
+
 node_args() {
   local node="$1" pkg="$2"
   local -a args=(--ros-args -r "__node:=$node")
+  # The robot's physical limits live in the sim's file (its /** section) and reach every node.
+  [ "$node" != sim ] && args+=(--params-file "$ROBOT_YAML")
+  # The approximate-simulation design is shared by the interface and the MPC.
+  [ "$node" = mpc ] && args+=(--params-file "$ASIM_ROOT/src/asim_interface/config/interface.yaml")
   [ -f "$ASIM_ROOT/src/$pkg/config/$node.yaml" ] && args+=(--params-file "$ASIM_ROOT/src/$pkg/config/$node.yaml")
-  # The robot's physical limits live in the sim's file; controllers read the ones they need.
-  [ "$node" != sim ] && args+=(--params-file "$ROBOT_YAML" -p use_sim_time:=true)
-  args+=(-p "framework:=$FRAMEWORK" -p "mode:=$MODE")
-  [ "$node" = sim ] && args+=(-p "duration:=$DURATION")
-  [ "$node" = recorder ] && args+=(-p "bag_path:=$BAG_PATH")
-  local s
-  for s in "${SETS[@]+"${SETS[@]}"}"; do
-    if [ "${s%%.*}" = "$node" ]; then
-      local kv="${s#*.}"
-      args+=(-p "${kv%%=*}:=${kv#*=}")
-    fi
-  done
+  args+=(--params-file "$OVERRIDES")
   printf '%s\n' "${args[@]}"
 }
 
@@ -106,6 +127,7 @@ stop_all() {
     fi
     wait "$pid" 2>/dev/null || true
   done
+  rm -f "$OVERRIDES"
   echo "[run.sh] all nodes stopped" >&2
 }
 trap 'stop_all; exit 130' INT

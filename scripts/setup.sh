@@ -40,6 +40,7 @@ if [ "$FORCE" = 1 ] || [ "$(cat "$VENV/.asim-requirements" 2>/dev/null)" != "$re
   "$VENV/bin/python" -m pip install --quiet -r "$REQ" \
     || die "pip could not install scripts/requirements.txt (see the messages above for the missing package)"
   echo "$req_hash" > "$VENV/.asim-requirements"
+  did_work=1
 fi
 
 # 2. Build the workspace when a package source changed
@@ -63,9 +64,11 @@ if [ "$FORCE" = 1 ] || [ ! -f "$ASIM_ROOT/install/setup.bash" ] \
     die "colcon build failed (full log: log/asim-build.log)"
   fi
   echo "$src_hash" > "$ASIM_ROOT/install/.asim-src"
+  did_work=1
 fi
 
-# 3. Check that the pieces import together
+# 3. Check that the pieces import together (only after something changed)
+[ "${did_work:-0}" = 1 ] || exit 0
 (
   # shellcheck disable=SC1091
   source "$ASIM_ROOT/scripts/env.sh"

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
 
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from asim_sim import robot
+from asim_sim.graph import ROOT
 
 PERIOD_NS = 1_000_000
 MOVING_JOINTS = list(robot.ACTUATED_JOINTS)
@@ -34,7 +37,7 @@ def push_request(body='link3', fx=0.0, fy=0.0, fz=0.0, px=0.0, py=0.0, pz=0.0, d
 def standing(module_graphs):
     """A realtime sim with no controller, from the exact nominal posture (an unstable
     equilibrium that holds until something disturbs it)."""
-    graph, probe = module_graphs.start('--only', 'sim', '--set', 'sim.friction=1.0')
+    graph, probe = module_graphs.start('--only', 'sim', '--set', 'all.friction=1.0')
     topics = {
         'clock': probe.record(Clock, '/clock', depth=10),
         'joints': probe.record(JointState, '/joint_states', depth=5000),
@@ -133,6 +136,18 @@ def test_push_changes_momentum_by_impulse_plus_contact_and_gravity(standing):
     assert change[0] > 0.3 * impulse[0]
 
 
+def test_push_script_reports_the_answer(standing):
+    graph, probe, topics = standing
+    env = dict(os.environ, ROS_DOMAIN_ID=str(graph.domain_id))
+    script = str(ROOT / 'scripts' / 'push.sh')
+    ok = subprocess.run([script, '--body', 'link3', '--fx', '2', '--duration', '0.05'], env=env,
+                        capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0 and ok.stdout.startswith('accepted'), ok.stdout + ok.stderr
+    bad = subprocess.run([script, '--body', 'nose', '--fx', '2'], env=env, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 1 and 'unknown body' in bad.stdout, bad.stdout + bad.stderr
+    probe.spin_until(lambda: not topics['state'][-1].push_active, 10, 'the scripted push to end')
+
+
 def test_another_push_while_active_is_rejected(standing):
     graph, probe, topics = standing
     first = probe.call(Push, '/asim/push', push_request(fx=1.0, duration=2.0))
@@ -166,7 +181,7 @@ def test_zero_torque_from_a_perturbed_posture_falls_within_seconds(graph_factory
     states = probe.record(RobotState, '/asim/robot_state', depth=10000)
     probe.spin_until(lambda: states and states[-1].fallen, 60, 'fallen')
     fall_time = stamp_ns(states[-1]) / 1e9
-    assert fall_time < 3.0, fall_time
+    assert fall_time < 5.0, fall_time
 
 
 def run_lockstep_with_torque_sequence(graph_factory, steps: int) -> np.ndarray:

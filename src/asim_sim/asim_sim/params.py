@@ -80,9 +80,13 @@ def config_file(package: str, node: str) -> Path:
     return Path(__file__).resolve().parents[2] / package / 'config' / f'{node}.yaml'
 
 
-def read_yaml_params(package: str, node: str) -> dict:
-    """The `ros__parameters` of `node` in its package YAML, for ROS-free code and tests."""
+def read_yaml_params(package: str, node: str, file: str | None = None) -> dict:
+    """The parameters `node` gets from a package YAML (its own section over the `/**` one),
+    for ROS-free code and tests."""
     import yaml
 
-    with open(config_file(package, node)) as f:
-        return yaml.safe_load(f)[node]['ros__parameters']
+    with open(config_file(package, file or node)) as f:
+        sections = yaml.safe_load(f)
+    params = dict(sections.get('/**', {}).get('ros__parameters', {}))
+    params.update(sections.get(node, {}).get('ros__parameters', {}))
+    return params

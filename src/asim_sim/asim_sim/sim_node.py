@@ -15,7 +15,6 @@ import numpy as np
 import rclpy
 from asim_msgs.msg import JointTorque, PushEvent, RobotState
 from asim_msgs.srv import Push
-from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -25,18 +24,11 @@ from std_srvs.srv import Trigger
 
 from . import robot
 from .balance import FallThresholds
+from .messages import ns_from_stamp, stamp_from_ns
 from .params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
 
 STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def stamp_from_ns(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def ns_from_stamp(stamp: Time) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 class TorqueInbox:
@@ -285,7 +277,12 @@ def main(args=None):
         node = SimNode()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        run(node, executor)
+        try:
+            run(node, executor)
+        except Exception:  # noqa: BLE001
+            # A signal can invalidate the context mid-publish; that is a normal stop.
+            if rclpy.ok():
+                raise
     except ParameterError as exc:
         print(f'sim: {exc}', flush=True)
         raise SystemExit(2)
@@ -293,7 +290,8 @@ def main(args=None):
         pass
     finally:
         if node is not None:
-            node.get_logger().info(node.summary())
+            # After a signal the context is gone and with it /rosout: print the summary.
+            print(f'[{node.get_name()}] {node.summary()}', flush=True)
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()

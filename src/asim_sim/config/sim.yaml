@@ -1,4 +1,11 @@
-# Parameters of the sim node (the physics, the robot's physical limits and time).
+# The robot's physical limits, shared by every node (the sim applies them, the controllers
+# plan and clip with the same numbers): one place for both frameworks.
+/**:
+  ros__parameters:
+    friction: 0.2               # sole/ground Coulomb friction coefficient
+    torque_limit: 50.0          # N*m, symmetric limit of every actuated joint
+
+# Parameters of the sim node (the physics and time).
 sim:
   ros__parameters:
     mode: realtime              # realtime: paced to the wall clock; lockstep: waits for each torque answer
@@ -6,8 +13,6 @@ sim:
     control_period: 0.001       # s, one torque command per period (a multiple of physics_dt)
     duration: 0.0               # s of simulation time to run, 0 = until stopped
     lockstep_timeout: 1.0       # s of wall time to wait for a torque answer before counting it missing
-    friction: 0.2               # sole/ground Coulomb friction coefficient
-    torque_limit: 50.0          # N*m, symmetric limit of every actuated joint (both frameworks)
     initial_posture: [0.0, 0.0, -0.7853981633974483, 0.7853981633974483]  # rad, joint1..joint4
     max_push_force: 1000.0      # N, larger pushes are rejected
     max_push_duration: 5.0      # s, longer pushes are rejected

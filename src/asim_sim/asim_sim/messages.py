@@ -1,0 +1,65 @@
+"""Small helpers every node uses on messages: stamps as integer nanoseconds, validated joint
+states, and a counter of dropped messages by reason (a node never crashes on bad input)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+
+from . import robot
+
+NS = 1_000_000_000
+
+
+def stamp_from_ns(ns: int) -> Time:
+    return Time(sec=ns // NS, nanosec=ns % NS)
+
+
+def ns_from_stamp(stamp: Time) -> int:
+    return stamp.sec * NS + stamp.nanosec
+
+
+def stamp_ns(msg) -> int:
+    """Header stamp of a message in integer nanoseconds (exact, so stamps can be matched)."""
+    return ns_from_stamp(msg.header.stamp)
+
+
+class MalformedMessage(ValueError):
+    """A message that must be dropped; the text is the reason."""
+
+
+def joint_vectors(msg, joint_names=robot.ACTUATED_JOINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(q, v) of a sensor_msgs/JointState in `joint_names` order, or MalformedMessage."""
+    names = list(msg.name)
+    if len(msg.position) != len(names) or len(msg.velocity) != len(names):
+        raise MalformedMessage('joint state lengths differ from its names')
+    if sorted(names) != sorted(joint_names):
+        raise MalformedMessage(f'joint names {names} are not {list(joint_names)}')
+    index = [names.index(n) for n in joint_names]
+    q = np.asarray(msg.position, dtype=float)[index]
+    v = np.asarray(msg.velocity, dtype=float)[index]
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        raise MalformedMessage('joint state has non-finite values')
+    return q, v
+
+
+def finite(*values: float) -> bool:
+    return all(math.isfinite(x) for x in values)
+
+
+class DropCounter:
+    """Counts dropped messages per reason and logs them at most every few seconds."""
+
+    def __init__(self, logger):
+        self.logger = logger
+        self.counts: dict[str, int] = {}
+
+    def drop(self, topic: str, reason: str):
+        key = f'{topic}: {reason}'
+        self.counts[key] = self.counts.get(key, 0) + 1
+        self.logger.warn(f'dropped a message on {key}', throttle_duration_sec=2.0)
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())

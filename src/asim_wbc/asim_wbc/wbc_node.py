@@ -1,0 +1,131 @@
+"""The wbc node: answers each /joint_states with /asim/joint_torque stamped with the same time.
+
+Proposed framework: the torque realises the momentum rate u_task that the interface published
+for that same state (/asim/momentum_rate), by feedback linearization. When the latest command is
+older than `command_timeout` of sim time, the watchdog answers with joint damping instead.
+"""
+from __future__ import annotations
+
+import rclpy
+from asim_msgs.msg import JointTorque, MomentumRate
+import numpy as np
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from asim_sim import robot
+from asim_sim.messages import DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
+from asim_sim.params import ParameterError, declare
+
+from .feedback_linearization import FeedbackLinearization, damping_torque
+
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# States and commands waiting for their partner, kept for this long (ns of sim time).
+PAIRING_WINDOW_NS = 50_000_000
+
+
+class WbcNode(Node):
+    def __init__(self):
+        super().__init__('wbc')
+        self.framework = declare(self, 'framework', str, 'proposed or standard',
+                                 lambda v: v in ('proposed', 'standard'), 'expected proposed or standard')
+        if self.framework != 'proposed':
+            raise ParameterError(f'parameter wbc.framework={self.framework!r}: the standard QP tracker is not available yet')
+        torque_limit = declare(self, 'torque_limit', float, 'N*m', lambda v: v > 0)
+        self.command_timeout_ns = int(declare(self, 'command_timeout', float, 's', lambda v: v > 0) * 1e9)
+        self.watchdog_damping = declare(self, 'watchdog_damping', float, 'N*m*s/rad', lambda v: v >= 0)
+        self.controller = FeedbackLinearization(
+            kp_posture=declare(self, 'posture_kp', float, '1/s^2', lambda v: v >= 0),
+            kd_posture=declare(self, 'posture_kd', float, '1/s', lambda v: v >= 0),
+            torque_limit=torque_limit)
+        self.drops = DropCounter(self.get_logger())
+        self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.commands: dict[int, np.ndarray] = {}
+        self.latest_command_ns = -1
+        self.answered_ns = -1
+        self.counts = {'answered': 0, 'watchdog': 0, 'saturated': 0}
+        self.torque_pub = self.create_publisher(JointTorque, '/asim/joint_torque', QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state, QOS)
+        self.create_subscription(MomentumRate, '/asim/momentum_rate', self.on_command, QOS)
+        self.get_logger().info(f'wbc ready: framework={self.framework}, torque limit {torque_limit} N*m')
+
+    def on_joint_state(self, msg: JointState):
+        try:
+            q, v = joint_vectors(msg)
+        except MalformedMessage as exc:
+            self.drops.drop('/joint_states', str(exc))
+            return
+        t = stamp_ns(msg)
+        if t <= self.answered_ns:
+            self.drops.drop('/joint_states', 'stamp not newer than the last answered state')
+            return
+        self.states[t] = (q, v)
+        if t in self.commands:
+            self.answer(t)
+        elif t - max(self.latest_command_ns, 0) > self.command_timeout_ns:
+            # No fresh momentum-rate command: hold still with damping rather than guess.
+            self.publish(t, damping_torque(v, self.watchdog_damping))
+            self.counts['watchdog'] += 1
+        self.prune(t)
+
+    def on_command(self, msg: MomentumRate):
+        u = (msg.k_dot, msg.l_x_dot, msg.l_z_dot)
+        if not finite(*u):
+            self.drops.drop('/asim/momentum_rate', 'non-finite momentum rate')
+            return
+        t = stamp_ns(msg)
+        if t <= self.answered_ns:
+            self.drops.drop('/asim/momentum_rate', 'stamp not newer than the last answered state')
+            return
+        self.commands[t] = np.array(u)
+        self.latest_command_ns = max(self.latest_command_ns, t)
+        if t in self.states:
+            self.answer(t)
+
+    def answer(self, t: int):
+        q, v = self.states.pop(t)
+        result = self.controller.compute(q, v, self.commands.pop(t))
+        self.counts['answered'] += 1
+        self.counts['saturated'] += int(result.saturated)
+        self.publish(t, result.tau)
+
+    def publish(self, t: int, tau: np.ndarray):
+        msg = JointTorque()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+        msg.name = list(robot.ACTUATED_JOINTS)
+        msg.effort = [float(x) for x in tau]
+        self.torque_pub.publish(msg)
+        self.answered_ns = t
+
+    def prune(self, now: int):
+        for buffer in (self.states, self.commands):
+            for t in [t for t in buffer if t < now - PAIRING_WINDOW_NS or t <= self.answered_ns]:
+                del buffer[t]
+
+    def summary(self) -> str:
+        return f'{self.counts}, dropped: {self.drops.counts or 0}'
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = WbcNode()
+        rclpy.spin(node)
+    except ParameterError as exc:
+        print(f'wbc: {exc}', flush=True)
+        raise SystemExit(2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            # After a signal the context is gone and with it /rosout: print the summary.
+            print(f'[{node.get_name()}] {node.summary()}', flush=True)
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == '__main__':
+    main()
