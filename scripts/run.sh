@@ -9,6 +9,8 @@
 #   --bag-dir DIR                   where the recorder writes its bag (default: bags/)
 #   --no-record                     do not start the recorder
 #   --only NODE[,NODE...]           start only these nodes (sim, mpc, interface, wbc, recorder)
+#   --wait-for NODE                 in lockstep, also wait for this node (e.g. a test probe) to
+#                                   subscribe /joint_states before the first step (repeatable)
 #   --set NODE.PARAM=VALUE          override one ROS parameter of one node (repeatable),
 #                                   e.g. --set sim.initial_posture=[0.1,0,-0.78,0.78];
 #                                   NODE "all" sets it for every node, e.g. --set all.friction=0.3
@@ -20,7 +22,7 @@
 set -euo pipefail
 
 ASIM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; }
 
 FRAMEWORK=proposed
 MODE=realtime
@@ -29,6 +31,7 @@ BAG_DIR="$ASIM_ROOT/bags"
 RECORD=1
 ONLY=""
 declare -a SETS=()
+declare -a WAIT_FOR=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --framework) FRAMEWORK="${2:?--framework needs a value}"; shift 2 ;;
@@ -37,6 +40,7 @@ while [ $# -gt 0 ]; do
     --bag-dir) BAG_DIR="${2:?--bag-dir needs a value}"; shift 2 ;;
     --no-record) RECORD=0; shift ;;
     --only) ONLY="${2:?--only needs a value}"; shift 2 ;;
+    --wait-for) WAIT_FOR+=("${2:?--wait-for needs a node name}"); shift 2 ;;
     --set) SETS+=("${2:?--set needs NODE.PARAM=VALUE}"); shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) echo "run.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
@@ -89,7 +93,14 @@ OVERRIDES="$(mktemp "${TMPDIR:-/tmp}/asim-run-XXXXXX.yaml")"
     echo "    framework: $FRAMEWORK"
     echo "    mode: $MODE"
     case "$node" in
-      sim) echo "    duration: $DURATION" ;;
+      sim)
+        echo "    duration: $DURATION"
+        lockstep_nodes=""
+        for n in "${NODES[@]}" "${WAIT_FOR[@]+"${WAIT_FOR[@]}"}"; do
+          [ "$n" != sim ] && lockstep_nodes+="\"$n\", "
+        done
+        [ -n "$lockstep_nodes" ] || lockstep_nodes='"", '
+        echo "    lockstep_nodes: [${lockstep_nodes%, }]" ;;
       recorder) echo "    bag_path: \"$BAG_PATH\"" ;;
       *) echo "    use_sim_time: true" ;;
     esac

@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'sim = asim_sim.sim_node:main',
+            'recorder = asim_sim.recorder_node:main',
         ],
     },
 )

@@ -2,9 +2,15 @@
 # Template state x_lip = [x, z, k, l_x, l_z] with z = com_height, k = 0, l_z = 0; only x and
 # l_x move. Knot i is at time header.stamp + t[i]. Between knots the template input u_lip
 # is held constant (zero-order hold) and the LIP is propagated exactly.
+# Positions are x along the ground in the frame of the fixed-foot model ("foot": the world
+# frame placed at the foot origin O as it stood at the start; the same as "world" while the
+# foot has not slid).
 
-std_msgs/Header header            # stamp: the state time the plan starts from; frame_id: "world"
+std_msgs/Header header            # stamp: the state time the plan starts from; frame_id: "foot"
 string framework                  # "proposed" or "standard"
+float64 replan_period             # s, a new plan is made at every multiple of this
+bool template_reset               # true: the template was (re)started from the measured state
+uint32 episode                    # RobotState.episode this plan belongs to
 float64 mass                      # kg, moving mass used by the template (l_x = mass * dx/dt)
 float64 com_height                # m, template CoM height h
 float64 omega                     # 1/s, sqrt(g / h)

@@ -4,6 +4,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class FallThresholds:
@@ -44,3 +46,20 @@ class RecoveryCriteria:
     settle_time: float = 4.0
     max_com_speed: float = 0.05
     max_com_offset: float = 0.05
+
+    def assess(self, t, com_x, com_speed, fallen, push_end: float, centre: float = 0.0) -> tuple[bool, str]:
+        """(recovered, why) from a run's samples: time t (s), CoM x (m) and speed (m/s), and
+        the fallen flag, for a push that ended at `push_end` (s)."""
+        t = np.asarray(t, dtype=float)
+        if np.any(np.asarray(fallen, dtype=bool)):
+            return False, 'fell'
+        deadline = push_end + self.settle_time
+        if t[-1] < deadline:
+            return False, f'run ended at {t[-1]:.2f} s, before the settle deadline {deadline:.2f} s'
+        i = int(np.searchsorted(t, deadline))
+        offset = abs(float(com_x[i]) - centre)
+        speed = abs(float(com_speed[i]))
+        if offset > self.max_com_offset or speed > self.max_com_speed:
+            return False, (f'not back at rest {self.settle_time:.1f} s after the push: CoM offset '
+                           f'{offset:.3f} m, speed {speed:.3f} m/s')
+        return True, f'recovered: CoM offset {offset:.3f} m, speed {speed:.3f} m/s after {self.settle_time:.1f} s'

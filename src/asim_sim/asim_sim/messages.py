@@ -3,6 +3,7 @@ states, and a counter of dropped messages by reason (a node never crashes on bad
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -63,3 +64,13 @@ class DropCounter:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+def peek_stamp_ns(raw: bytes) -> int:
+    """Header stamp of a serialized (CDR) message that starts with a std_msgs/Header, read
+    without deserializing it: a node that needs one message in ten skips the rest cheaply."""
+    if len(raw) < 12:
+        raise MalformedMessage('serialized message too short for a header')
+    little = raw[1] & 0x01   # CDR encapsulation: 0x0001 little endian, 0x0000 big endian
+    sec, nanosec = struct.unpack_from('<iI' if little else '>iI', raw, 4)
+    return sec * NS + nanosec

@@ -15,7 +15,6 @@ import numpy as np
 import rclpy
 from asim_msgs.msg import JointTorque, PushEvent, RobotState
 from asim_msgs.srv import Push
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -24,6 +23,7 @@ from std_srvs.srv import Trigger
 
 from . import robot
 from .balance import FallThresholds
+from .node_main import run_node
 from .messages import ns_from_stamp, stamp_from_ns
 from .params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
@@ -75,6 +75,8 @@ class SimNode(Node):
                             lambda v: v in ('realtime', 'lockstep'), 'expected realtime or lockstep')
         self.duration = declare(self, 'duration', float, 's of sim time, 0 = forever', lambda v: v >= 0)
         self.lockstep_timeout = declare(self, 'lockstep_timeout', float, 's', lambda v: v > 0)
+        self.lockstep_nodes = declare(self, 'lockstep_nodes', 'strings',
+                                      'nodes that must subscribe /joint_states before lockstep starts')
         thresholds = FallThresholds(
             max_foot_tilt=math.radians(declare(self, 'fall_max_foot_tilt_deg', float, 'deg',
                                                lambda v: 0 < v < 90)),
@@ -95,6 +97,9 @@ class SimNode(Node):
             raise ParameterError(str(exc)) from exc
         self.sim = BalancerSim(config)
         self.period_ns = int(round(config.control_period * 1e9))
+        clock_period = declare(self, 'clock_period', float, 's between /clock messages',
+                               lambda v: v >= config.control_period, 'at least one control period')
+        self.clock_every = max(1, int(round(clock_period * 1e9 / self.period_ns)))
         self.step_index = 0
         self.episode = 0
         self.pending_reset = False
@@ -192,7 +197,8 @@ class SimNode(Node):
 
     def publish_state(self):
         stamp = stamp_from_ns(self.stamp_ns)
-        self.clock_pub.publish(Clock(clock=stamp))
+        if self.step_index % self.clock_every == 0:
+            self.clock_pub.publish(Clock(clock=stamp))
         js = JointState()
         js.header.stamp = stamp
         js.name = list(robot.ACTUATED_JOINTS)
@@ -232,22 +238,44 @@ class SimNode(Node):
                 f'{c["missing"]} without any torque; dropped torque messages: {self.torque.rejected or 0}')
 
 
-def wait_for_controller(node: SimNode, executor: SingleThreadedExecutor):
-    """Lockstep starts only once a torque publisher and a joint-state subscriber are matched,
-    so that the first state is not lost to discovery and every run starts alike."""
+def wait_for_controller(node: SimNode, executor):
+    """Lockstep starts only once a torque publisher and the `lockstep_nodes` (or any one
+    subscriber) are on /joint_states, so that the first state is not lost to discovery."""
     last_note = time.monotonic()
-    while rclpy.ok() and not (node.torque_sub.get_publisher_count() > 0
-                              and node.joint_pub.get_subscription_count() > 0):
+
+    def ready() -> bool:
+        subscribers = {info.node_name for info in node.get_subscriptions_info_by_topic('/joint_states')}
+        wanted = {name for name in node.lockstep_nodes if name}
+        return (node.torque_sub.get_publisher_count() > 0 and node.joint_pub.get_subscription_count() > 0
+                and wanted <= subscribers)
+
+    while rclpy.ok() and not ready():
         executor.spin_once(timeout_sec=0.01)
         if time.monotonic() - last_note > 5.0:
             last_note = time.monotonic()
-            node.get_logger().info('lockstep: waiting for a controller on /joint_states -> /asim/joint_torque')
+            node.get_logger().info(f'lockstep: waiting for {node.lockstep_nodes or "a controller"} '
+                                   'on /joint_states and a publisher on /asim/joint_torque')
 
 
-def run(node: SimNode, executor: SingleThreadedExecutor):
+def first_answer(node: SimNode, executor):
+    """Publish the initial state until its first answer arrives: the controllers may still be
+    discovering one another (the controllers drop the repeated stamps)."""
+    while rclpy.ok() and not node.answered:
+        node.publish_state()
+        give_up = time.monotonic() + node.lockstep_timeout
+        while rclpy.ok() and not node.answered and time.monotonic() < give_up:
+            executor.spin_once(timeout_sec=0.05)
+        if not node.answered:
+            node.counters['initial_repeats'] = node.counters.get('initial_repeats', 0) + 1
+            node.get_logger().info('lockstep: no answer to the initial state yet, publishing it again')
+
+
+def run(node: SimNode, executor):
     if node.mode == 'lockstep':
         wait_for_controller(node, executor)
-    node.publish_state()
+        first_answer(node, executor)
+    else:
+        node.publish_state()
     period = node.period_ns / 1e9
     wall_start = time.monotonic()
     while rclpy.ok() and not node.finished:
@@ -258,8 +286,6 @@ def run(node: SimNode, executor: SingleThreadedExecutor):
                 if remaining <= 0:
                     break
                 executor.spin_once(timeout_sec=min(remaining, 0.05))
-            # Serve whatever else is queued (push or reset requests) before stepping.
-            executor.spin_once(timeout_sec=0.0)
         else:
             deadline = wall_start + (node.step_index + 1) * period
             while True:
@@ -271,30 +297,7 @@ def run(node: SimNode, executor: SingleThreadedExecutor):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            run(node, executor)
-        except Exception:  # noqa: BLE001
-            # A signal can invalidate the context mid-publish; that is a normal stop.
-            if rclpy.ok():
-                raise
-    except ParameterError as exc:
-        print(f'sim: {exc}', flush=True)
-        raise SystemExit(2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            # After a signal the context is gone and with it /rosout: print the summary.
-            print(f'[{node.get_name()}] {node.summary()}', flush=True)
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    run_node(SimNode, 'sim', spin=run, args=args)
 
 
 if __name__ == '__main__':

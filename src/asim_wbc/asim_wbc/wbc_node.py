@@ -9,13 +9,13 @@ from __future__ import annotations
 import rclpy
 from asim_msgs.msg import JointTorque, MomentumRate
 import numpy as np
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from asim_sim import robot
 from asim_sim.messages import DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
+from asim_sim.node_main import run_node
 from asim_sim.params import ParameterError, declare
 
 from .feedback_linearization import FeedbackLinearization, damping_torque
@@ -108,23 +108,7 @@ class WbcNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = WbcNode()
-        rclpy.spin(node)
-    except ParameterError as exc:
-        print(f'wbc: {exc}', flush=True)
-        raise SystemExit(2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            # After a signal the context is gone and with it /rosout: print the summary.
-            print(f'[{node.get_name()}] {node.summary()}', flush=True)
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    run_node(WbcNode, 'wbc', args=args)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,223 @@
+"""The interface node: the approximate-simulation interface between the template and the robot.
+
+Every control step it takes the measured task state x_task (from /joint_states through the
+fixed-foot model) and the template state x_lip, u_lip at the same time (from the latest
+/asim/lip_trajectory, exact between knots), publishes u_task = R u_lip + Q x_lip + K (x_task - P x_lip)
+on /asim/momentum_rate, and the certificate (error, V, bound) on /asim/certificate.
+
+In lockstep mode a state waits for the plan of its replanning period, so runs are deterministic.
+A plan older than `plan_timeout` is stale: the template is then held at rest where it was.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import rclpy
+from asim_msgs.msg import Certificate, LipTrajectory, MomentumRate, RobotState
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from asim_sim.messages import DropCounter, MalformedMessage, joint_vectors, stamp_from_ns, stamp_ns
+from asim_sim.node_main import run_node
+from asim_sim.params import ParameterError, declare
+
+from .centroidal import CentroidalModel
+from .certificate import CertifiedBound
+from .parameters import declare_design
+from .robot_models import template_and_contact
+from .template import IX, lip_state, template_on_plan
+
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+PAIRING_WINDOW_NS = 100_000_000
+
+
+class Plan:
+    """A validated template plan from a LipTrajectory message."""
+
+    def __init__(self, msg: LipTrajectory):
+        n = len(msg.u_lip)
+        if n < 1 or len(msg.t) != n + 1 or len(msg.lip_x) != n + 1 or len(msg.lip_l_x) != n + 1:
+            raise MalformedMessage('plan arrays have inconsistent lengths')
+        self.t = np.asarray(msg.t, dtype=float)
+        self.lip_x = np.asarray(msg.lip_x, dtype=float)
+        self.lip_l_x = np.asarray(msg.lip_l_x, dtype=float)
+        self.u_lip = np.asarray(msg.u_lip, dtype=float)
+        if not all(np.all(np.isfinite(a)) for a in (self.t, self.lip_x, self.lip_l_x, self.u_lip)):
+            raise MalformedMessage('plan has non-finite values')
+        if np.any(np.diff(self.t) <= 0) or not msg.replan_period > 0:
+            raise MalformedMessage('plan knot times or replan period are not increasing/positive')
+        self.stamp_ns = stamp_ns(msg)
+        self.replan_ns = int(round(msg.replan_period * 1e9))
+        self.template_reset = msg.template_reset
+
+    def template_at(self, template, t_ns: int):
+        return template_on_plan(template, self.t, self.lip_x, self.lip_l_x, self.u_lip,
+                                (t_ns - self.stamp_ns) / 1e9)
+
+
+class InterfaceNode(Node):
+    def __init__(self):
+        super().__init__('interface')
+        framework = declare(self, 'framework', str, '', lambda v: v in ('proposed', 'standard'))
+        if framework != 'proposed':
+            raise ParameterError(f'parameter interface.framework={framework!r}: the interface belongs '
+                                 'to the proposed framework only')
+        self.mode = declare(self, 'mode', str, '', lambda v: v in ('realtime', 'lockstep'))
+        self.plan_timeout_ns = int(declare(self, 'plan_timeout', float, 's', lambda v: v > 0) * 1e9)
+        self.lockstep_plan_wait = declare(self, 'lockstep_plan_wait', float, 's', lambda v: v > 0)
+        tolerance = declare(self, 'certificate_tolerance', float, '', lambda v: 0 <= v < 0.5)
+        floor = declare(self, 'certificate_floor', float, '', lambda v: v >= 0)
+        self.contact_margin = declare(self, 'contact_margin', float, 'm', lambda v: v >= 0)
+        self.foot_speed_limit = declare(self, 'foot_speed_limit', float, 'm/s', lambda v: v > 0)
+        self.template, _ = template_and_contact()
+        self.design = declare_design(self, self.template)
+        self.certifier = CertifiedBound(self.design, tolerance, floor)
+        self.centroidal = CentroidalModel()
+        self.drops = DropCounter(self.get_logger())
+        self.plan: Plan | None = None
+        self.plan_used_ns = -1
+        self.held: tuple[np.ndarray, float] | None = None
+        self.pending: dict[int, tuple[np.ndarray, float]] = {}    # states waiting for their plan
+        self.certify: dict[int, tuple[np.ndarray, np.ndarray, str]] = {}   # waiting for robot_state
+        self.robot_states: dict[int, RobotState] = {}
+        self.last_push_active = False
+        self.latest_ns = -1
+        self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0}
+        self.command_pub = self.create_publisher(MomentumRate, '/asim/momentum_rate', QOS)
+        self.certificate_pub = self.create_publisher(Certificate, '/asim/certificate', QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state, QOS)
+        self.create_subscription(LipTrajectory, '/asim/lip_trajectory', self.on_plan, QOS)
+        self.create_subscription(RobotState, '/asim/robot_state', self.on_robot_state, QOS)
+        self.get_logger().info(
+            f'interface ready: lambda={self.design.lam:.3f} 1/s, gamma gain {self.design.gamma_gain:.1e}, '
+            f'K row l_x_dot = {np.array2string(self.design.K[1], precision=2)}')
+
+    # --- inputs ----------------------------------------------------------------------------
+    def on_plan(self, msg: LipTrajectory):
+        try:
+            plan = Plan(msg)
+        except MalformedMessage as exc:
+            self.drops.drop('/asim/lip_trajectory', str(exc))
+            return
+        if self.plan is not None and plan.stamp_ns < self.plan.stamp_ns:
+            self.drops.drop('/asim/lip_trajectory', 'plan older than the current one')
+            return
+        self.plan = plan
+        self.process_pending()
+
+    def on_joint_state(self, msg: JointState):
+        try:
+            q, v = joint_vectors(msg)
+        except MalformedMessage as exc:
+            self.drops.drop('/joint_states', str(exc))
+            return
+        t = stamp_ns(msg)
+        if t <= self.latest_ns:
+            self.drops.drop('/joint_states', 'stamp not newer than the last state')
+            return
+        self.latest_ns = t
+        self.pending[t] = (self.centroidal.task_state(q, v), time.monotonic())
+        self.process_pending()
+
+    def on_robot_state(self, msg: RobotState):
+        self.robot_states[stamp_ns(msg)] = msg
+        self.process_certificates()
+
+    # --- the interface ---------------------------------------------------------------------
+    def plan_ready_for(self, t: int, waiting_since: float) -> bool:
+        if self.plan is None:
+            return False
+        if self.mode == 'realtime':
+            return True
+        needed = t - t % self.plan.replan_ns
+        return self.plan.stamp_ns >= needed or time.monotonic() - waiting_since > self.lockstep_plan_wait
+
+    def process_pending(self):
+        for t in sorted(self.pending):
+            x_task, since = self.pending[t]
+            if not self.plan_ready_for(t, since):
+                break
+            del self.pending[t]
+            self.command(t, x_task)
+
+    def template_now(self, t: int) -> tuple[np.ndarray, float, bool]:
+        """(x_lip, u_lip, stale) at t: on the plan, or held at rest once the plan is stale."""
+        if t - self.plan.stamp_ns <= self.plan_timeout_ns:
+            self.held = None
+            x_lip, u_lip = self.plan.template_at(self.template, t)
+            return x_lip, u_lip, False
+        if self.held is None:
+            x_lip, _ = self.plan.template_at(self.template, t)
+            self.held = (lip_state(x_lip[IX], 0.0, self.template.com_height), float(x_lip[IX]))
+            self.get_logger().warn('template plan is stale: holding the template at rest')
+        return self.held[0], self.held[1], True
+
+    def command(self, t: int, x_task: np.ndarray):
+        x_lip, u_lip, stale = self.template_now(t)
+        u_task = self.design.u_task(x_task, x_lip, u_lip)
+        msg = MomentumRate()
+        msg.header.stamp = stamp_from_ns(t)
+        msg.header.frame_id = 'foot'
+        msg.k_dot, msg.l_x_dot, msg.l_z_dot = (float(x) for x in u_task)
+        msg.x_task = [float(x) for x in x_task]
+        msg.x_lip = [float(x) for x in x_lip]
+        msg.u_lip = float(u_lip)
+        msg.plan_stamp = stamp_from_ns(self.plan.stamp_ns)
+        msg.plan_stale = stale
+        self.command_pub.publish(msg)
+        self.counts['commands'] += 1
+        self.counts['stale_plan'] += int(stale)
+        restart = ''
+        if stale:
+            restart = 'stale plan'
+        elif self.plan.template_reset and self.plan.stamp_ns != self.plan_used_ns:
+            restart = 'reset'
+        self.plan_used_ns = self.plan.stamp_ns
+        self.certify[t] = (x_task, x_lip, restart)
+        self.process_certificates()
+
+    # --- the certificate -------------------------------------------------------------------
+    def contact_violated(self, s: RobotState) -> bool:
+        moving = max(abs(s.foot_vx), abs(s.foot_vz), abs(s.foot_pitch_rate)) > self.foot_speed_limit
+        return not s.in_contact or not s.cop_margin >= self.contact_margin or moving
+
+    def process_certificates(self):
+        for t in sorted(self.certify):
+            state = self.robot_states.get(t)
+            if state is None:
+                break
+            x_task, x_lip, restart = self.certify.pop(t)
+            # A push acting over the step into t, or from t on, is outside the theory.
+            pushed = state.push_active or self.last_push_active
+            self.last_push_active = state.push_active
+            if pushed:
+                restart = 'push'
+            elif self.contact_violated(state):
+                restart = restart or 'contact'
+            value = self.certifier.update(t / 1e9, x_task, x_lip, restart)
+            self.counts['certificate_violations'] += int(not value.holds)
+            msg = Certificate()
+            msg.header.stamp = stamp_from_ns(t)
+            msg.error, msg.v, msg.bound = value.error, value.v, value.bound
+            msg.lambda_rate = self.design.lam
+            msg.holds = value.holds
+            msg.bound_start = stamp_from_ns(int(round(value.start_time * 1e9)))
+            msg.restart_reason = value.reason
+            self.certificate_pub.publish(msg)
+        horizon = self.latest_ns - PAIRING_WINDOW_NS
+        for buffer in (self.robot_states, self.certify):
+            for old in [s for s in buffer if s < horizon]:
+                del buffer[old]
+
+    def summary(self) -> str:
+        return f'{self.counts}, dropped: {self.drops.counts or 0}'
+
+
+def main(args=None):
+    run_node(InterfaceNode, 'interface', args=args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,102 @@
+"""Approximate-simulation design: matching, certificate and its checks."""
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from asim_interface.design import (DEFAULT_RATE_FRACTION, DesignCheckError, InterfaceDesign,
+                                   design_interface, max_certifiable_rate, verify_design)
+from asim_interface.template import lip_state
+
+
+@pytest.fixture(scope='module')
+def design(template):
+    return design_interface(template)
+
+
+def test_default_design_passes_all_checks(design):
+    verify_design(design)
+    assert design.gamma_gain == 0.0
+    assert design.lam == pytest.approx(DEFAULT_RATE_FRACTION * max_certifiable_rate(design))
+    assert np.allclose(design.P, np.eye(5))
+
+
+def test_q_and_r_carry_the_mass(design, template):
+    stiffness = template.mass * template.omega ** 2
+    assert design.Q[1, 0] == pytest.approx(stiffness)
+    assert np.count_nonzero(design.Q) == 1
+    assert np.allclose(design.R[:, 0], [0.0, -stiffness, 0.0])
+
+
+def test_interface_reproduces_the_template(design, template):
+    # With x_task = x_lip the interface gives the template's own momentum rate.
+    x = lip_state(0.07, -0.2, template.com_height)
+    u_lip = 0.01
+    a2, b2 = template.template_matrices()
+    u_task = design.u_task(x, x, u_lip)
+    a1, b1 = template.task_matrices()
+    assert np.allclose(a1 @ x + b1 @ u_task, a2 @ x + b2[:, 0] * u_lip)
+
+
+def test_simulation_function_bounds_error_and_decays(design, template):
+    """Integrate task + template under the interface: ||y1 - y2|| <= V(t) <= V(0) e^{-lam t}."""
+    rng = np.random.default_rng(1)
+    x_lip0 = lip_state(0.02, 0.1, template.com_height)
+    x_task0 = x_lip0 + rng.normal(scale=[0.05, 0.02, 0.5, 1.0, 0.3])
+    a1, b1 = template.task_matrices()
+    a2, b2 = template.template_matrices()
+
+    def u_lip(t):
+        return 0.05 * np.sin(3.0 * t)   # any template input: gamma = 0
+
+    def rhs(t, s):
+        x1, x2 = s[:5], s[5:]
+        u2 = u_lip(t)
+        return np.concatenate([a1 @ x1 + b1 @ design.u_task(x1, x2, u2), a2 @ x2 + b2[:, 0] * u2])
+
+    times = np.linspace(0.0, 3.0, 61)
+    sol = solve_ivp(rhs, (0.0, 3.0), np.concatenate([x_task0, x_lip0]), t_eval=times,
+                    rtol=1e-10, atol=1e-12)
+    v0 = design.simulation_function(x_task0, x_lip0)
+    for t, s in zip(sol.t, sol.y.T):
+        v = design.simulation_function(s[:5], s[5:])
+        assert design.output_error(s[:5], s[5:]) <= v + 1e-9
+        assert v <= design.error_bound(v0, t) * (1 + 1e-6) + 1e-9
+        assert np.allclose(s[:5] - s[5:], design.predicted_error(x_task0 - x_lip0, t), atol=1e-7)
+
+
+def test_too_large_lambda_fails_a_named_check(template, design):
+    too_fast = design_interface(template, lam=1.5 * max_certifiable_rate(design))
+    with pytest.raises(DesignCheckError, match='lam'):
+        verify_design(too_fast)
+
+
+def test_broken_matching_is_reported(design):
+    broken = InterfaceDesign(**{**design.__dict__, 'Q': 0.5 * design.Q})
+    with pytest.raises(DesignCheckError, match='matching'):
+        verify_design(broken)
+
+
+def test_non_hurwitz_gain_is_reported(design):
+    broken = InterfaceDesign(**{**design.__dict__, 'K': np.zeros_like(design.K)})
+    with pytest.raises(DesignCheckError, match='Hurwitz'):
+        verify_design(broken)
+
+
+def test_lyapunov_inequality_violation_is_reported(design):
+    # A metric that is positive definite and >= I but not a Lyapunov function of the loop.
+    m = np.eye(5)
+    m[0, 3] = m[3, 0] = -0.9
+    m = 10.0 * m
+    broken = InterfaceDesign(**{**design.__dict__, 'M': m})
+    with pytest.raises(DesignCheckError, match='negative semidefinite'):
+        verify_design(broken)
+
+
+def test_weights_shape_checked(template):
+    with pytest.raises(ValueError):
+        design_interface(template, state_weights=[1.0, 2.0])
+
+
+def test_full_weight_matrix_accepted(template):
+    d = design_interface(template, state_weights=np.diag([25.0, 25.0, 1.0, 1.0, 1.0]))
+    verify_design(d)

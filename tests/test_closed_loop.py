@@ -1,0 +1,106 @@
+"""The proposed framework in closed loop, started through scripts/run.sh: balance in both
+modes, the certificate on recorded data, and push recovery."""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+from asim_msgs.msg import Certificate, LipTrajectory, MomentumRate, RobotState
+from asim_msgs.srv import Push
+from sensor_msgs.msg import JointState
+
+from asim_interface.robot_models import template_and_contact
+from asim_interface.template import capture_impulse_limit
+from asim_sim.balance import RecoveryCriteria
+from asim_sim.messages import ns_from_stamp, stamp_ns
+
+PROBE = f'test_probe_{os.getpid()}'
+TEMPLATE, CONTACT = template_and_contact()
+
+
+def start(graph_factory, mode: str, seconds: float, *extra: str):
+    """The proposed graph for `seconds` of sim time; in lockstep it waits for this probe, which
+    subscribes /joint_states so that it sees the run from its first step."""
+    graph, probe = graph_factory('--mode', mode, '--duration', str(seconds), '--no-record',
+                                 '--wait-for', PROBE, *extra)
+    probe.record(JointState, '/joint_states', depth=1000)
+    return graph, probe
+
+
+def assert_standing_at_the_centre(state: RobotState):
+    assert not state.fallen, state.fallen_reason
+    assert abs(state.com_x - (state.foot_x + CONTACT.sole_centre)) < 0.02, state.com_x
+    assert abs(state.foot_pitch) < math.radians(0.5)
+    assert state.in_contact
+
+
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_balances_for_30_s(graph_factory, mode):
+    graph, probe = start(graph_factory, mode, 30.0)
+    states = probe.record(RobotState, '/asim/robot_state', depth=1000)
+    probe.spin_until(lambda: graph.proc.poll() is not None, 400, 'the 30 s run to end')
+    assert graph.proc.returncode == 0, graph.log()
+    assert stamp_ns(states[-1]) >= 29.9e9
+    assert not any(s.fallen for s in states)
+    assert_standing_at_the_centre(states[-1])
+
+
+def test_certificate_holds_on_recorded_data(graph_factory):
+    """The template starts 5 cm from the robot: error <= V at every step, and V decays at least
+    at the certified rate wherever no push or contact violation restarted the bound."""
+    graph, probe = start(graph_factory, 'lockstep', 6.0, '--set', 'mpc.template_offset_x=0.05')
+    certs = probe.record(Certificate, '/asim/certificate', depth=1000)
+    commands = probe.record(MomentumRate, '/asim/momentum_rate', depth=1000)
+    probe.spin_until(lambda: graph.proc.poll() is not None, 300, 'the run to end')
+    assert len(certs) >= 6000
+    error = np.array([c.error for c in certs])
+    v = np.array([c.v for c in certs])
+    assert np.all(error <= v * (1 + 1e-9) + 1e-12)
+    # The offset is really there at the start, and the robot converges to the template.
+    assert error[0] == pytest.approx(0.05, abs=1e-3) and v[0] > 0.05
+    assert v[-1] < 0.05 * v[0]
+    lam = certs[0].lambda_rate
+    segments: dict[int, list] = {}
+    for c in certs:
+        segments.setdefault(ns_from_stamp(c.bound_start), []).append(c)
+    longest = max(segments.values(), key=len)
+    assert len(longest) > 5000, [len(s) for s in segments.values()]
+    for segment in segments.values():
+        t0 = stamp_ns(segment[0]) / 1e9
+        v0 = segment[0].v
+        for c in segment:
+            t = stamp_ns(c) / 1e9
+            assert c.v <= v0 * math.exp(-lam * (t - t0)) * 1.05 + 1e-3, (t, c.v, v0)
+    # The interface used the template the MPC planned (same stamps, no stale plans).
+    assert not any(m.plan_stale for m in commands)
+
+
+def test_push_of_half_the_lip_capture_impulse_is_recovered(graph_factory):
+    j_lip = capture_impulse_limit(TEMPLATE, CONTACT.half_length)
+    assert 4.0 < j_lip < 5.5
+    graph, probe = start(graph_factory, 'lockstep', 7.0)
+    states = probe.record(RobotState, '/asim/robot_state', depth=1000)
+    plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=100)
+    probe.spin_until(lambda: states and stamp_ns(states[-1]) > 1e9, 120, 'one second of balance')
+    request = Push.Request()
+    request.body = 'link3'
+    request.point.z = 1.0          # the top of the trunk, at the arms' joint
+    request.duration = 0.1
+    request.force.x = 0.5 * j_lip / request.duration
+    response = probe.call(Push, '/asim/push', request)
+    assert response.accepted, response.message
+    probe.spin_until(lambda: graph.proc.poll() is not None, 300, 'the run to end')
+    pushed = [s for s in states if s.push_active]
+    assert pushed, 'the push was never applied'
+    push_end = stamp_ns(pushed[-1]) / 1e9 + 0.001
+    t = np.array([stamp_ns(s) / 1e9 for s in states])
+    com_x = np.array([s.com_x for s in states])
+    speed = np.array([s.l_x for s in states]) / TEMPLATE.mass
+    recovered, why = RecoveryCriteria().assess(
+        t, com_x, speed, [s.fallen for s in states], push_end, CONTACT.sole_centre)
+    assert recovered, why
+    # The push really moved the robot.
+    assert np.max(np.abs(speed)) > 0.1
+    assert all(p.converged for p in plans)
