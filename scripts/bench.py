@@ -3,6 +3,10 @@
 
   scripts/bench.py --sim            simulator alone: lockstep steps/s with a trivial torque
                                     responder, real-time factor in realtime mode
+  scripts/bench.py --graph          the whole graph (default framework: proposed): MPC solve
+                                    times and rate, per-node step times, state-to-torque latency,
+                                    real-time factor and late steps in realtime mode, real-time
+                                    factor in lockstep mode, peak memory per node
   scripts/bench.py ... --json FILE  also write the figures as JSON
 
 Each graph runs in its own ROS domain through scripts/run.sh and is torn down at the end.
@@ -13,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -23,12 +26,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def ensure_environment():
     """Re-run under the project's environment (setup + env.sh) when started from a bare shell."""
-    if os.environ.get('ASIM_BENCH_ENV') == '1':
-        return
-    import subprocess
-    subprocess.run([str(ROOT / 'scripts' / 'setup.sh')], check=True)
-    cmd = f'source "{ROOT}/scripts/env.sh" && ASIM_BENCH_ENV=1 exec python "{Path(__file__).resolve()}" "$@"'
-    os.execvp('bash', ['bash', '-c', cmd, 'bench', *sys.argv[1:]])
+    try:
+        from asim_sim import scripts_env
+    except ImportError:   # a bare shell: the workspace is not on the path (or not built) yet
+        import importlib.util
+        spec = importlib.util.spec_from_file_location(
+            'asim_scripts_env', ROOT / 'src' / 'asim_sim' / 'asim_sim' / 'scripts_env.py')
+        scripts_env = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(scripts_env)
+    scripts_env.ensure_environment(__file__, ROOT)
 
 
 def stamp_ns(msg) -> int:
@@ -95,19 +101,108 @@ def bench_sim(seconds: float, log_dir: Path) -> dict:
     return results
 
 
+def diagnostics_values(messages, name: str) -> dict:
+    """Key/values of the last /diagnostics status of node `name`."""
+    for msg in reversed(messages):
+        for status in msg.status:
+            if status.name == name:
+                return {kv.key: kv.value for kv in status.values}
+    return {}
+
+
+def peak_rss_mb(pid: int) -> float:
+    """Peak resident memory (VmHWM) of a running process, MB."""
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmHWM:'):
+            return round(int(line.split()[1]) / 1024, 1)
+    return float('nan')
+
+
+def bench_graph(seconds: float, lockstep_seconds: float, framework: str, log_dir: Path) -> dict:
+    import numpy as np
+    from asim_msgs.msg import LipTrajectory
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from asim_sim.graph import Graph, Probe
+
+    results = {}
+    probe_name = f'test_probe_{os.getpid()}'
+    graph = Graph(log_dir, '--framework', framework, '--mode', 'realtime', '--duration', str(seconds),
+                  '--no-record', '--wait-for', probe_name)
+    probe = Probe(graph.domain_id)
+    try:
+        plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=1000)
+        diags = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
+        ticks = []
+        probe.node.create_subscription(
+            Clock, '/clock', lambda c: ticks.append((time.monotonic(), c.clock.sec + c.clock.nanosec * 1e-9)), 100)
+        probe.node.create_subscription(JointState, '/joint_states', lambda m: None, 1)
+        probe.spin_until(lambda: len(ticks) > 10, 120, 'the realtime run to start')
+        probe.spin_until(lambda: ticks[-1][1] >= seconds - 0.5, seconds * 3 + 30, 'the end of the realtime run')
+        rss = {name: peak_rss_mb(pid) for name, pid in graph.node_pids().items()}
+        probe.spin_until(lambda: graph.proc.poll() is not None, 60, 'the graph to stop')
+        t = np.array(ticks)
+        results['rtf_realtime'] = round(float((t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0])), 3)
+        solve = np.array([p.solve_time_ms for p in plans])
+        results['mpc_solve_ms_p50'] = round(float(np.percentile(solve, 50)), 3)
+        results['mpc_solve_ms_p99'] = round(float(np.percentile(solve, 99)), 3)
+        results['mpc_rate_hz'] = round(len(plans) / (t[-1, 0] - t[0, 0]), 1)
+        results['mpc_horizon_s'] = round(plans[-1].t[-1], 3)
+        sim = diagnostics_values(diags, 'sim')
+        for key in ('latency_ms_p50', 'latency_ms_p99', 'late_fraction', 'overruns'):
+            if key in sim:
+                results[key if key != 'late_fraction' else 'late_step_fraction'] = float(sim[key])
+        for node in ('interface', 'wbc'):
+            values = diagnostics_values(diags, node)
+            for q in ('p50', 'p99'):
+                if f'step_ms_{q}' in values:
+                    results[f'{node}_step_ms_{q}'] = float(values[f'step_ms_{q}'])
+        results['fallen_realtime'] = sim.get('fallen', 'unknown')
+        for name, mb in rss.items():
+            results[f'peak_rss_mb_{name}'] = mb
+    finally:
+        probe.close()
+        graph.stop()
+
+    graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--duration', str(lockstep_seconds),
+                  '--no-record', '--wait-for', probe_name)
+    probe = Probe(graph.domain_id)
+    try:
+        ticks = []
+        probe.node.create_subscription(
+            Clock, '/clock', lambda c: ticks.append((time.monotonic(), c.clock.sec + c.clock.nanosec * 1e-9)), 100)
+        probe.node.create_subscription(JointState, '/joint_states', lambda m: None, 1)
+        probe.spin_until(lambda: graph.proc.poll() is not None, lockstep_seconds * 20 + 60, 'the lockstep run')
+        t = np.array(ticks)
+        results['rtf_lockstep'] = round(float((t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0])), 3)
+    finally:
+        probe.close()
+        graph.stop()
+    return results
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--sim', action='store_true', help='benchmark the simulator alone')
-    parser.add_argument('--seconds', type=float, default=10.0, help='measurement window per case (s)')
+    parser.add_argument('--graph', action='store_true', help='benchmark the whole graph')
+    parser.add_argument('--framework', choices=('proposed', 'standard'), default='proposed')
+    parser.add_argument('--seconds', type=float, default=None,
+                        help='measurement window (s; default 10 for --sim, 30 for --graph realtime)')
+    parser.add_argument('--lockstep-seconds', type=float, default=10.0,
+                        help='simulated seconds of the --graph lockstep run (default 10)')
     parser.add_argument('--json', type=Path, help='write the figures to this JSON file')
     args = parser.parse_args()
-    if not args.sim:
-        parser.error('choose what to benchmark: --sim')
+    if not (args.sim or args.graph):
+        parser.error('choose what to benchmark: --sim and/or --graph')
     ensure_environment()
     results = {}
     with tempfile.TemporaryDirectory(prefix='asim-bench-') as tmp:
         if args.sim:
-            results.update(bench_sim(args.seconds, Path(tmp)))
+            results.update(bench_sim(args.seconds or 10.0, Path(tmp)))
+        if args.graph:
+            results.update(bench_graph(args.seconds or 30.0, args.lockstep_seconds, args.framework, Path(tmp)))
     width = max(len(k) for k in results)
     for key, value in results.items():
         print(f'{key:<{width}}  {value}')

@@ -7,6 +7,10 @@ on /asim/momentum_rate, and the certificate (error, V, bound) on /asim/certifica
 
 In lockstep mode a state waits for the plan of its replanning period, so runs are deterministic.
 A plan older than `plan_timeout` is stale: the template is then held at rest where it was.
+
+The bound restarts where the theory does not apply: during a push (from /asim/push_event) and
+when the commanded u_task leaves the exact contact wrench cone at the measured CoM, so that the
+anchor cannot realise it (the first knot of a plan is softened, see the MPC).
 """
 from __future__ import annotations
 
@@ -14,23 +18,23 @@ import time
 
 import numpy as np
 import rclpy
-from asim_msgs.msg import Certificate, LipTrajectory, MomentumRate, RobotState
+from asim_msgs.msg import Certificate, LipTrajectory, MomentumRate, PushEvent
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from asim_sim.messages import DropCounter, MalformedMessage, joint_vectors, stamp_from_ns, stamp_ns
+from asim_sim.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
+from asim_sim.messages import (CONTROL_QOS, STATE_QOS, DropCounter, MalformedMessage, joint_vectors,
+                               stamp_from_ns, stamp_ns)
 from asim_sim.node_main import run_node
 from asim_sim.params import ParameterError, declare
 
 from .centroidal import CentroidalModel
+from .cwc import satisfies_exact_cwc
 from .certificate import CertifiedBound
 from .parameters import declare_design
 from .robot_models import template_and_contact
 from .template import IX, lip_state, template_on_plan
 
-QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-PAIRING_WINDOW_NS = 100_000_000
 
 
 class Plan:
@@ -69,9 +73,9 @@ class InterfaceNode(Node):
         self.lockstep_plan_wait = declare(self, 'lockstep_plan_wait', float, 's', lambda v: v > 0)
         tolerance = declare(self, 'certificate_tolerance', float, '', lambda v: 0 <= v < 0.5)
         floor = declare(self, 'certificate_floor', float, '', lambda v: v >= 0)
-        self.contact_margin = declare(self, 'contact_margin', float, 'm', lambda v: v >= 0)
-        self.foot_speed_limit = declare(self, 'foot_speed_limit', float, 'm/s', lambda v: v > 0)
-        self.template, _ = template_and_contact()
+        self.contact_tolerance = declare(self, 'contact_tolerance', float, 'N', lambda v: v >= 0)
+        mu = declare(self, 'friction', float, '', lambda v: 0 < v <= 5)
+        self.template, self.contact = template_and_contact(mu=mu)
         self.design = declare_design(self, self.template)
         self.certifier = CertifiedBound(self.design, tolerance, floor)
         self.centroidal = CentroidalModel()
@@ -80,16 +84,16 @@ class InterfaceNode(Node):
         self.plan_used_ns = -1
         self.held: tuple[np.ndarray, float] | None = None
         self.pending: dict[int, tuple[np.ndarray, float]] = {}    # states waiting for their plan
-        self.certify: dict[int, tuple[np.ndarray, np.ndarray, str]] = {}   # waiting for robot_state
-        self.robot_states: dict[int, RobotState] = {}
-        self.last_push_active = False
+        self.pushes: list[tuple[int, int]] = []   # (start, end) of each push, ns
         self.latest_ns = -1
         self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0}
-        self.command_pub = self.create_publisher(MomentumRate, '/asim/momentum_rate', QOS)
-        self.certificate_pub = self.create_publisher(Certificate, '/asim/certificate', QOS)
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, QOS)
-        self.create_subscription(LipTrajectory, '/asim/lip_trajectory', self.on_plan, QOS)
-        self.create_subscription(RobotState, '/asim/robot_state', self.on_robot_state, QOS)
+        self.step_timer = StepTimer()
+        self.diagnostics = Diagnostics(self, self.report)
+        self.command_pub = self.create_publisher(MomentumRate, '/asim/momentum_rate', STATE_QOS)
+        self.certificate_pub = self.create_publisher(Certificate, '/asim/certificate', STATE_QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state, CONTROL_QOS)
+        self.create_subscription(LipTrajectory, '/asim/lip_trajectory', self.on_plan, CONTROL_QOS)
+        self.create_subscription(PushEvent, '/asim/push_event', self.on_push, STATE_QOS)
         self.get_logger().info(
             f'interface ready: lambda={self.design.lam:.3f} 1/s, gamma gain {self.design.gamma_gain:.1e}, '
             f'K row l_x_dot = {np.array2string(self.design.K[1], precision=2)}')
@@ -121,9 +125,12 @@ class InterfaceNode(Node):
         self.pending[t] = (self.centroidal.task_state(q, v), time.monotonic())
         self.process_pending()
 
-    def on_robot_state(self, msg: RobotState):
-        self.robot_states[stamp_ns(msg)] = msg
-        self.process_certificates()
+    def on_push(self, msg: PushEvent):
+        if not (np.isfinite(msg.duration) and msg.duration > 0):
+            self.drops.drop('/asim/push_event', 'push duration is not a positive number')
+            return
+        start = stamp_ns(msg)
+        self.pushes = [p for p in self.pushes if p[1] > self.latest_ns] + [(start, start + int(msg.duration * 1e9))]
 
     # --- the interface ---------------------------------------------------------------------
     def plan_ready_for(self, t: int, waiting_since: float) -> bool:
@@ -155,6 +162,7 @@ class InterfaceNode(Node):
         return self.held[0], self.held[1], True
 
     def command(self, t: int, x_task: np.ndarray):
+        self.step_timer.start()
         x_lip, u_lip, stale = self.template_now(t)
         u_task = self.design.u_task(x_task, x_lip, u_lip)
         msg = MomentumRate()
@@ -167,49 +175,48 @@ class InterfaceNode(Node):
         msg.plan_stamp = stamp_from_ns(self.plan.stamp_ns)
         msg.plan_stale = stale
         self.command_pub.publish(msg)
+        self.step_timer.stop()
+        self.diagnostics.maybe_publish(msg.header.stamp)
         self.counts['commands'] += 1
         self.counts['stale_plan'] += int(stale)
-        restart = ''
-        if stale:
-            restart = 'stale plan'
-        elif self.plan.template_reset and self.plan.stamp_ns != self.plan_used_ns:
-            restart = 'reset'
-        self.plan_used_ns = self.plan.stamp_ns
-        self.certify[t] = (x_task, x_lip, restart)
-        self.process_certificates()
+        self.certify(t, x_task, x_lip, u_task, stale)
 
     # --- the certificate -------------------------------------------------------------------
-    def contact_violated(self, s: RobotState) -> bool:
-        moving = max(abs(s.foot_vx), abs(s.foot_vz), abs(s.foot_pitch_rate)) > self.foot_speed_limit
-        return not s.in_contact or not s.cop_margin >= self.contact_margin or moving
+    def restart_reason(self, t: int, x_task: np.ndarray, u_task: np.ndarray, stale: bool) -> str:
+        """Why the bound must restart at t, or '' while the theory applies."""
+        if stale:
+            return 'stale plan'
+        if self.plan.template_reset and self.plan.stamp_ns != self.plan_used_ns:
+            return 'reset'
+        # A push acting over the step into t is outside the theory.
+        if any(start < t <= end for start, end in self.pushes):
+            return 'push'
+        p = x_task[[0, 1]]
+        if not satisfies_exact_cwc(p, u_task[[1, 2]], u_task[0], self.contact, self.contact_tolerance):
+            return 'contact'
+        return ''
 
-    def process_certificates(self):
-        for t in sorted(self.certify):
-            state = self.robot_states.get(t)
-            if state is None:
-                break
-            x_task, x_lip, restart = self.certify.pop(t)
-            # A push acting over the step into t, or from t on, is outside the theory.
-            pushed = state.push_active or self.last_push_active
-            self.last_push_active = state.push_active
-            if pushed:
-                restart = 'push'
-            elif self.contact_violated(state):
-                restart = restart or 'contact'
-            value = self.certifier.update(t / 1e9, x_task, x_lip, restart)
-            self.counts['certificate_violations'] += int(not value.holds)
-            msg = Certificate()
-            msg.header.stamp = stamp_from_ns(t)
-            msg.error, msg.v, msg.bound = value.error, value.v, value.bound
-            msg.lambda_rate = self.design.lam
-            msg.holds = value.holds
-            msg.bound_start = stamp_from_ns(int(round(value.start_time * 1e9)))
-            msg.restart_reason = value.reason
-            self.certificate_pub.publish(msg)
-        horizon = self.latest_ns - PAIRING_WINDOW_NS
-        for buffer in (self.robot_states, self.certify):
-            for old in [s for s in buffer if s < horizon]:
-                del buffer[old]
+    def certify(self, t: int, x_task: np.ndarray, x_lip: np.ndarray, u_task: np.ndarray, stale: bool):
+        restart = self.restart_reason(t, x_task, u_task, stale)
+        self.plan_used_ns = self.plan.stamp_ns
+        value = self.certifier.update(t / 1e9, x_task, x_lip, restart)
+        self.counts['certificate_violations'] += int(not value.holds)
+        msg = Certificate()
+        msg.header.stamp = stamp_from_ns(t)
+        msg.error, msg.v, msg.bound = value.error, value.v, value.bound
+        msg.lambda_rate = self.design.lam
+        msg.holds = value.holds
+        msg.bound_start = stamp_from_ns(int(round(value.start_time * 1e9)))
+        msg.restart_reason = value.reason
+        self.certificate_pub.publish(msg)
+
+    def report(self):
+        values = dict(self.counts, dropped=self.drops.total, **timer_values('step', self.step_timer))
+        if self.plan is None:
+            return WARN, 'waiting for the first template plan', values
+        if self.held is not None:
+            return WARN, 'template plan is stale: template held at rest', values
+        return OK, 'running', values
 
     def summary(self) -> str:
         return f'{self.counts}, dropped: {self.drops.counts or 0}'

@@ -14,5 +14,5 @@ interface:
     certificate_tolerance: 0.05  # relative slack of the `holds` checks: the anchor realises u_task
                                  # only up to sampling and contact compliance (measured below 1%)
     certificate_floor: 1.0e-3    # absolute slack on V <= bound: the realisation noise of the anchor
-    contact_margin: 0.01         # m; a CoP closer than this to a sole edge counts as a contact violation
-    foot_speed_limit: 0.002      # m/s and rad/s; a foot moving faster counts as a contact violation
+    contact_tolerance: 0.01      # N (and N*m); a commanded u_task outside the exact contact wrench cone
+                                 # by more than this is a contact violation: the bound restarts

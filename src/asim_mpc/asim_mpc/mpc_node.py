@@ -4,31 +4,31 @@ It owns the template, a virtual system: each plan starts from the template state
 plan at the current time, and only at start-up and after /asim/reset from the measured
 centroidal state (plus `template_offset_x`). The measured task state x_task(0) enters the
 proposed framework's constraints; the standard framework re-plans from the measured CoM state.
-A solve is triggered by the /joint_states and /asim/robot_state of the same stamp, so lockstep
-runs are deterministic.
+A solve is triggered by the /asim/robot_state of each replanning instant (it carries the joint
+state of its stamp, so the task state is measured exactly as the interface measures it from
+/joint_states), so lockstep runs are deterministic. The other states are skipped unparsed.
 """
 from __future__ import annotations
+
+from collections import deque
 
 import numpy as np
 import rclpy
 from asim_msgs.msg import LipTrajectory, RobotState
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
 
 from asim_interface.centroidal import CentroidalModel
 from asim_interface.parameters import declare_design
 from asim_interface.robot_models import template_and_contact
 from asim_interface.template import ILX, IX, lip_state
-from asim_sim.messages import DropCounter, MalformedMessage, joint_vectors, peek_stamp_ns, stamp_from_ns
+from asim_sim.diagnostics import OK, WARN, Diagnostics
+from asim_sim.messages import CONTROL_QOS, STATE_QOS, DropCounter, Throttle, peek_stamp_ns, stamp_from_ns
 from asim_sim.node_main import run_node
 from asim_sim.params import ParameterError, declare
 
 from .template_mpc import FRAMEWORKS, MpcPlan, make_mpc
 
-QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-PAIRING_WINDOW_NS = 100_000_000
 
 
 class MpcNode(Node):
@@ -64,62 +64,35 @@ class MpcNode(Node):
         self.support_centre = contact.sole_centre
         self.centroidal = CentroidalModel()
         self.drops = DropCounter(self.get_logger())
-        self.joint_states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self.robot_states: dict[int, RobotState] = {}
+        self.warn_throttle = Throttle(1.0)
         self.plan: MpcPlan | None = None
         self.plan_stamp_ns = 0
         self.episode: int | None = None
         self.counts = {'solves': 0, 'not_converged': 0, 'slack_active': 0, 'skipped_stale': 0}
-        self.solve_ms: list[float] = []
-        self.plan_pub = self.create_publisher(LipTrajectory, '/asim/lip_trajectory', QOS)
+        self.solve_ms: deque[float] = deque(maxlen=20000)
+        self.diagnostics = Diagnostics(self, self.report)
+        self.plan_pub = self.create_publisher(LipTrajectory, '/asim/lip_trajectory', STATE_QOS)
         # Raw: only one state in `replan_period` is needed, the others are skipped unparsed.
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, QOS, raw=True)
-        self.create_subscription(RobotState, '/asim/robot_state', self.on_robot_state, QOS, raw=True)
+        self.create_subscription(RobotState, '/asim/robot_state', self.on_robot_state, CONTROL_QOS, raw=True)
         self.get_logger().info(
             f'mpc ready: framework={self.framework}, horizon {self.mpc.config.horizon:.2f} s '
             f'({config["horizon_steps"]} knots), replan every {self.replan_ns / 1e6:.0f} ms, '
             f'CWC {config["cwc_method"]}, m={self.template.mass:.2f} kg, h={self.template.com_height:.4f} m')
 
-    # --- inputs: a solve needs both messages of a trigger stamp ------------------------------
-    def trigger(self, raw: bytes, topic: str, msg_type):
-        """(stamp, message) when this message starts a replanning period, else None."""
+    # --- input: one robot state per replanning period ----------------------------------
+    def on_robot_state(self, raw: bytes):
         try:
             t = peek_stamp_ns(raw)
             if t % self.replan_ns:
-                return None
-            return t, deserialize_message(raw, msg_type)
+                return
+            state = deserialize_message(raw, RobotState)
         except Exception as exc:  # noqa: BLE001 - a malformed message is dropped, never fatal
-            self.drops.drop(topic, f'cannot read: {exc}')
-            return None
-
-    def on_joint_state(self, raw: bytes):
-        got = self.trigger(raw, '/joint_states', JointState)
-        if got is None:
+            self.drops.drop('/asim/robot_state', f'cannot read: {exc}')
             return
-        t, msg = got
-        try:
-            self.joint_states[t] = joint_vectors(msg)
-        except MalformedMessage as exc:
-            self.drops.drop('/joint_states', str(exc))
+        q, v = np.asarray(state.joint_position), np.asarray(state.joint_velocity)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            self.drops.drop('/asim/robot_state', 'non-finite joint state')
             return
-        self.try_solve(t)
-
-    def on_robot_state(self, raw: bytes):
-        got = self.trigger(raw, '/asim/robot_state', RobotState)
-        if got is None:
-            return
-        t, msg = got
-        self.robot_states[t] = msg
-        self.try_solve(t)
-
-    def try_solve(self, t: int):
-        if t not in self.joint_states or t not in self.robot_states:
-            return
-        q, v = self.joint_states.pop(t)
-        state = self.robot_states.pop(t)
-        for buffer in (self.joint_states, self.robot_states):
-            for old in [s for s in buffer if s < t - PAIRING_WINDOW_NS]:
-                del buffer[old]
         if self.mode == 'realtime' and self.get_clock().now().nanoseconds - t > self.replan_ns:
             self.counts['skipped_stale'] += 1   # a newer trigger is already waiting
             return
@@ -145,14 +118,17 @@ class MpcNode(Node):
         self.solve_ms.append(plan.solve_time_ms)
         if not plan.converged:
             self.counts['not_converged'] += 1
-            self.get_logger().warn(f'MPC did not converge ({plan.status}); using the fallback plan',
-                                   throttle_duration_sec=1.0)
+            if self.warn_throttle():
+                self.get_logger().warn(f'MPC did not converge ({plan.status}); using the fallback plan '
+                                       f'({self.counts["not_converged"]} so far)')
         if plan.slack_active:
             self.counts['slack_active'] += 1
-            self.get_logger().warn(f'contact constraints softened: max slack {plan.max_slack:.3f}',
-                                   throttle_duration_sec=1.0)
+            if self.warn_throttle():
+                self.get_logger().warn(f'contact constraints softened: max slack {plan.max_slack:.3f} '
+                                       f'({self.counts["slack_active"]} plans so far)')
         self.plan, self.plan_stamp_ns = plan, t
         self.plan_pub.publish(self.to_message(plan, t, restarted, state.episode))
+        self.diagnostics.maybe_publish(stamp_from_ns(t))
 
     def to_message(self, plan: MpcPlan, t: int, restarted: bool, episode: int) -> LipTrajectory:
         msg = LipTrajectory()
@@ -180,6 +156,17 @@ class MpcNode(Node):
         msg.slack_active = bool(plan.slack_active)
         msg.max_slack = float(plan.max_slack)
         return msg
+
+    def report(self):
+        values = dict(self.counts, dropped=self.drops.total)
+        if self.solve_ms:
+            ms = np.fromiter(self.solve_ms, dtype=float)
+            values.update(solve_ms_p50=float(np.percentile(ms, 50)), solve_ms_p99=float(np.percentile(ms, 99)))
+        if self.plan is not None and not self.plan.converged:
+            return WARN, f'last solve did not converge ({self.plan.status}): fallback plan', values
+        if self.plan is not None and self.plan.slack_active:
+            return WARN, 'contact constraints softened in the last plan', values
+        return OK, 'running', values
 
     def summary(self) -> str:
         ms = np.array(self.solve_ms) if self.solve_ms else np.zeros(1)

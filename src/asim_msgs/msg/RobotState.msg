@@ -5,6 +5,11 @@
 
 std_msgs/Header header            # stamp: simulation time of this state; frame_id: "world"
 
+# Actuated joints joint1..joint4, the same values as /joint_states of this stamp (so that a
+# node needing both subscribes to one topic)
+float64[4] joint_position         # rad
+float64[4] joint_velocity         # rad/s
+
 # Foot frame origin O (sole centre, under the ankle) and its motion, world frame
 float64 foot_x                    # m
 float64 foot_z                    # m

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 import struct
+import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from . import robot
 
@@ -49,17 +51,35 @@ def finite(*values: float) -> bool:
     return all(math.isfinite(x) for x in values)
 
 
+class Throttle:
+    """True at most once per `period` s of wall time. rclpy's own log throttling inspects the
+    caller's frame on every call, which costs more than a control step; this costs nothing."""
+
+    def __init__(self, period: float = 2.0):
+        self.period = period
+        self._next = 0.0
+
+    def __call__(self) -> bool:
+        now = time.monotonic()
+        if now < self._next:
+            return False
+        self._next = now + self.period
+        return True
+
+
 class DropCounter:
     """Counts dropped messages per reason and logs them at most every few seconds."""
 
-    def __init__(self, logger):
+    def __init__(self, logger, period: float = 2.0):
         self.logger = logger
         self.counts: dict[str, int] = {}
+        self._throttle = Throttle(period)
 
     def drop(self, topic: str, reason: str):
         key = f'{topic}: {reason}'
         self.counts[key] = self.counts.get(key, 0) + 1
-        self.logger.warn(f'dropped a message on {key}', throttle_duration_sec=2.0)
+        if self._throttle():
+            self.logger.warn(f'dropped a message on {key} ({self.counts[key]} so far)')
 
     @property
     def total(self) -> int:
@@ -74,3 +94,11 @@ def peek_stamp_ns(raw: bytes) -> int:
     little = raw[1] & 0x01   # CDR encapsulation: 0x0001 little endian, 0x0000 big endian
     sec, nanosec = struct.unpack_from('<iI' if little else '>iI', raw, 4)
     return sec * NS + nanosec
+
+
+# Subscriptions of the control loop keep only the newest sample: a node that falls behind
+# skips to the present instead of answering a backlog of states nobody waits for any more (in
+# lockstep there is one state in flight, so nothing is skipped). Publishers keep deep reliable
+# queues, so that recorders and probes with deep queues of their own lose nothing.
+CONTROL_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

@@ -10,25 +10,27 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 
 import numpy as np
 import rclpy
 from asim_msgs.msg import JointTorque, PushEvent, RobotState
 from asim_msgs.srv import Push
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from . import robot
 from .balance import FallThresholds
+from .diagnostics import ERROR, OK, WARN, Diagnostics
 from .node_main import run_node
-from .messages import ns_from_stamp, stamp_from_ns
+from .messages import CONTROL_QOS, STATE_QOS, Throttle, ns_from_stamp, stamp_from_ns
 from .params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
 
-STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# s of wall time the realtime loop may fall behind before it gives the time up.
+MAX_LAG = 0.005
 
 
 class TorqueInbox:
@@ -76,7 +78,7 @@ class SimNode(Node):
         self.duration = declare(self, 'duration', float, 's of sim time, 0 = forever', lambda v: v >= 0)
         self.lockstep_timeout = declare(self, 'lockstep_timeout', float, 's', lambda v: v > 0)
         self.lockstep_nodes = declare(self, 'lockstep_nodes', 'strings',
-                                      'nodes that must subscribe /joint_states before lockstep starts')
+                                      'nodes that must subscribe /joint_states before the first step')
         thresholds = FallThresholds(
             max_foot_tilt=math.radians(declare(self, 'fall_max_foot_tilt_deg', float, 'deg',
                                                lambda v: 0 < v < 90)),
@@ -104,14 +106,20 @@ class SimNode(Node):
         self.episode = 0
         self.pending_reset = False
         self.torque = TorqueInbox(robot.ACTUATED_JOINTS)
+        self.warn_throttle = Throttle(2.0)
         self.hold = np.zeros(len(robot.ACTUATED_JOINTS))
-        self.counters = {'steps': 0, 'answered': 0, 'late': 0, 'missing': 0}
+        self.counters = {'steps': 0, 'answered': 0, 'late': 0, 'missing': 0, 'overruns': 0}
+        # Wall time each state was published, to time the answer that comes back for it.
+        self.published_at: dict[int, float] = {}
+        self.latency_ms: deque[float] = deque(maxlen=120_000)
+        self.rtf_mark = (time.monotonic(), 0)
+        self.diagnostics = Diagnostics(self, self.report)
 
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.joint_pub = self.create_publisher(JointState, '/joint_states', STATE_QOS)
         self.state_pub = self.create_publisher(RobotState, '/asim/robot_state', STATE_QOS)
         self.push_pub = self.create_publisher(PushEvent, '/asim/push_event', 10)
-        self.torque_sub = self.create_subscription(JointTorque, '/asim/joint_torque', self.on_torque, STATE_QOS)
+        self.torque_sub = self.create_subscription(JointTorque, '/asim/joint_torque', self.on_torque, CONTROL_QOS)
         self.create_service(Push, '/asim/push', self.on_push)
         self.create_service(Trigger, '/asim/reset', self.on_reset)
         self.get_logger().info(
@@ -134,9 +142,12 @@ class SimNode(Node):
 
     # --- callbacks -------------------------------------------------------------------------
     def on_torque(self, msg: JointTorque):
+        sent = self.published_at.pop(ns_from_stamp(msg.header.stamp), None)
+        if sent is not None:
+            self.latency_ms.append(1e3 * (time.monotonic() - sent))
         reason = self.torque.offer(msg, self.stamp_ns)
-        if reason:
-            self.get_logger().warn(f'torque command dropped: {reason}', throttle_duration_sec=2.0)
+        if reason and self.warn_throttle():
+            self.get_logger().warn(f'torque command dropped: {reason} (dropped so far: {self.torque.rejected})')
 
     def on_push(self, request: Push.Request, response: Push.Response):
         force = [request.force.x, request.force.y, request.force.z]
@@ -194,6 +205,7 @@ class SimNode(Node):
             self.step_index += 1
         self.counters['steps'] += 1
         self.publish_state()
+        self.diagnostics.maybe_publish(stamp_from_ns(self.stamp_ns))
 
     def publish_state(self):
         stamp = stamp_from_ns(self.stamp_ns)
@@ -202,14 +214,19 @@ class SimNode(Node):
         js = JointState()
         js.header.stamp = stamp
         js.name = list(robot.ACTUATED_JOINTS)
-        js.position = self.sim.joint_positions().tolist()
-        js.velocity = self.sim.joint_velocities().tolist()
+        q, v = self.sim.joint_positions().tolist(), self.sim.joint_velocities().tolist()
+        js.position, js.velocity = q, v
         js.effort = self.sim.applied_torque.tolist()
         self.joint_pub.publish(js)
+        self.published_at[self.stamp_ns] = time.monotonic()
+        if len(self.published_at) > 200:
+            for old in sorted(self.published_at)[:100]:
+                del self.published_at[old]
         gt = self.sim.ground_truth()
         s = RobotState()
         s.header.stamp = stamp
         s.header.frame_id = 'world'
+        s.joint_position, s.joint_velocity = q, v
         s.foot_x, s.foot_z, s.foot_pitch = (float(x) for x in gt.foot)
         s.foot_vx, s.foot_vz, s.foot_pitch_rate = (float(x) for x in gt.foot_vel)
         s.com_x, s.com_z = (float(x) for x in gt.com)
@@ -232,20 +249,44 @@ class SimNode(Node):
         elif not gt.fallen:
             self._fall_logged = False
 
+    def report(self):
+        c = self.counters
+        now = time.monotonic()
+        wall0, step0 = self.rtf_mark
+        self.rtf_mark = (now, self.step_index)
+        rtf = (self.step_index - step0) * self.period_ns / 1e9 / max(now - wall0, 1e-9)
+        late_fraction = (c['late'] + c['missing']) / max(c['steps'], 1)
+        values = dict(c, mode=self.mode, sim_time=self.stamp_ns / 1e9, rtf=rtf,
+                      late_fraction=late_fraction, dropped_torques=sum(self.torque.rejected.values()),
+                      episode=self.episode, fallen=self.sim.fallen)
+        if self.latency_ms:
+            lat = np.fromiter(self.latency_ms, dtype=float)
+            values.update(latency_ms_p50=float(np.percentile(lat, 50)),
+                          latency_ms_p99=float(np.percentile(lat, 99)))
+        if self.sim.fallen:
+            return ERROR, f'balance lost: {self.sim.fallen_reason}', values
+        if late_fraction > 0.01:
+            return WARN, f'{100 * late_fraction:.1f}% of steps answered late', values
+        return OK, 'running', values
+
     def summary(self) -> str:
         c = self.counters
         return (f'{c["steps"]} steps: {c["answered"]} answered in time, {c["late"]} late (held), '
                 f'{c["missing"]} without any torque; dropped torque messages: {self.torque.rejected or 0}')
 
 
-def wait_for_controller(node: SimNode, executor):
-    """Lockstep starts only once a torque publisher and the `lockstep_nodes` (or any one
-    subscriber) are on /joint_states, so that the first state is not lost to discovery."""
+def wait_for_graph(node: SimNode, executor):
+    """Start once the `lockstep_nodes` subscribe /joint_states or /asim/robot_state (the recorder among them, so
+    that it keeps the first step); lockstep also needs a torque publisher (or, with no nodes
+    listed, any one subscriber), so that the first state is not lost to discovery."""
     last_note = time.monotonic()
 
     def ready() -> bool:
-        subscribers = {info.node_name for info in node.get_subscriptions_info_by_topic('/joint_states')}
+        subscribers = {info.node_name for topic in ('/joint_states', '/asim/robot_state')
+                       for info in node.get_subscriptions_info_by_topic(topic)}
         wanted = {name for name in node.lockstep_nodes if name}
+        if node.mode == 'realtime':
+            return wanted <= subscribers
         return (node.torque_sub.get_publisher_count() > 0 and node.joint_pub.get_subscription_count() > 0
                 and wanted <= subscribers)
 
@@ -253,8 +294,9 @@ def wait_for_controller(node: SimNode, executor):
         executor.spin_once(timeout_sec=0.01)
         if time.monotonic() - last_note > 5.0:
             last_note = time.monotonic()
-            node.get_logger().info(f'lockstep: waiting for {node.lockstep_nodes or "a controller"} '
-                                   'on /joint_states and a publisher on /asim/joint_torque')
+            node.get_logger().info(f'{node.mode}: waiting for {node.lockstep_nodes or "a controller"} '
+                                   'to subscribe the robot state' + (' and a publisher on /asim/joint_torque'
+                                                                      if node.mode == 'lockstep' else ''))
 
 
 def first_answer(node: SimNode, executor):
@@ -271,8 +313,8 @@ def first_answer(node: SimNode, executor):
 
 
 def run(node: SimNode, executor):
+    wait_for_graph(node, executor)
     if node.mode == 'lockstep':
-        wait_for_controller(node, executor)
         first_answer(node, executor)
     else:
         node.publish_state()
@@ -288,6 +330,12 @@ def run(node: SimNode, executor):
                 executor.spin_once(timeout_sec=min(remaining, 0.05))
         else:
             deadline = wall_start + (node.step_index + 1) * period
+            if time.monotonic() - deadline > MAX_LAG:
+                # Far behind (the machine stalled): drop the backlog instead of bursting steps
+                # at a graph that could not answer them; the real-time factor shows the loss.
+                node.counters['overruns'] += 1
+                wall_start = time.monotonic() - (node.step_index + 1) * period
+                deadline = wall_start + (node.step_index + 1) * period
             while True:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:

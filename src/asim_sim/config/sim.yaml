@@ -15,7 +15,7 @@ sim:
                                 # clock serves timers and logs (at 1 kHz it would cost every node a callback per step)
     duration: 0.0               # s of simulation time to run, 0 = until stopped
     lockstep_timeout: 1.0       # s of wall time to wait for a torque answer before counting it missing
-    lockstep_nodes: [""]        # nodes that must subscribe /joint_states before lockstep starts (run.sh sets them)
+    lockstep_nodes: [""]        # nodes that must subscribe /joint_states before the first step (run.sh lists the graph)
     initial_posture: [0.0, 0.0, -0.7853981633974483, 0.7853981633974483]  # rad, joint1..joint4
     max_push_force: 1000.0      # N, larger pushes are rejected
     max_push_duration: 5.0      # s, longer pushes are rejected

@@ -10,17 +10,16 @@ import rclpy
 from asim_msgs.msg import JointTorque, MomentumRate
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from asim_sim import robot
-from asim_sim.messages import DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
+from asim_sim.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
+from asim_sim.messages import CONTROL_QOS, STATE_QOS, DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
 from asim_sim.node_main import run_node
 from asim_sim.params import ParameterError, declare
 
 from .feedback_linearization import FeedbackLinearization, damping_torque
 
-QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # States and commands waiting for their partner, kept for this long (ns of sim time).
 PAIRING_WINDOW_NS = 50_000_000
 
@@ -45,9 +44,12 @@ class WbcNode(Node):
         self.latest_command_ns = -1
         self.answered_ns = -1
         self.counts = {'answered': 0, 'watchdog': 0, 'saturated': 0}
-        self.torque_pub = self.create_publisher(JointTorque, '/asim/joint_torque', QOS)
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, QOS)
-        self.create_subscription(MomentumRate, '/asim/momentum_rate', self.on_command, QOS)
+        self.watchdog_active = False
+        self.step_timer = StepTimer()
+        self.diagnostics = Diagnostics(self, self.report)
+        self.torque_pub = self.create_publisher(JointTorque, '/asim/joint_torque', STATE_QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state, CONTROL_QOS)
+        self.create_subscription(MomentumRate, '/asim/momentum_rate', self.on_command, CONTROL_QOS)
         self.get_logger().info(f'wbc ready: framework={self.framework}, torque limit {torque_limit} N*m')
 
     def on_joint_state(self, msg: JointState):
@@ -62,11 +64,13 @@ class WbcNode(Node):
             return
         self.states[t] = (q, v)
         if t in self.commands:
+            self.watchdog_active = False
             self.answer(t)
         elif t - max(self.latest_command_ns, 0) > self.command_timeout_ns:
             # No fresh momentum-rate command: hold still with damping rather than guess.
             self.publish(t, damping_torque(v, self.watchdog_damping))
             self.counts['watchdog'] += 1
+            self.watchdog_active = True
         self.prune(t)
 
     def on_command(self, msg: MomentumRate):
@@ -75,20 +79,23 @@ class WbcNode(Node):
             self.drops.drop('/asim/momentum_rate', 'non-finite momentum rate')
             return
         t = stamp_ns(msg)
+        # Even a command too late to use shows that the interface is alive.
+        self.latest_command_ns = max(self.latest_command_ns, t)
         if t <= self.answered_ns:
             self.drops.drop('/asim/momentum_rate', 'stamp not newer than the last answered state')
             return
         self.commands[t] = np.array(u)
-        self.latest_command_ns = max(self.latest_command_ns, t)
         if t in self.states:
             self.answer(t)
 
     def answer(self, t: int):
+        self.step_timer.start()
         q, v = self.states.pop(t)
         result = self.controller.compute(q, v, self.commands.pop(t))
         self.counts['answered'] += 1
         self.counts['saturated'] += int(result.saturated)
         self.publish(t, result.tau)
+        self.step_timer.stop()
 
     def publish(self, t: int, tau: np.ndarray):
         msg = JointTorque()
@@ -97,11 +104,18 @@ class WbcNode(Node):
         msg.effort = [float(x) for x in tau]
         self.torque_pub.publish(msg)
         self.answered_ns = t
+        self.diagnostics.maybe_publish(msg.header.stamp)
 
     def prune(self, now: int):
         for buffer in (self.states, self.commands):
             for t in [t for t in buffer if t < now - PAIRING_WINDOW_NS or t <= self.answered_ns]:
                 del buffer[t]
+
+    def report(self):
+        values = dict(self.counts, dropped=self.drops.total, **timer_values('step', self.step_timer))
+        if self.watchdog_active:
+            return WARN, 'momentum-rate commands are stale: applying joint damping', values
+        return OK, 'running', values
 
     def summary(self) -> str:
         return f'{self.counts}, dropped: {self.drops.counts or 0}'
