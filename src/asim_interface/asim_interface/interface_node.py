@@ -29,36 +29,13 @@ from asim_sim.node_main import run_node
 from asim_sim.params import ParameterError, declare
 
 from .centroidal import CentroidalModel
-from .cwc import satisfies_exact_cwc
 from .certificate import CertifiedBound
+from .cwc import satisfies_exact_cwc
 from .parameters import declare_design
+from .plan import Plan, plan_ready_for
 from .robot_models import template_and_contact
-from .template import IX, lip_state, template_on_plan
+from .template import IX, lip_state
 
-
-
-class Plan:
-    """A validated template plan from a LipTrajectory message."""
-
-    def __init__(self, msg: LipTrajectory):
-        n = len(msg.u_lip)
-        if n < 1 or len(msg.t) != n + 1 or len(msg.lip_x) != n + 1 or len(msg.lip_l_x) != n + 1:
-            raise MalformedMessage('plan arrays have inconsistent lengths')
-        self.t = np.asarray(msg.t, dtype=float)
-        self.lip_x = np.asarray(msg.lip_x, dtype=float)
-        self.lip_l_x = np.asarray(msg.lip_l_x, dtype=float)
-        self.u_lip = np.asarray(msg.u_lip, dtype=float)
-        if not all(np.all(np.isfinite(a)) for a in (self.t, self.lip_x, self.lip_l_x, self.u_lip)):
-            raise MalformedMessage('plan has non-finite values')
-        if np.any(np.diff(self.t) <= 0) or not msg.replan_period > 0:
-            raise MalformedMessage('plan knot times or replan period are not increasing/positive')
-        self.stamp_ns = stamp_ns(msg)
-        self.replan_ns = int(round(msg.replan_period * 1e9))
-        self.template_reset = msg.template_reset
-
-    def template_at(self, template, t_ns: int):
-        return template_on_plan(template, self.t, self.lip_x, self.lip_l_x, self.u_lip,
-                                (t_ns - self.stamp_ns) / 1e9)
 
 
 class InterfaceNode(Node):
@@ -84,6 +61,7 @@ class InterfaceNode(Node):
         self.plan_used_ns = -1
         self.held: tuple[np.ndarray, float] | None = None
         self.pending: dict[int, tuple[np.ndarray, float]] = {}    # states waiting for their plan
+        self.last_command: MomentumRate | None = None
         self.pushes: list[tuple[int, int]] = []   # (start, end) of each push, ns
         self.latest_ns = -1
         self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0}
@@ -118,6 +96,10 @@ class InterfaceNode(Node):
             self.drops.drop('/joint_states', str(exc))
             return
         t = stamp_ns(msg)
+        if t == self.latest_ns and self.last_command is not None and stamp_ns(self.last_command) == t:
+            # The sim repeats its first state until it is answered: answer it again.
+            self.command_pub.publish(self.last_command)
+            return
         if t <= self.latest_ns:
             self.drops.drop('/joint_states', 'stamp not newer than the last state')
             return
@@ -133,18 +115,10 @@ class InterfaceNode(Node):
         self.pushes = [p for p in self.pushes if p[1] > self.latest_ns] + [(start, start + int(msg.duration * 1e9))]
 
     # --- the interface ---------------------------------------------------------------------
-    def plan_ready_for(self, t: int, waiting_since: float) -> bool:
-        if self.plan is None:
-            return False
-        if self.mode == 'realtime':
-            return True
-        needed = t - t % self.plan.replan_ns
-        return self.plan.stamp_ns >= needed or time.monotonic() - waiting_since > self.lockstep_plan_wait
-
     def process_pending(self):
         for t in sorted(self.pending):
             x_task, since = self.pending[t]
-            if not self.plan_ready_for(t, since):
+            if not plan_ready_for(self.plan, t, self.mode, since, self.lockstep_plan_wait):
                 break
             del self.pending[t]
             self.command(t, x_task)
@@ -175,6 +149,7 @@ class InterfaceNode(Node):
         msg.plan_stamp = stamp_from_ns(self.plan.stamp_ns)
         msg.plan_stale = stale
         self.command_pub.publish(msg)
+        self.last_command = msg
         self.step_timer.stop()
         self.diagnostics.maybe_publish(msg.header.stamp)
         self.counts['commands'] += 1

@@ -67,6 +67,7 @@ class MpcNode(Node):
         self.warn_throttle = Throttle(1.0)
         self.plan: MpcPlan | None = None
         self.plan_stamp_ns = 0
+        self.last_message: LipTrajectory | None = None
         self.episode: int | None = None
         self.counts = {'solves': 0, 'not_converged': 0, 'slack_active': 0, 'skipped_stale': 0}
         self.solve_ms: deque[float] = deque(maxlen=20000)
@@ -84,6 +85,10 @@ class MpcNode(Node):
         try:
             t = peek_stamp_ns(raw)
             if t % self.replan_ns:
+                return
+            if self.last_message is not None and t == self.plan_stamp_ns:
+                # The sim repeats its first state until it is answered: send the same plan.
+                self.plan_pub.publish(self.last_message)
                 return
             state = deserialize_message(raw, RobotState)
         except Exception as exc:  # noqa: BLE001 - a malformed message is dropped, never fatal
@@ -127,7 +132,8 @@ class MpcNode(Node):
                 self.get_logger().warn(f'contact constraints softened: max slack {plan.max_slack:.3f} '
                                        f'({self.counts["slack_active"]} plans so far)')
         self.plan, self.plan_stamp_ns = plan, t
-        self.plan_pub.publish(self.to_message(plan, t, restarted, state.episode))
+        self.last_message = self.to_message(plan, t, restarted, state.episode)
+        self.plan_pub.publish(self.last_message)
         self.diagnostics.maybe_publish(stamp_from_ns(t))
 
     def to_message(self, plan: MpcPlan, t: int, restarted: bool, episode: int) -> LipTrajectory:

@@ -45,6 +45,7 @@ class WbcNode(Node):
         self.answered_ns = -1
         self.counts = {'answered': 0, 'watchdog': 0, 'saturated': 0}
         self.watchdog_active = False
+        self.last_answer: JointTorque | None = None
         self.step_timer = StepTimer()
         self.diagnostics = Diagnostics(self, self.report)
         self.torque_pub = self.create_publisher(JointTorque, '/asim/joint_torque', STATE_QOS)
@@ -59,6 +60,10 @@ class WbcNode(Node):
             self.drops.drop('/joint_states', str(exc))
             return
         t = stamp_ns(msg)
+        if t == self.answered_ns and self.last_answer is not None:
+            # The sim repeats its first state until it is answered: answer it again.
+            self.torque_pub.publish(self.last_answer)
+            return
         if t <= self.answered_ns:
             self.drops.drop('/joint_states', 'stamp not newer than the last answered state')
             return
@@ -103,6 +108,7 @@ class WbcNode(Node):
         msg.name = list(robot.ACTUATED_JOINTS)
         msg.effort = [float(x) for x in tau]
         self.torque_pub.publish(msg)
+        self.last_answer = msg
         self.answered_ns = t
         self.diagnostics.maybe_publish(msg.header.stamp)
 

@@ -1,0 +1,53 @@
+"""A template plan as the nodes that follow it see it: validated from its LipTrajectory message,
+evaluated exactly between knots, and the rule that decides when a state may use it."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from asim_msgs.msg import LipTrajectory
+
+from asim_sim.messages import MalformedMessage, stamp_ns
+
+from .template import LipTemplate, template_on_plan
+
+
+class Plan:
+    """A validated template plan from a LipTrajectory message."""
+
+    def __init__(self, msg: LipTrajectory):
+        n = len(msg.u_lip)
+        if n < 1 or len(msg.t) != n + 1 or len(msg.lip_x) != n + 1 or len(msg.lip_l_x) != n + 1:
+            raise MalformedMessage('plan arrays have inconsistent lengths')
+        self.t = np.asarray(msg.t, dtype=float)
+        self.lip_x = np.asarray(msg.lip_x, dtype=float)
+        self.lip_l_x = np.asarray(msg.lip_l_x, dtype=float)
+        self.u_lip = np.asarray(msg.u_lip, dtype=float)
+        if not all(np.all(np.isfinite(a)) for a in (self.t, self.lip_x, self.lip_l_x, self.u_lip)):
+            raise MalformedMessage('plan has non-finite values')
+        if np.any(np.diff(self.t) <= 0) or not msg.replan_period > 0:
+            raise MalformedMessage('plan knot times or replan period are not increasing/positive')
+        self.stamp_ns = stamp_ns(msg)
+        self.replan_ns = int(round(msg.replan_period * 1e9))
+        self.template_reset = msg.template_reset
+
+    def template_at(self, template, t_ns: int):
+        return template_on_plan(template, self.t, self.lip_x, self.lip_l_x, self.u_lip,
+                                (t_ns - self.stamp_ns) / 1e9)
+
+    def lip_acceleration_at(self, template: LipTemplate, t_ns: int) -> tuple[np.ndarray, float, float]:
+        """(x_lip, u_lip, x_ddot) at t: the template state, its CoP and its CoM acceleration."""
+        x_lip, u_lip = self.template_at(template, t_ns)
+        return x_lip, u_lip, template.omega ** 2 * (float(x_lip[0]) - u_lip)
+
+
+def plan_ready_for(plan: Plan | None, t: int, mode: str, waiting_since: float, wait: float) -> bool:
+    """Whether the state at t may use `plan`. In realtime any plan will do (the newest one); in
+    lockstep the state waits for the plan of its replanning period, so that runs are
+    deterministic, unless it has waited `wait` s of wall time (the MPC may be gone)."""
+    if plan is None:
+        return False
+    if mode == 'realtime':
+        return True
+    needed = t - t % plan.replan_ns
+    return plan.stamp_ns >= needed or time.monotonic() - waiting_since > wait
