@@ -1,0 +1,491 @@
+#!/usr/bin/env python3
+"""Figures and a summary of one recorded asim run.
+
+  scripts/plot.py BAG [-o DIR]
+
+BAG is a bag written by the recorder (scripts/run.sh): a .mcap file or a rosbag2 bag directory.
+Writes into DIR (default: <bag stem>_plots/ next to the bag):
+
+  certificate.png   output error, simulation function V and certified bound over time
+                    (/asim/certificate, log scale), bound restarts marked
+  com_cop.png       CoM x (/asim/robot_state), template LIP x (/asim/momentum_rate x_lip[0])
+                    and CoP x against the sole limits (foot_x + heel / toe of the sole)
+  momentum.png      centroidal angular momentum k (/asim/robot_state)
+  torques.png       joint torques (/asim/joint_torque), one line per joint
+  summary.json      max error, certificate compliance (% of certificates with holds), minimum
+                    CoP margin while in contact, pushes, fallen and why, run duration, messages
+                    per topic, whether the bag is truncated, and why any figure was skipped
+
+Pushes (/asim/push_event) are shaded on every figure, with their impulse in the legend. Time is
+simulation time (header stamps), in seconds.
+
+A figure whose topic is not in the bag (a standard-framework run has no /asim/certificate) is
+skipped and the summary says why. A bag cut short (recorder killed) is plotted as far as it can
+be read, with a warning ("bag truncated: ..."), exit code 0. A path that is not a readable bag
+is reported in one line, exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections import Counter
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PROG = 'plot.py'
+
+T_ROBOT_STATE = '/asim/robot_state'
+T_CERTIFICATE = '/asim/certificate'
+T_MOMENTUM_RATE = '/asim/momentum_rate'
+T_JOINT_TORQUE = '/asim/joint_torque'
+T_PUSH_EVENT = '/asim/push_event'
+TOPIC_TYPES = {
+    T_ROBOT_STATE: 'asim_msgs/msg/RobotState',
+    T_CERTIFICATE: 'asim_msgs/msg/Certificate',
+    T_MOMENTUM_RATE: 'asim_msgs/msg/MomentumRate',
+    T_JOINT_TORQUE: 'asim_msgs/msg/JointTorque',
+    T_PUSH_EVENT: 'asim_msgs/msg/PushEvent',
+}
+FIGURES = {   # name -> file
+    'certificate': 'certificate.png',
+    'com_cop': 'com_cop.png',
+    'momentum': 'momentum.png',
+    'torques': 'torques.png',
+}
+EXIT_NOT_A_BAG = 2
+
+
+def ensure_environment():
+    """Re-run under the project's environment (setup + env.sh) when started from a bare shell."""
+    try:
+        from asim_sim import scripts_env
+    except ImportError:   # a bare shell: the workspace is not on the path (or not built) yet
+        import importlib.util
+        spec = importlib.util.spec_from_file_location(
+            'asim_scripts_env', ROOT / 'src' / 'asim_sim' / 'asim_sim' / 'scripts_env.py')
+        scripts_env = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(scripts_env)
+    scripts_env.ensure_environment(__file__, ROOT)
+
+
+def say(text: str) -> None:
+    print(f'{PROG}: {text}', file=sys.stderr, flush=True)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('bag', metavar='BAG', type=Path, help='a .mcap file or a rosbag2 bag directory')
+    p.add_argument('-o', '--output', metavar='DIR', type=Path, default=None,
+                   help='where to write the figures and summary.json '
+                        '(default: <bag stem>_plots/ next to the bag)')
+    return p
+
+
+def default_output_dir(bag_path: Path) -> Path:
+    bag_path = bag_path.resolve()
+    return bag_path.parent / f'{bag_path.stem}_plots'
+
+
+# -- reading --------------------------------------------------------------------------------------
+
+def _seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _finite_or_none(x):
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+class Run:
+    """What the figures and the summary need, extracted from the bag's messages."""
+
+    def __init__(self):
+        self.counts: Counter = Counter()
+        self.log_start = None
+        self.log_end = None
+        self.undecodable: Counter = Counter()
+        self.wrong_type: dict = {}
+        self.truncated = False
+        # /asim/robot_state
+        self.rs_t, self.foot_x, self.com_x, self.cop_x = [], [], [], []
+        self.cop_margin, self.in_contact, self.k = [], [], []
+        self.fallen_at = None
+        self.fallen_reason = ''
+        self.fallen_any = False
+        self.episodes = set()
+        # /asim/certificate
+        self.c_t, self.c_error, self.c_v, self.c_bound, self.c_holds = [], [], [], [], []
+        self.restarts = []          # (t0 s, reason), each distinct bound_start once
+        # /asim/momentum_rate
+        self.mr_t, self.lip_x = [], []
+        # /asim/joint_torque
+        self.jt_t = []
+        self.torque = {}            # joint name -> (times, efforts)
+        # /asim/push_event
+        self.pushes = []
+
+    # one method per topic, given the deserialized message
+    def robot_state(self, m):
+        t = _seconds(m.header.stamp)
+        self.rs_t.append(t)
+        self.foot_x.append(m.foot_x)
+        self.com_x.append(m.com_x)
+        self.cop_x.append(m.cop_x if m.in_contact else math.nan)
+        self.cop_margin.append(m.cop_margin)
+        self.in_contact.append(bool(m.in_contact))
+        self.k.append(m.k)
+        self.episodes.add(int(m.episode))
+        if m.fallen:
+            self.fallen_any = True
+            if self.fallen_at is None:
+                self.fallen_at = t
+                self.fallen_reason = m.fallen_reason
+
+    def certificate(self, m):
+        self.c_t.append(_seconds(m.header.stamp))
+        self.c_error.append(m.error)
+        self.c_v.append(m.v)
+        self.c_bound.append(m.bound)
+        self.c_holds.append(bool(m.holds))
+        t0 = _seconds(m.bound_start)
+        if not self.restarts or self.restarts[-1][0] != t0:
+            self.restarts.append((t0, m.restart_reason))
+
+    def momentum_rate(self, m):
+        self.mr_t.append(_seconds(m.header.stamp))
+        self.lip_x.append(float(m.x_lip[0]))
+
+    def joint_torque(self, m):
+        t = _seconds(m.header.stamp)
+        self.jt_t.append(t)
+        for name, effort in zip(m.name, m.effort):
+            times, values = self.torque.setdefault(name, ([], []))
+            times.append(t)
+            values.append(effort)
+
+    def push_event(self, m):
+        self.pushes.append({
+            'body': m.body,
+            'start': _seconds(m.start),
+            'duration': float(m.duration),
+            'impulse': {'x': m.impulse.x, 'y': m.impulse.y, 'z': m.impulse.z},
+            'force': {'x': m.force.x, 'y': m.force.y, 'z': m.force.z},
+            'point': {'x': m.point.x, 'y': m.point.y, 'z': m.point.z},
+        })
+
+
+def _message_class(type_name: str):
+    import importlib
+    package, namespace, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.{namespace}'), name)
+
+
+def read_run(reader) -> Run:
+    """One pass over the bag; raises bag.BagReadError when it is not a bag."""
+    from rclpy.serialization import deserialize_message
+
+    run = Run()
+    handlers = {T_ROBOT_STATE: run.robot_state, T_CERTIFICATE: run.certificate,
+                T_MOMENTUM_RATE: run.momentum_rate, T_JOINT_TORQUE: run.joint_torque,
+                T_PUSH_EVENT: run.push_event}
+    classes = {topic: _message_class(type_name) for topic, type_name in TOPIC_TYPES.items()}
+    for m in reader.messages():
+        run.counts[m.topic] += 1
+        if run.log_start is None or m.log_time < run.log_start:
+            run.log_start = m.log_time
+        if run.log_end is None or m.log_time > run.log_end:
+            run.log_end = m.log_time
+        handler = handlers.get(m.topic)
+        if handler is None:
+            continue
+        if m.type_name != TOPIC_TYPES[m.topic]:
+            run.wrong_type[m.topic] = m.type_name
+            continue
+        try:
+            msg = deserialize_message(m.data, classes[m.topic])
+        except Exception:   # noqa: BLE001  (rclpy raises plain runtime errors on bad CDR)
+            run.undecodable[m.topic] += 1
+            continue
+        handler(msg)
+    return run
+
+
+# -- figures --------------------------------------------------------------------------------------
+
+def _impulse_text(push) -> str:
+    j = push['impulse']
+    text = f'push {push["body"]} at {push["start"]:.2f} s: J_x = {j["x"]:+.2f}'
+    if j['z']:
+        text += f', J_z = {j["z"]:+.2f}'
+    return text + f' N·s over {push["duration"]:.3g} s'
+
+
+def _mark_events(ax, run: Run) -> None:
+    for i, push in enumerate(run.pushes):
+        start = push['start']
+        ax.axvspan(start, start + max(push['duration'], 1e-4), color=f'C{(i + 5) % 10}',
+                   alpha=0.25, label=_impulse_text(push), zorder=0)
+    if run.fallen_at is not None:
+        ax.axvline(run.fallen_at, color='red', lw=1.5, ls='-.',
+                   label=f'fallen: {run.fallen_reason or "(no reason given)"}')
+
+
+def _figure(title: str, run: Run):
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(11, 5.5), dpi=110)
+    ax.set_title(title + (' (bag truncated: as far as readable)' if run.truncated else ''))
+    ax.set_xlabel('simulation time [s]')
+    ax.grid(True, alpha=0.3)
+    return fig, ax
+
+
+def _save(fig, ax, path: Path) -> None:
+    import matplotlib.pyplot as plt
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize='small',
+                  borderaxespad=0.0)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_certificate(run: Run, path: Path) -> None:
+    import numpy as np
+    fig, ax = _figure('Approximate-simulation certificate: error <= V <= bound', run)
+
+    def positive(values):
+        a = np.asarray(values, dtype=float)
+        return np.where(a > 0, a, np.nan)   # log scale: zeros and negatives are not drawn
+
+    t = np.asarray(run.c_t)
+    ax.plot(t, positive(run.c_error), lw=1.2, label='error ||y1 - y2||')
+    ax.plot(t, positive(run.c_v), lw=1.2, label='V (simulation function)')
+    ax.plot(t, positive(run.c_bound), lw=1.2, ls='--', color='k', label='bound V(t0) exp(-λ(t-t0))')
+    fails = ~np.asarray(run.c_holds, dtype=bool)
+    if fails.any():
+        ax.plot(t[fails], positive(run.c_error)[fails], 'rx', ms=4,
+                label=f'holds = false ({int(fails.sum())} of {len(t)})')
+    ax.set_yscale('log')
+    ax.set_ylabel('mixed units (as the outputs)')
+    for i, (t0, reason) in enumerate(run.restarts):
+        ax.axvline(t0, color='purple', lw=1.0, ls=':',
+                   label='bound restart' if i == 0 else None)
+        ax.annotate(reason or '?', (t0, 1.0), xycoords=('data', 'axes fraction'),
+                    xytext=(2, -2), textcoords='offset points', va='top', fontsize='x-small',
+                    color='purple', rotation=90)
+    _mark_events(ax, run)
+    _save(fig, ax, path)
+
+
+def plot_com_cop(run: Run, path: Path, sole) -> None:
+    import numpy as np
+    fig, ax = _figure('CoM, template LIP and CoP against the sole', run)
+    t = np.asarray(run.rs_t)
+    foot = np.asarray(run.foot_x)
+    heel, toe = foot + sole.x_heel, foot + sole.x_toe
+    ax.fill_between(t, heel, toe, color='0.9', zorder=0,
+                    label=f'sole (foot_x {sole.x_heel:+.2f} .. {sole.x_toe:+.2f} m)')
+    ax.plot(t, heel, color='0.4', lw=1.0, ls='--', label='heel / toe')
+    ax.plot(t, toe, color='0.4', lw=1.0, ls='--')
+    ax.plot(t, run.cop_x, lw=0.9, color='C2', label='CoP x (in contact)')
+    ax.plot(t, run.com_x, lw=1.6, color='C0', label='CoM x')
+    if run.mr_t:
+        ax.plot(run.mr_t, run.lip_x, lw=1.4, color='C1', ls='-', alpha=0.85,
+                label='template LIP x (x_lip[0])')
+    ax.set_ylabel('x [m]')
+    _mark_events(ax, run)
+    _save(fig, ax, path)
+
+
+def plot_momentum(run: Run, path: Path) -> None:
+    fig, ax = _figure('Centroidal angular momentum of the moving bodies', run)
+    ax.plot(run.rs_t, run.k, lw=1.2, color='C0', label='k (about +y)')
+    ax.axhline(0.0, color='0.5', lw=0.8)
+    ax.set_ylabel('k [N·m·s]')
+    _mark_events(ax, run)
+    _save(fig, ax, path)
+
+
+def plot_torques(run: Run, path: Path) -> None:
+    fig, ax = _figure('Joint torques from the whole-body controller', run)
+    for name in sorted(run.torque):
+        times, values = run.torque[name]
+        ax.plot(times, values, lw=1.0, label=name)
+    ax.set_ylabel('torque [N·m]')
+    _mark_events(ax, run)
+    _save(fig, ax, path)
+
+
+# -- summary --------------------------------------------------------------------------------------
+
+def summarize(run: Run, bag_path: Path, out_dir: Path, truncated: bool, problem, channels,
+              framework) -> dict:
+    import numpy as np
+
+    counts = {topic: 0 for topic in channels}
+    counts.update(run.counts)
+    summary = {
+        'bag': str(bag_path),
+        'output_dir': str(out_dir),
+        'framework': framework,
+        'truncated': bool(truncated),
+        'truncation': problem if truncated else None,
+        'duration_s': ((run.log_end - run.log_start) * 1e-9
+                       if run.log_start is not None else 0.0),
+        'sim_time_start_s': run.rs_t[0] if run.rs_t else None,
+        'sim_time_end_s': run.rs_t[-1] if run.rs_t else None,
+        'sim_duration_s': (run.rs_t[-1] - run.rs_t[0]) if run.rs_t else None,
+        'message_counts': dict(sorted(counts.items())),
+        'message_count': sum(counts.values()),
+    }
+    # certificate
+    if run.c_t:
+        err = np.asarray(run.c_error, dtype=float)
+        finite = np.isfinite(err)
+        i = int(np.nanargmax(np.where(finite, err, np.nan))) if finite.any() else None
+        summary['max_error'] = float(err[i]) if i is not None else None
+        summary['max_error_at_s'] = run.c_t[i] if i is not None else None
+        summary['certificate_messages'] = len(run.c_t)
+        summary['certificate_compliance_percent'] = 100.0 * sum(run.c_holds) / len(run.c_holds)
+        summary['bound_restarts'] = [{'t0': t0, 'reason': r} for t0, r in run.restarts]
+    else:
+        summary.update(max_error=None, max_error_at_s=None, certificate_messages=0,
+                       certificate_compliance_percent=None, bound_restarts=[])
+    # CoP margin while in contact
+    margins = [(m, t) for m, c, t in zip(run.cop_margin, run.in_contact, run.rs_t)
+               if c and math.isfinite(m)]
+    if margins:
+        m, t = min(margins)
+        summary['min_cop_margin'], summary['min_cop_margin_at_s'] = float(m), t
+    else:
+        summary['min_cop_margin'] = summary['min_cop_margin_at_s'] = None
+    summary['pushes'] = run.pushes
+    if run.rs_t:
+        summary['fallen'] = run.fallen_any
+        summary['fallen_reason'] = run.fallen_reason if run.fallen_any else ''
+        summary['fallen_at_s'] = run.fallen_at
+        summary['episodes'] = sorted(run.episodes)
+    else:
+        summary.update(fallen=None, fallen_reason=None, fallen_at_s=None, episodes=[])
+    return summary
+
+
+def _json_safe(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+# -- main -----------------------------------------------------------------------------------------
+
+def plot(args: argparse.Namespace) -> int:
+    try:
+        import matplotlib
+    except ImportError:
+        say('matplotlib is not installed in the project environment; run scripts/setup.sh')
+        return 1
+    matplotlib.use('Agg')
+    from asim_sim import bag
+
+    bag_path = args.bag
+    try:
+        reader = bag.BagReader(bag_path)
+        run = read_run(reader)
+        truncated, problem = reader.truncated, reader.problem
+        run.truncated = truncated
+        channels, framework = dict.fromkeys(run.counts), None
+        if not truncated:
+            info = reader.info()   # a closed bag: its summary (also checks the MCAP profile)
+            channels = {t: c.message_count for t, c in info.channels.items()}
+            meta = info.rosbag2_metadata or {}
+            framework = (meta.get('custom_data') or {}).get('framework')
+    except bag.BagReadError as exc:
+        say(f'error: not a readable bag: {exc}')
+        return EXIT_NOT_A_BAG
+    if truncated:
+        say(f'warning: bag truncated: {problem}; plotting what is readable')
+    if not run.counts:
+        say(f'warning: {bag_path} holds no readable messages')
+
+    out_dir = args.output if args.output is not None else default_output_dir(bag_path)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        say(f'error: cannot create {out_dir}: {exc.strerror}')
+        return 1
+
+    notes, skipped, figures = [], {}, {}
+    for topic, type_name in run.wrong_type.items():
+        notes.append(f'{topic} has type {type_name}, expected {TOPIC_TYPES[topic]}: ignored')
+    for topic, n in run.undecodable.items():
+        notes.append(f'{n} message(s) of {topic} could not be decoded with the installed '
+                     f'{TOPIC_TYPES[topic]} (recorded with another definition of it?): '
+                     'ignored')
+
+    def missing(topic):
+        n = run.counts.get(topic, 0)
+        if topic in run.wrong_type:
+            return f'{topic} has an unexpected type ({run.wrong_type[topic]})'
+        if n == 0:
+            why = f'no {topic} messages in the bag'
+            return why + (' (a standard-framework run has none)' if topic == T_CERTIFICATE else '')
+        return f'none of the {n} {topic} messages could be decoded'
+
+    from asim_sim.robot import sole_geometry
+    plans = [
+        ('certificate', [T_CERTIFICATE], lambda p: plot_certificate(run, p), lambda: run.c_t),
+        ('com_cop', [T_ROBOT_STATE], lambda p: plot_com_cop(run, p, sole_geometry()),
+         lambda: run.rs_t),
+        ('momentum', [T_ROBOT_STATE], lambda p: plot_momentum(run, p), lambda: run.rs_t),
+        ('torques', [T_JOINT_TORQUE], lambda p: plot_torques(run, p), lambda: run.torque),
+    ]
+    for name, topics, draw, data in plans:
+        if not data():
+            skipped[name] = missing(topics[0]) + '; figure skipped'
+            continue
+        path = out_dir / FIGURES[name]
+        draw(path)
+        figures[name] = FIGURES[name]
+    if run.rs_t and not run.mr_t:
+        notes.append(f'{missing(T_MOMENTUM_RATE)}: com_cop has no template LIP x')
+    if not run.pushes:
+        notes.append('no pushes in the bag' if T_PUSH_EVENT in run.counts or T_PUSH_EVENT in channels
+                     else f'no {T_PUSH_EVENT} topic in the bag: no pushes shown')
+    if not run.rs_t:
+        notes.append(f'{missing(T_ROBOT_STATE)}: no CoM, CoP margin, fall state')
+
+    summary = summarize(run, bag_path, out_dir, truncated, problem, channels, framework)
+    summary['figures'] = figures
+    summary['skipped'] = skipped
+    summary['notes'] = notes
+    (out_dir / 'summary.json').write_text(json.dumps(_json_safe(summary), indent=2) + '\n')
+
+    for topic, n in run.undecodable.items():
+        say(f'warning: {n} message(s) of {topic} could not be decoded (see summary.json)')
+    for name, why in skipped.items():
+        say(f'note: {name}: {why}')
+    shown = ', '.join(figures.values()) or 'no figures'
+    print(f'{PROG}: wrote {shown} and summary.json to {out_dir}')
+    return 0
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    ensure_environment()
+    try:
+        return plot(args)
+    except KeyboardInterrupt:
+        say('interrupted')
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())
