@@ -37,9 +37,12 @@ class CentroidalModel:
     def maps(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x_task, A, a) with u_task = A q_ddot + a: A is the planar centroidal map (3 x nv),
         a = A_dot v its drift, both in u_task order."""
+        # computeCentroidalMapTimeVariation leaves data.hg as it was and its drift depends on
+        # what the data last held: compute the momentum at this state first.
+        pin.computeCentroidalMomentum(self.model, self.data, q, v)
         d_ag = pin.computeCentroidalMapTimeVariation(self.model, self.data, q, v)
         ag = self.data.Ag
-        hg = self.data.hg
+        hg = ag @ v
         com = self.data.com[0]
-        x_task = np.array([com[0], com[2], hg.angular[1], hg.linear[0], hg.linear[2]])
+        x_task = np.array([com[0], com[2], hg[4], hg[0], hg[2]])
         return x_task, ag[self._rows, :].copy(), (d_ag[self._rows, :] @ v)
