@@ -36,6 +36,20 @@ DEFAULT_KP_POSTURE = 100.0
 DEFAULT_KD_POSTURE = 20.0
 
 
+# Below this smallest singular value of A the inverse is damped, up to SINGULAR_DAMPING_MAX^2.
+# At the nominal posture it is 0.50; it falls towards zero as the two arms align.
+SINGULAR_THRESHOLD = 0.15
+SINGULAR_DAMPING_MAX = 0.1
+
+
+def singular_damping(sigma_min: float) -> float:
+    """Damping (squared) of the least-squares inverse: zero away from singular postures, rising
+    smoothly to SINGULAR_DAMPING_MAX^2 at a singular one."""
+    if sigma_min >= SINGULAR_THRESHOLD:
+        return 0.0
+    return SINGULAR_DAMPING_MAX ** 2 * (1.0 - (sigma_min / SINGULAR_THRESHOLD) ** 2)
+
+
 @dataclass(frozen=True)
 class FeedbackLinearizationResult:
     """One controller answer.
@@ -125,8 +139,12 @@ class FeedbackLinearization:
         x_task, A, a = self.centroidal.maps(q, v)
         p = self.posture_acceleration(q, v)
         # Least-norm correction of the posture acceleration: A q_ddot = u_task - a holds exactly
-        # and only p's null-space part survives. lstsq (SVD) stays defined near singular postures.
-        correction = np.linalg.lstsq(A, u_task - a - A @ p, rcond=None)[0]
+        # and only p's null-space part survives. Near a singular posture (the arms aligned: their
+        # columns of A coincide) the exact inverse asks for unbounded accelerations, so the
+        # inverse is damped there and u_task is realised only approximately.
+        u_sv, sigma, vt = np.linalg.svd(A, full_matrices=False)
+        damping2 = singular_damping(float(sigma[-1]))
+        correction = vt.T @ ((sigma / (sigma ** 2 + damping2)) * (u_sv.T @ (u_task - a - A @ p)))
         q_ddot = p + correction
 
         damping = self.joint_damping * v

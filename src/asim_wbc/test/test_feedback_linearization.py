@@ -256,3 +256,19 @@ def test_contact_wrench_matches_momentum_rate(fl, x_offset):
                            - p_fixed[0] * m_fixed * g0)
         arm = max(abs(x_offset), 0.01)
         assert moment == pytest.approx(expected_moment, abs=0.02 * scale * arm)
+
+
+def test_aligned_arms_get_bounded_accelerations_instead_of_a_blow_up():
+    """With both arms aligned the centroidal map is nearly singular: the damped inverse keeps
+    the joint accelerations bounded where the exact one would ask for thousands of rad/s^2."""
+    from asim_wbc.feedback_linearization import FeedbackLinearization
+
+    controller = FeedbackLinearization()
+    q = np.array([-0.2, 0.42, 0.4, 0.401])
+    result = controller.compute(q, np.zeros(4), np.array([0.5, 2.0, 0.5]))
+    assert np.all(np.isfinite(result.tau))
+    assert np.abs(result.q_ddot).max() < 200.0
+    # Away from the singularity the answer stays exact.
+    nominal = controller.compute(np.array([0.0, 0.0, -0.785, 0.785]), np.zeros(4), np.array([0.5, 2.0, 0.5]))
+    _, a_map, drift = controller.centroidal.maps(np.array([0.0, 0.0, -0.785, 0.785]), np.zeros(4))
+    assert np.allclose(a_map @ nominal.q_ddot + drift, [0.5, 2.0, 0.5], atol=1e-9)
