@@ -21,20 +21,14 @@ import tempfile
 import time
 from pathlib import Path
 
+import _bootstrap
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def ensure_environment():
-    """Re-run under the project's environment (setup + env.sh) when started from a bare shell."""
-    try:
-        from asim_sim import scripts_env
-    except ImportError:   # a bare shell: the workspace is not on the path (or not built) yet
-        import importlib.util
-        spec = importlib.util.spec_from_file_location(
-            'asim_scripts_env', ROOT / 'src' / 'asim_sim' / 'asim_sim' / 'scripts_env.py')
-        scripts_env = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(scripts_env)
-    scripts_env.ensure_environment(__file__, ROOT)
+    """Re-run under the project's environment when started from a bare shell."""
+    _bootstrap.ensure_environment(__file__)
 
 
 def stamp_ns(msg) -> int:
@@ -91,10 +85,10 @@ def bench_sim(seconds: float, log_dir: Path) -> dict:
         window = np.array([(w, s) for w, s in ticks if w >= t0])
         wall = window[-1, 0] - window[0, 0]
         results['sim_realtime_rtf'] = round((window[-1, 1] - window[0, 1]) / 1e9 / wall, 3)
-        # Jitter of the step period as the probe sees it (includes DDS delivery).
+        # Period of /clock as the probe sees it (clock_period, plus DDS delivery jitter).
         gaps = np.diff(window[:, 0]) * 1e3
-        results['sim_realtime_period_ms_p50'] = round(float(np.median(gaps)), 3)
-        results['sim_realtime_period_ms_p99'] = round(float(np.percentile(gaps, 99)), 3)
+        results['sim_realtime_clock_period_ms_p50'] = round(float(np.median(gaps)), 3)
+        results['sim_realtime_clock_period_ms_p99'] = round(float(np.percentile(gaps, 99)), 3)
     finally:
         probe.close()
         graph.stop()

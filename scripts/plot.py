@@ -33,6 +33,8 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+import _bootstrap
+
 ROOT = Path(__file__).resolve().parents[1]
 PROG = 'plot.py'
 
@@ -58,16 +60,8 @@ EXIT_NOT_A_BAG = 2
 
 
 def ensure_environment():
-    """Re-run under the project's environment (setup + env.sh) when started from a bare shell."""
-    try:
-        from asim_sim import scripts_env
-    except ImportError:   # a bare shell: the workspace is not on the path (or not built) yet
-        import importlib.util
-        spec = importlib.util.spec_from_file_location(
-            'asim_scripts_env', ROOT / 'src' / 'asim_sim' / 'asim_sim' / 'scripts_env.py')
-        scripts_env = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(scripts_env)
-    scripts_env.ensure_environment(__file__, ROOT)
+    """Re-run under the project's environment when started from a bare shell."""
+    _bootstrap.ensure_environment(__file__)
 
 
 def say(text: str) -> None:

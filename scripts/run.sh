@@ -122,8 +122,10 @@ node_args() {
   printf '%s\n' "${args[@]}"
 }
 
+WATCHER=""
 stop_all() {
   trap - INT TERM EXIT
+  [ -n "$WATCHER" ] && kill "$WATCHER" 2>/dev/null
   local order=(sim mpc interface wbc recorder) node pid
   for node in "${order[@]}"; do
     pid="${PIDS[$node]:-}"
@@ -162,6 +164,13 @@ for node in "${NODES[@]}"; do
   [ -n "${ASIM_PID_FILE:-}" ] && echo "$node ${PIDS[$node]}" >> "$ASIM_PID_FILE"
 done
 [ "$RECORD" = 1 ] && [ -z "$ONLY" ] && echo "[run.sh] recording to $BAG_PATH" >&2
+
+# A program that started this script (a test, a benchmark) may name itself in ASIM_PARENT_PID:
+# if it dies without stopping the graph, the graph stops by itself.
+if [ -n "${ASIM_PARENT_PID:-}" ]; then
+  ( while kill -0 "$ASIM_PARENT_PID" 2>/dev/null; do sleep 1; done; kill -TERM $$ 2>/dev/null ) &
+  WATCHER=$!
+fi
 
 # Run until the sim finishes (--duration) or any node exits.
 status=0

@@ -20,13 +20,15 @@ PROBE = f'test_probe_{os.getpid()}'
 TEMPLATE, CONTACT = template_and_contact()
 
 
-def start(graph_factory, mode: str, seconds: float, *extra: str):
-    """The proposed graph for `seconds` of sim time; in lockstep it waits for this probe, which
-    subscribes /joint_states so that it sees the run from its first step."""
+def start(graph_factory, mode: str, seconds: float, *extra: str, record=()):
+    """The proposed graph for `seconds` of sim time, recording the `(type, topic)` pairs; it
+    waits for this probe, which subscribes /joint_states last, so that it sees every topic from
+    the first step. Returns the graph, the probe and the recorded lists."""
     graph, probe = graph_factory('--mode', mode, '--duration', str(seconds), '--no-record',
                                  '--wait-for', PROBE, *extra)
+    lists = [probe.record(msg_type, topic, depth=1000) for msg_type, topic in record]
     probe.record(JointState, '/joint_states', depth=1000)
-    return graph, probe
+    return graph, probe, lists
 
 
 def assert_standing_at_the_centre(state: RobotState):
@@ -38,8 +40,7 @@ def assert_standing_at_the_centre(state: RobotState):
 
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 def test_balances_for_30_s(graph_factory, mode):
-    graph, probe = start(graph_factory, mode, 30.0)
-    states = probe.record(RobotState, '/asim/robot_state', depth=1000)
+    graph, probe, (states,) = start(graph_factory, mode, 30.0, record=[(RobotState, '/asim/robot_state')])
     probe.spin_until(lambda: graph.proc.poll() is not None, 400, 'the 30 s run to end')
     assert graph.proc.returncode == 0, graph.log()
     assert stamp_ns(states[-1]) >= 29.9e9
@@ -50,9 +51,9 @@ def test_balances_for_30_s(graph_factory, mode):
 def test_certificate_holds_on_recorded_data(graph_factory):
     """The template starts 5 cm from the robot: error <= V at every step, and V decays at least
     at the certified rate wherever no push or contact violation restarted the bound."""
-    graph, probe = start(graph_factory, 'lockstep', 6.0, '--set', 'mpc.template_offset_x=0.05')
-    certs = probe.record(Certificate, '/asim/certificate', depth=1000)
-    commands = probe.record(MomentumRate, '/asim/momentum_rate', depth=1000)
+    graph, probe, (certs, commands) = start(
+        graph_factory, 'lockstep', 6.0, '--set', 'mpc.template_offset_x=0.05',
+        record=[(Certificate, '/asim/certificate'), (MomentumRate, '/asim/momentum_rate')])
     probe.spin_until(lambda: graph.proc.poll() is not None, 300, 'the run to end')
     assert len(certs) >= 6000
     error = np.array([c.error for c in certs])
@@ -80,9 +81,8 @@ def test_certificate_holds_on_recorded_data(graph_factory):
 def test_push_of_half_the_lip_capture_impulse_is_recovered(graph_factory):
     j_lip = capture_impulse_limit(TEMPLATE, CONTACT.half_length)
     assert 4.0 < j_lip < 5.5
-    graph, probe = start(graph_factory, 'lockstep', 7.0)
-    states = probe.record(RobotState, '/asim/robot_state', depth=1000)
-    plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=100)
+    graph, probe, (states, plans) = start(graph_factory, 'lockstep', 7.0, record=[
+        (RobotState, '/asim/robot_state'), (LipTrajectory, '/asim/lip_trajectory')])
     probe.spin_until(lambda: states and stamp_ns(states[-1]) > 1e9, 120, 'one second of balance')
     request = Push.Request()
     request.body = 'link3'

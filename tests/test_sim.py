@@ -166,10 +166,8 @@ def test_zero_torque_falls_then_reset_restores_initial_state(standing):
     assert response.success
     probe.spin_until(lambda: topics['state'][-1].episode == episode + 1, 10, 'the reset')
     reset_state = next(s for s in topics['state'] if s.episode == episode + 1)
-    t = stamp_ns(reset_state)
-    js = next(m for m in topics['joints'] if stamp_ns(m) == t)
-    assert np.allclose(js.position, robot.NOMINAL_POSTURE)
-    assert np.allclose(js.velocity, 0.0)
+    assert np.allclose(reset_state.joint_position, robot.NOMINAL_POSTURE)
+    assert np.allclose(reset_state.joint_velocity, 0.0)
     assert not reset_state.fallen
     assert abs(reset_state.foot_x) < 1e-4 and abs(reset_state.foot_pitch) < 1e-4
     # A new push is accepted after the reset: the node kept serving throughout.

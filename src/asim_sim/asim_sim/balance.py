@@ -51,6 +51,8 @@ class RecoveryCriteria:
         """(recovered, why) from a run's samples: time t (s), CoM x (m) and speed (m/s), and
         the fallen flag, for a push that ended at `push_end` (s)."""
         t = np.asarray(t, dtype=float)
+        if t.size == 0:
+            return False, 'no samples'
         if np.any(np.asarray(fallen, dtype=bool)):
             return False, 'fell'
         deadline = push_end + self.settle_time

@@ -34,7 +34,8 @@ class Graph:
         self.log_path = tmp_path / f'run_{self.domain_id}.log'
         self.pid_file = tmp_path / f'pids_{self.domain_id}.txt'
         env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id),
-                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ASIM_PID_FILE=str(self.pid_file))
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ASIM_PID_FILE=str(self.pid_file),
+                   ASIM_PARENT_PID=str(os.getpid()))
         self._log = open(self.log_path, 'w')
         self.proc = subprocess.Popen([str(ROOT / 'scripts' / 'run.sh'), *args], stdout=self._log,
                                      stderr=subprocess.STDOUT, env=env, start_new_session=True)

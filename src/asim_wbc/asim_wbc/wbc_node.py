@@ -1,13 +1,18 @@
 """The wbc node: answers each /joint_states with /asim/joint_torque stamped with the same time.
 
 Proposed framework: the torque realises the momentum rate u_task that the interface published
-for that same state (/asim/momentum_rate), by feedback linearization. When the latest command is
-older than `command_timeout` of sim time, the watchdog answers with joint damping instead.
+for that same state (/asim/momentum_rate), by feedback linearization.
+Standard framework: a whole-body QP tracks the template plan (/asim/lip_trajectory) directly,
+under the rigid-body dynamics, the contact wrench cone and the torque limits.
+When the latest command (momentum rate or plan) is older than `command_timeout` of sim time, the
+watchdog answers with joint damping instead.
 """
 from __future__ import annotations
 
+import time
+
 import rclpy
-from asim_msgs.msg import JointTorque, MomentumRate
+from asim_msgs.msg import JointTorque, LipTrajectory, MomentumRate
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -18,7 +23,11 @@ from asim_sim.messages import CONTROL_QOS, STATE_QOS, DropCounter, MalformedMess
 from asim_sim.node_main import run_node
 from asim_sim.params import ParameterError, declare
 
+from asim_interface.plan import Plan, plan_ready_for
+from asim_interface.robot_models import template_and_contact
+
 from .feedback_linearization import FeedbackLinearization, damping_torque
+from .qp_tracker import QpTracker
 
 # States and commands waiting for their partner, kept for this long (ns of sim time).
 PAIRING_WINDOW_NS = 50_000_000
@@ -29,28 +38,42 @@ class WbcNode(Node):
         super().__init__('wbc')
         self.framework = declare(self, 'framework', str, 'proposed or standard',
                                  lambda v: v in ('proposed', 'standard'), 'expected proposed or standard')
-        if self.framework != 'proposed':
-            raise ParameterError(f'parameter wbc.framework={self.framework!r}: the standard QP tracker is not available yet')
+        self.mode = declare(self, 'mode', str, '', lambda v: v in ('realtime', 'lockstep'))
         torque_limit = declare(self, 'torque_limit', float, 'N*m', lambda v: v > 0)
         self.command_timeout_ns = int(declare(self, 'command_timeout', float, 's', lambda v: v > 0) * 1e9)
         self.watchdog_damping = declare(self, 'watchdog_damping', float, 'N*m*s/rad', lambda v: v >= 0)
-        self.controller = FeedbackLinearization(
-            kp_posture=declare(self, 'posture_kp', float, '1/s^2', lambda v: v >= 0),
-            kd_posture=declare(self, 'posture_kd', float, '1/s', lambda v: v >= 0),
-            torque_limit=torque_limit)
+        posture = dict(kp_posture=declare(self, 'posture_kp', float, '1/s^2', lambda v: v >= 0),
+                       kd_posture=declare(self, 'posture_kd', float, '1/s', lambda v: v >= 0),
+                       torque_limit=torque_limit)
+        if self.framework == 'proposed':
+            self.controller = FeedbackLinearization(**posture)
+        else:
+            self.template, contact = template_and_contact(
+                mu=declare(self, 'friction', float, '', lambda v: 0 < v <= 5))
+            self.tracker = QpTracker(
+                contact=contact, **posture,
+                kp_com=declare(self, 'qp_kp_com', 'floats', '1/s^2 (x, z)', lambda v: len(v) == 2 and min(v) >= 0),
+                kd_com=declare(self, 'qp_kd_com', 'floats', '1/s (x, z)', lambda v: len(v) == 2 and min(v) >= 0),
+                kd_angular=declare(self, 'qp_kd_angular', float, '1/s', lambda v: v >= 0))
+            self.plan: Plan | None = None
+            self.lockstep_plan_wait = declare(self, 'lockstep_plan_wait', float, 's', lambda v: v > 0)
+            self.plan_timeout_ns = int(declare(self, 'plan_timeout', float, 's', lambda v: v > 0) * 1e9)
         self.drops = DropCounter(self.get_logger())
         self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.commands: dict[int, np.ndarray] = {}
         self.latest_command_ns = -1
         self.answered_ns = -1
-        self.counts = {'answered': 0, 'watchdog': 0, 'saturated': 0}
+        self.counts = {'answered': 0, 'watchdog': 0, 'saturated': 0, 'qp_not_converged': 0}
         self.watchdog_active = False
         self.last_answer: JointTorque | None = None
         self.step_timer = StepTimer()
         self.diagnostics = Diagnostics(self, self.report)
         self.torque_pub = self.create_publisher(JointTorque, '/asim/joint_torque', STATE_QOS)
         self.create_subscription(JointState, '/joint_states', self.on_joint_state, CONTROL_QOS)
-        self.create_subscription(MomentumRate, '/asim/momentum_rate', self.on_command, CONTROL_QOS)
+        if self.framework == 'proposed':
+            self.create_subscription(MomentumRate, '/asim/momentum_rate', self.on_command, CONTROL_QOS)
+        else:
+            self.create_subscription(LipTrajectory, '/asim/lip_trajectory', self.on_plan, CONTROL_QOS)
         self.get_logger().info(f'wbc ready: framework={self.framework}, torque limit {torque_limit} N*m')
 
     def on_joint_state(self, msg: JointState):
@@ -67,16 +90,24 @@ class WbcNode(Node):
         if t <= self.answered_ns:
             self.drops.drop('/joint_states', 'stamp not newer than the last answered state')
             return
-        self.states[t] = (q, v)
-        if t in self.commands:
+        self.states[t] = (q, v, time.monotonic())
+        if self.framework == 'standard':
+            self.track_pending()
+        elif t in self.commands:
             self.watchdog_active = False
             self.answer(t)
-        elif t - max(self.latest_command_ns, 0) > self.command_timeout_ns:
+        if t in self.states and self.command_is_stale(t):
             # No fresh momentum-rate command: hold still with damping rather than guess.
+            del self.states[t]
             self.publish(t, damping_torque(v, self.watchdog_damping))
             self.counts['watchdog'] += 1
             self.watchdog_active = True
         self.prune(t)
+
+    def command_is_stale(self, t: int) -> bool:
+        if self.framework == 'standard':
+            return t - (self.plan.stamp_ns if self.plan is not None else 0) > self.plan_timeout_ns
+        return t - max(self.latest_command_ns, 0) > self.command_timeout_ns
 
     def on_command(self, msg: MomentumRate):
         u = (msg.k_dot, msg.l_x_dot, msg.l_z_dot)
@@ -93,9 +124,40 @@ class WbcNode(Node):
         if t in self.states:
             self.answer(t)
 
+    def on_plan(self, msg: LipTrajectory):
+        try:
+            plan = Plan(msg)
+        except MalformedMessage as exc:
+            self.drops.drop('/asim/lip_trajectory', str(exc))
+            return
+        if self.plan is not None and plan.stamp_ns < self.plan.stamp_ns:
+            self.drops.drop('/asim/lip_trajectory', 'plan older than the current one')
+            return
+        self.plan = plan
+        self.track_pending()
+
+    def track_pending(self):
+        """Standard framework: answer the states whose plan is there, oldest first."""
+        for t in sorted(self.states):
+            q, v, since = self.states[t]
+            if not plan_ready_for(self.plan, t, self.mode, since, self.lockstep_plan_wait):
+                break
+            if t - self.plan.stamp_ns > self.plan_timeout_ns:
+                break   # a stale plan: the watchdog answers
+            del self.states[t]
+            self.step_timer.start()
+            x_lip, _, x_ddot = self.plan.lip_acceleration_at(self.template, t)
+            result = self.tracker.compute(q, v, float(x_lip[0]), float(x_lip[3]), x_ddot)
+            self.counts['answered'] += 1
+            self.counts['saturated'] += int(result.saturated)
+            self.counts['qp_not_converged'] += int(not result.converged)
+            self.watchdog_active = False
+            self.publish(t, result.tau)
+            self.step_timer.stop()
+
     def answer(self, t: int):
         self.step_timer.start()
-        q, v = self.states.pop(t)
+        q, v, _ = self.states.pop(t)
         result = self.controller.compute(q, v, self.commands.pop(t))
         self.counts['answered'] += 1
         self.counts['saturated'] += int(result.saturated)

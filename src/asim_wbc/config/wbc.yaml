@@ -6,3 +6,9 @@ wbc:
     posture_kd: 20.0           # 1/s
     command_timeout: 0.02      # s of sim time; older commands are stale and the watchdog takes over
     watchdog_damping: 5.0      # N*m*s/rad, safe torque tau = -d * qdot while commands are stale
+    # Standard framework only: the whole-body QP tracker of the LIP plan.
+    plan_timeout: 0.1          # s of sim time; an older plan is stale and the watchdog takes over
+    lockstep_plan_wait: 1.0    # s of wall time to wait, in lockstep, for the plan of the current period
+    qp_kp_com: [9.0, 100.0]    # 1/s^2, CoM PD on the LIP error (x) and on the nominal height (z)
+    qp_kd_com: [6.0, 20.0]     # 1/s; (9, 6) is critically damped at 3 rad/s, stiffer chatters on friction
+    qp_kd_angular: 2.0         # 1/s, angular momentum regulated to zero

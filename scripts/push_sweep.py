@@ -1,0 +1,264 @@
+#!/usr/bin/env python3
+"""Largest recovered push, by bisection, for each framework: the push-recovery comparison.
+
+For every case (body, point, direction, duration) and framework, pushes of growing impulse are
+applied from rest at the nominal posture, with /asim/reset between trials, in lockstep mode (so
+each trial is deterministic). A trial is recovered when the robot never falls and is back near
+rest `--settle` seconds after the push (asim_sim.balance.RecoveryCriteria). The largest
+recovered impulse is found to `--resolution` N*s. One graph per framework runs in parallel, each
+in its own ROS domain.
+
+  scripts/push_sweep.py                       default cases, both frameworks, results/ outputs
+  scripts/push_sweep.py --body link3 --point 0 0 1.0 --directions +x --frameworks proposed
+
+Writes a markdown table, a PNG (recovered and failed trials against impulse, J_LIP marked) and,
+with --json, {"cases": [{"body", "point", "direction", "duration", "proposed_max_impulse",
+"standard_max_impulse", "j_lip", "resolution"}]} (impulses in N*s).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import _bootstrap
+
+ROOT = Path(__file__).resolve().parents[1]
+# Default cases: the top of the trunk (link3, at the arms' joint) and the tip of an arm (link4).
+DEFAULT_CASES = (('link3', (0.0, 0.0, 1.0)), ('link4', (0.0, 0.0, 1.05)))
+
+
+def parse():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--body', help='push this body only (default: the default cases)')
+    p.add_argument('--point', type=float, nargs=3, metavar=('X', 'Y', 'Z'),
+                   help='point of application in the body frame, m (with --body)')
+    p.add_argument('--duration', type=float, default=0.1, help='push duration, s (default 0.1)')
+    p.add_argument('--directions', nargs='+', default=['+x', '-x'], choices=['+x', '-x'],
+                   help='push directions (default both; write a single -x as --directions=-x)')
+    p.add_argument('--frameworks', nargs='+', default=['proposed', 'standard'], choices=['proposed', 'standard'])
+    p.add_argument('--resolution', type=float, default=0.25, help='bisection resolution, N*s (default 0.25)')
+    p.add_argument('--max-impulse', type=float, default=16.0, help='upper end of the search, N*s (default 16)')
+    p.add_argument('--settle', type=float, default=None,
+                   help='s after the push to be back at rest (default: RecoveryCriteria, 4 s)')
+    p.add_argument('--out', type=Path, default=ROOT / 'results', help='output folder (default results/)')
+    p.add_argument('--json', type=Path, help='also write the JSON here (default: OUT/push_sweep.json)')
+    p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                   help='parameter override passed to run.sh (repeatable)')
+    return p.parse_args()
+
+
+def cases_from(args) -> list[dict]:
+    if args.body:
+        bodies = [(args.body, tuple(args.point or (0.0, 0.0, 0.0)))]
+    else:
+        bodies = list(DEFAULT_CASES)
+    return [dict(body=b, point=list(p), direction=d, duration=args.duration)
+            for b, p in bodies for d in args.directions]
+
+
+class Trials:
+    """One running graph of one framework; each trial resets, pushes and watches the robot."""
+
+    def __init__(self, framework: str, log_dir: Path, settle: float, sets: list[str]):
+        from asim_msgs.msg import RobotState
+
+        from asim_sim.graph import Graph, Probe
+
+        self.framework = framework
+        self.settle = settle
+        extra = [x for s in sets for x in ('--set', s)]
+        self.graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--no-record',
+                           '--wait-for', f'test_probe_{os.getpid()}', *extra)
+        self.probe = Probe(self.graph.domain_id)
+        self.states = self.probe.record(RobotState, '/asim/robot_state', depth=2000)
+        self.probe.spin_until(lambda: len(self.states) > 10, 180, f'the {framework} graph to start')
+
+    def close(self):
+        self.probe.close()
+        self.graph.stop()
+
+    def now(self) -> float:
+        s = self.states[-1].header.stamp
+        return s.sec + s.nanosec * 1e-9
+
+    def run_until(self, t_end: float, stop=lambda s: False):
+        self.probe.spin_until(lambda: self.now() >= t_end or stop(self.states[-1]), 600,
+                              f'sim time {t_end:.2f} s')
+
+    def trial(self, case: dict, impulse: float) -> tuple[bool, str]:
+        import numpy as np
+        from asim_msgs.srv import Push
+        from std_srvs.srv import Trigger
+
+        from asim_interface.robot_models import template_and_contact
+        from asim_sim.balance import RecoveryCriteria
+
+        episode = self.states[-1].episode
+        answer = self.probe.call(Trigger, '/asim/reset', Trigger.Request())
+        if not answer.success:
+            raise RuntimeError(f'reset refused: {answer.message}')
+        self.probe.spin_until(lambda: self.states[-1].episode > episode, 60, 'the reset')
+        # Rest a moment in the new episode so that the controllers have re-initialised.
+        self.run_until(self.now() + 0.5)
+        request = Push.Request()
+        request.body = case['body']
+        request.point.x, request.point.y, request.point.z = case['point']
+        request.duration = case['duration']
+        request.force.x = (1.0 if case['direction'] == '+x' else -1.0) * impulse / case['duration']
+        start = len(self.states)
+        answer = self.probe.call(Push, '/asim/push', request)
+        if not answer.accepted:
+            raise RuntimeError(f'push refused: {answer.message}')
+        push_end = self.now() + case['duration']
+        self.run_until(push_end + self.settle + 0.01, stop=lambda s: s.fallen)
+        window = [s for s in self.states[start:] if s.episode == self.states[-1].episode]
+        if not window:
+            return False, 'no robot state received after the push'
+        t = np.array([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in window])
+        template, contact = template_and_contact()
+        return RecoveryCriteria(settle_time=self.settle).assess(
+            t, [s.com_x - s.foot_x for s in window], [s.l_x / template.mass for s in window],
+            [s.fallen for s in window], push_end, contact.sole_centre)
+
+
+def bisect(trials: Trials, case: dict, resolution: float, upper: float, log) -> tuple[float, list]:
+    """Largest recovered impulse (N*s) to `resolution`, and every trial (impulse, recovered)."""
+    history = []
+
+    def attempt(j):
+        ok, why = trials.trial(case, j)
+        history.append((j, ok))
+        log(f'{trials.framework:8s} {case["body"]} {case["direction"]} {j:6.2f} N*s: '
+            f'{"recovered" if ok else "FAILED"} ({why})')
+        return ok
+
+    lo, hi = 0.0, None
+    probe_j = 2.0
+    while probe_j <= upper:          # grow until a failure brackets the limit
+        if attempt(probe_j):
+            lo = probe_j
+            probe_j *= 2.0
+        else:
+            hi = probe_j
+            break
+    if hi is None:
+        return lo, history
+    while hi - lo > resolution:
+        mid = 0.5 * (lo + hi)
+        if attempt(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, history
+
+
+def sweep_framework(framework: str, cases: list[dict], args_dict: dict, queue) -> dict:
+    """Run in a child process: all cases for one framework on one graph."""
+    with tempfile.TemporaryDirectory(prefix=f'asim-sweep-{framework}-') as tmp:
+        trials = Trials(framework, Path(tmp), args_dict['settle'], args_dict['sets'])
+        try:
+            out = []
+            for case in cases:
+                best, history = bisect(trials, case, args_dict['resolution'], args_dict['max_impulse'],
+                                       lambda line: queue.put(line))
+                out.append(dict(best=best, history=history))
+            return {framework: out}
+        finally:
+            trials.close()
+
+
+def write_outputs(cases, results, args, j_lip):
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for i, case in enumerate(cases):
+        row = dict(body=case['body'], point=case['point'], direction=case['direction'],
+                   duration=case['duration'], j_lip=round(j_lip, 3), resolution=args.resolution)
+        for fw in ('proposed', 'standard'):
+            row[f'{fw}_max_impulse'] = results[fw][i]['best'] if fw in results else None
+            row[f'{fw}_trials'] = results[fw][i]['history'] if fw in results else []
+        rows.append(row)
+    json_path = args.json or args.out / 'push_sweep.json'
+    json_path.write_text(json.dumps({'cases': rows}, indent=2) + '\n')
+
+    lines = ['| body | point (m, body frame) | direction | duration (s) | proposed (N·s) | standard (N·s) '
+             '| proposed / standard | J_LIP (N·s) |', '|---|---|---|---|---|---|---|---|']
+    for r in rows:
+        p, s = r['proposed_max_impulse'], r['standard_max_impulse']
+        ratio = f'{p / s:.2f}' if p is not None and s else 'n/a'
+        fmt = lambda v: 'n/a' if v is None else f'{v:.2f}'  # noqa: E731
+        lines.append(f'| {r["body"]} | {tuple(r["point"])} | {r["direction"]} | {r["duration"]} | '
+                     f'{fmt(p)} | {fmt(s)} | {ratio} | {r["j_lip"]:.2f} |')
+    lines.append('')
+    lines.append(f'Resolution {args.resolution} N·s; recovered = not fallen and back at rest '
+                 f'{args.settle} s after the push.')
+    (args.out / 'push_sweep.md').write_text('\n'.join(lines) + '\n')
+
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(len(rows), 1, figsize=(9, 1.6 + 1.3 * len(rows)), sharex=True, squeeze=False)
+    for ax, r in zip(axes[:, 0], rows):
+        for k, (fw, colour) in enumerate((('proposed', 'tab:blue'), ('standard', 'tab:orange'))):
+            for j, ok in r[f'{fw}_trials']:
+                ax.plot(j, k, 'o' if ok else 'x', color=colour if ok else 'tab:red', ms=7)
+            best = r[f'{fw}_max_impulse']
+            if best is not None:
+                ax.plot([best], [k], '|', color=colour, ms=22, mew=3)
+        ax.axvline(r['j_lip'], color='k', ls='--', lw=1, label='J_LIP')
+        ax.set_yticks([0, 1], ['proposed', 'standard'])
+        ax.set_ylim(-0.6, 1.6)
+        ax.set_title(f'{r["body"]} at {tuple(r["point"])}, {r["direction"]}, {r["duration"]} s', fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc='upper right', fontsize=8)
+    axes[-1, 0].set_xlabel('push impulse (N·s)   o recovered, x failed, | largest recovered')
+    fig.tight_layout()
+    fig.savefig(args.out / 'push_sweep.png', dpi=110)
+    return rows, json_path
+
+
+def main():
+    args = parse()
+    _bootstrap.ensure_environment(__file__)
+    from asim_interface.robot_models import template_and_contact
+    from asim_interface.template import capture_impulse_limit
+    from asim_sim.balance import RecoveryCriteria
+
+    if args.settle is None:
+        args.settle = RecoveryCriteria().settle_time
+
+    template, contact = template_and_contact()
+    j_lip = capture_impulse_limit(template, contact.half_length)
+    cases = cases_from(args)
+    print(f'{len(cases)} case(s) x {len(args.frameworks)} framework(s); J_LIP = {j_lip:.2f} N*s', flush=True)
+    started = time.monotonic()
+    ctx = multiprocessing.get_context('spawn')
+    manager = ctx.Manager()
+    queue = manager.Queue()
+    settings = dict(settle=args.settle, resolution=args.resolution, max_impulse=args.max_impulse, sets=args.set)
+    results = {}
+    with ctx.Pool(len(args.frameworks)) as pool:
+        pending = [pool.apply_async(sweep_framework, (fw, cases, settings, queue)) for fw in args.frameworks]
+        while pending:
+            while not queue.empty():
+                print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
+            for job in [j for j in pending if j.ready()]:
+                results.update(job.get())
+                pending.remove(job)
+            time.sleep(0.2)
+        while not queue.empty():
+            print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
+    rows, json_path = write_outputs(cases, results, args, j_lip)
+    print((args.out / 'push_sweep.md').read_text())
+    print(f'wrote {json_path}, {args.out / "push_sweep.md"}, {args.out / "push_sweep.png"} '
+          f'in {time.monotonic() - started:.0f} s')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,53 @@
+"""Both frameworks in the same harness (lockstep, through scripts/run.sh): the standard LIP MPC +
+QP tracker balances and both recover a small push with /asim/reset between trials."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from asim_msgs.msg import LipTrajectory, RobotState
+from asim_msgs.srv import Push
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from asim_interface.robot_models import template_and_contact
+from asim_sim.balance import RecoveryCriteria
+from asim_sim.messages import stamp_ns
+
+PROBE = f'test_probe_{os.getpid()}'
+TEMPLATE, CONTACT = template_and_contact()
+
+
+@pytest.mark.parametrize('framework', ['proposed', 'standard'])
+def test_small_push_is_recovered_after_a_reset(graph_factory, framework):
+    graph, probe = graph_factory('--framework', framework, '--mode', 'lockstep', '--no-record',
+                                 '--wait-for', PROBE)
+    states = probe.record(RobotState, '/asim/robot_state', depth=1000)
+    plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=100)
+    # Last: lockstep starts once this probe is on /joint_states.
+    probe.record(JointState, '/joint_states', depth=1000)
+    probe.spin_until(lambda: states and stamp_ns(states[-1]) > 0.5e9, 120, 'the graph to run')
+    probe.spin_until(lambda: plans, 60, 'a template plan')
+    assert plans[-1].framework == framework
+    # A reset first, as between the trials of a sweep: the controllers re-initialise.
+    assert probe.call(Trigger, '/asim/reset', Trigger.Request()).success
+    probe.spin_until(lambda: states[-1].episode == 1, 30, 'the reset')
+    reset_at = stamp_ns(states[-1])
+    probe.spin_until(lambda: stamp_ns(states[-1]) > reset_at + 0.5e9, 60, 'rest after the reset')
+    request = Push.Request()
+    request.body, request.point.z, request.duration = 'link3', 1.0, 0.1
+    request.force.x = 10.0                  # 1 N*s, a fifth of the LIP's capture impulse
+    assert probe.call(Push, '/asim/push', request).accepted
+    push_at = stamp_ns(states[-1])
+    criteria = RecoveryCriteria()
+    end = push_at + int((0.1 + criteria.settle_time + 0.05) * 1e9)
+    probe.spin_until(lambda: stamp_ns(states[-1]) > end or states[-1].fallen, 300, 'the push to settle')
+    window = [s for s in states if stamp_ns(s) >= push_at]
+    t = np.array([stamp_ns(s) / 1e9 for s in window])
+    recovered, why = criteria.assess(t, [s.com_x - s.foot_x for s in window],
+                                     [s.l_x / TEMPLATE.mass for s in window], [s.fallen for s in window],
+                                     push_at / 1e9 + 0.1, CONTACT.sole_centre)
+    assert recovered, why
+    assert max(abs(s.l_x) for s in window) > 0.3   # the push did move the robot
+    assert any(p.episode == 1 and p.template_reset for p in plans)
