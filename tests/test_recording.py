@@ -1,0 +1,127 @@
+"""Recording the real graph: a complete bag of a 30 s realtime run, read by an independent
+reader, and a replay that makes fresh controllers give the recorded answers again."""
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+from asim_msgs.msg import JointTorque, MomentumRate, RobotState
+from sensor_msgs.msg import JointState
+
+from asim_sim.bag import BagReader
+from asim_sim.graph import ROOT
+from asim_sim.messages import stamp_ns
+
+PROBE = f'test_probe_{os.getpid()}'
+PERIOD_NS = 1_000_000
+
+
+def only_bag(folder: Path) -> Path:
+    bags = sorted(folder.glob('*.mcap'))
+    assert len(bags) == 1, bags
+    return bags[0]
+
+
+def decode_with_rosbags(path: Path, topics: set[str]) -> dict[str, list]:
+    """Messages decoded by rosbags (its own CDR decoder) from the schemas stored in the bag."""
+    from rosbags.highlevel import AnyReader
+
+    out = {t: [] for t in topics}
+    with AnyReader([path]) as reader:
+        for conn, _, raw in reader.messages():
+            if conn.topic in out:
+                out[conn.topic].append(reader.deserialize(raw, conn.msgtype))
+    return out
+
+
+def test_a_30_s_realtime_run_is_recorded_completely(graph_factory, tmp_path):
+    bags = tmp_path / 'bags'
+    graph, probe = graph_factory('--mode', 'realtime', '--duration', '30', '--bag-dir', str(bags),
+                                 '--wait-for', PROBE)
+    live = probe.record(RobotState, '/asim/robot_state', depth=5000)
+    probe.record(JointState, '/joint_states', depth=5000)
+    probe.spin_until(lambda: graph.proc.poll() is not None, 180, 'the 30 s run to end')
+    assert graph.proc.returncode == 0, graph.log()[-3000:]
+    path = only_bag(bags)
+
+    reader = BagReader(path)
+    assert not reader.truncated, reader.problem
+    sequences: dict[str, list[int]] = {}
+    for m in reader.messages():
+        sequences.setdefault(m.topic, []).append(m.sequence)
+    # Every topic of the contract that the proposed graph publishes is there, each one gap-free:
+    # the publishers' sequence numbers run 1, 2, 3, ... up to the last message sent.
+    # (/diagnostics has a publisher per node, so its sequence numbers interleave: not checked.)
+    for topic in ('/clock', '/joint_states', '/asim/robot_state', '/asim/lip_trajectory',
+                  '/asim/momentum_rate', '/asim/certificate', '/asim/joint_torque'):
+        seq = sorted(sequences.get(topic, []))
+        assert seq, f'{topic} missing from the bag'
+        assert seq == list(range(seq[0], seq[0] + len(seq))), f'{topic}: gaps in {seq[:5]}...'
+    # The sim does not step before the recorder is subscribed: its topics are there from the first.
+    for topic in ('/clock', '/joint_states', '/asim/robot_state'):
+        assert min(sequences[topic]) == 1, f'{topic}: the first messages are missing'
+
+    decoded = decode_with_rosbags(path, {'/joint_states', '/asim/robot_state'})
+    stamps = [stamp_ns(m) for m in decoded['/joint_states']]
+    # One state per control period from the first to the last step, the last one included.
+    assert stamps == list(range(0, 30_000 * PERIOD_NS + 1, PERIOD_NS))
+    recorded = {stamp_ns(m): m for m in decoded['/asim/robot_state']}
+    assert len(recorded) == 30_001
+    compared = 0
+    for msg in live:
+        other = recorded[stamp_ns(msg)]
+        for field in ('com_x', 'com_z', 'k', 'l_x', 'contact_fz', 'foot_pitch'):
+            assert getattr(other, field) == getattr(msg, field), field
+        assert list(other.joint_position) == list(msg.joint_position)
+        compared += 1
+    assert compared > 20_000
+
+
+def test_replayed_states_and_plans_reproduce_the_recorded_commands(graph_factory, tmp_path):
+    bags = tmp_path / 'bags'
+    graph, probe = graph_factory('--mode', 'lockstep', '--duration', '3', '--bag-dir', str(bags),
+                                 '--set', 'mpc.template_offset_x=0.03')
+    probe.spin_until(lambda: graph.proc.poll() is not None, 180, 'the recorded run to end')
+    assert graph.proc.returncode == 0, graph.log()[-3000:]
+    path = only_bag(bags)
+    original = decode_with_rosbags(path, {'/asim/momentum_rate', '/asim/joint_torque'})
+
+    # A fresh interface and wbc, fed only with the recorded states and plans.
+    controllers, watcher = graph_factory('--only', 'interface,wbc', '--mode', 'lockstep')
+    commands = watcher.record(MomentumRate, '/asim/momentum_rate', depth=10000)
+    torques = watcher.record(JointTorque, '/asim/joint_torque', depth=10000)
+    watcher.spin_until(lambda: watcher.node.count_publishers('/asim/joint_torque') > 0
+                       and watcher.node.count_subscribers('/asim/lip_trajectory') > 0,
+                       60, 'the controllers to start')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(controllers.domain_id))
+    replay = subprocess.Popen([str(ROOT / 'scripts' / 'replay.sh'), str(path), '--rate', '0.25', '--quiet',
+                               '--topics', '/joint_states', '/asim/lip_trajectory'],
+                              env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        watcher.spin_until(lambda: replay.poll() is not None, 120, 'the replay to finish')
+        last = max(stamp_ns(m) for m in original['/asim/joint_torque'])
+        watcher.spin_until(lambda: torques and stamp_ns(torques[-1]) >= last, 30, 'the last answer')
+    finally:
+        if replay.poll() is None:
+            replay.kill()
+        output = replay.communicate(timeout=10)[0]
+    assert replay.returncode == 0, output
+
+    recorded_u = {stamp_ns(m): (m.k_dot, m.l_x_dot, m.l_z_dot) for m in original['/asim/momentum_rate']}
+    recorded_tau = {stamp_ns(m): list(m.effort) for m in original['/asim/joint_torque']}
+    replayed_u = {stamp_ns(m): (m.k_dot, m.l_x_dot, m.l_z_dot) for m in commands}
+    replayed_tau = {stamp_ns(m): list(m.effort) for m in torques}
+    # The controllers keep only the newest state (control QoS): under load a replayed state can
+    # be skipped; every state they did answer must be answered exactly as in the recorded run.
+    common = sorted(set(recorded_u) & set(replayed_u))
+    assert len(common) > 0.6 * len(recorded_u), (len(common), len(recorded_u))
+    for t in common:
+        assert np.allclose(replayed_u[t], recorded_u[t], rtol=1e-9, atol=1e-9), t
+    common_tau = sorted(set(recorded_tau) & set(replayed_tau))
+    assert len(common_tau) > 0.6 * len(recorded_tau)
+    for t in common_tau:
+        assert np.allclose(replayed_tau[t], recorded_tau[t], rtol=1e-9, atol=1e-9), t
+    # The run did something worth reproducing: the template offset pulls the robot.
+    assert max(abs(u[1]) for u in recorded_u.values()) > 0.01
