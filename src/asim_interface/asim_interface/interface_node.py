@@ -17,7 +17,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import rclpy
 from asim_msgs.msg import Certificate, LipTrajectory, MomentumRate, PushEvent
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -32,7 +31,7 @@ from .centroidal import CentroidalModel
 from .certificate import CertifiedBound
 from .cwc import satisfies_exact_cwc
 from .parameters import declare_design
-from .plan import Plan, plan_ready_for
+from .plan import Plan, PlanBook, plan_ready_for
 from .robot_models import template_and_contact
 from .template import IX, lip_state
 
@@ -57,7 +56,8 @@ class InterfaceNode(Node):
         self.certifier = CertifiedBound(self.design, tolerance, floor)
         self.centroidal = CentroidalModel()
         self.drops = DropCounter(self.get_logger())
-        self.plan: Plan | None = None
+        self.plans = PlanBook()
+        self.plan: Plan | None = None      # the plan the current state uses
         self.plan_used_ns = -1
         self.held: tuple[np.ndarray, float] | None = None
         self.pending: dict[int, tuple[np.ndarray, float]] = {}    # states waiting for their plan
@@ -83,10 +83,10 @@ class InterfaceNode(Node):
         except MalformedMessage as exc:
             self.drops.drop('/asim/lip_trajectory', str(exc))
             return
-        if self.plan is not None and plan.stamp_ns < self.plan.stamp_ns:
-            self.drops.drop('/asim/lip_trajectory', 'plan older than the current one')
+        reason = self.plans.add(plan)
+        if reason:
+            self.drops.drop('/asim/lip_trajectory', reason)
             return
-        self.plan = plan
         self.process_pending()
 
     def on_joint_state(self, msg: JointState):
@@ -118,9 +118,10 @@ class InterfaceNode(Node):
     def process_pending(self):
         for t in sorted(self.pending):
             x_task, since = self.pending[t]
-            if not plan_ready_for(self.plan, t, self.mode, since, self.lockstep_plan_wait):
+            if not plan_ready_for(self.plans.latest, t, self.mode, since, self.lockstep_plan_wait):
                 break
             del self.pending[t]
+            self.plan = self.plans.for_state(t)
             self.command(t, x_task)
 
     def template_now(self, t: int) -> tuple[np.ndarray, float, bool]:

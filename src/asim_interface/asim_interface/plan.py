@@ -51,3 +51,33 @@ def plan_ready_for(plan: Plan | None, t: int, mode: str, waiting_since: float, w
         return True
     needed = t - t % plan.replan_ns
     return plan.stamp_ns >= needed or time.monotonic() - waiting_since > wait
+
+
+class PlanBook:
+    """The last few plans, so that a state at t uses the newest plan made at or before t (a
+    plan from after t would describe the template from a later start)."""
+
+    def __init__(self, keep: int = 8):
+        self.keep = keep
+        self.plans: list[Plan] = []
+
+    @property
+    def latest(self) -> Plan | None:
+        return self.plans[-1] if self.plans else None
+
+    def add(self, plan: Plan) -> str:
+        """Empty string when kept, otherwise why the plan was dropped."""
+        if self.plans and plan.stamp_ns < self.plans[-1].stamp_ns:
+            return 'plan older than the current one'
+        if self.plans and plan.stamp_ns == self.plans[-1].stamp_ns:
+            self.plans[-1] = plan
+        else:
+            self.plans = (self.plans + [plan])[-self.keep:]
+        return ''
+
+    def for_state(self, t: int) -> Plan | None:
+        """The newest plan made at or before t (the oldest one kept if all are newer)."""
+        for plan in reversed(self.plans):
+            if plan.stamp_ns <= t:
+                return plan
+        return self.plans[0] if self.plans else None

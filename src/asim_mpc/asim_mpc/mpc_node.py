@@ -13,7 +13,6 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-import rclpy
 from asim_msgs.msg import LipTrajectory, RobotState
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message

@@ -115,7 +115,7 @@ class SimNode(Node):
         self.rtf_mark = (time.monotonic(), 0)
         self.diagnostics = Diagnostics(self, self.report)
 
-        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.clock_pub = self.create_publisher(Clock, '/clock', STATE_QOS)
         self.joint_pub = self.create_publisher(JointState, '/joint_states', STATE_QOS)
         self.state_pub = self.create_publisher(RobotState, '/asim/robot_state', STATE_QOS)
         self.push_pub = self.create_publisher(PushEvent, '/asim/push_event', 10)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import time
 
-import rclpy
 from asim_msgs.msg import JointTorque, LipTrajectory, MomentumRate
 import numpy as np
 from rclpy.node import Node
@@ -21,9 +20,9 @@ from asim_sim import robot
 from asim_sim.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
 from asim_sim.messages import CONTROL_QOS, STATE_QOS, DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
 from asim_sim.node_main import run_node
-from asim_sim.params import ParameterError, declare
+from asim_sim.params import declare
 
-from asim_interface.plan import Plan, plan_ready_for
+from asim_interface.plan import Plan, PlanBook, plan_ready_for
 from asim_interface.robot_models import template_and_contact
 
 from .feedback_linearization import FeedbackLinearization, damping_torque
@@ -55,7 +54,7 @@ class WbcNode(Node):
                 kp_com=declare(self, 'qp_kp_com', 'floats', '1/s^2 (x, z)', lambda v: len(v) == 2 and min(v) >= 0),
                 kd_com=declare(self, 'qp_kd_com', 'floats', '1/s (x, z)', lambda v: len(v) == 2 and min(v) >= 0),
                 kd_angular=declare(self, 'qp_kd_angular', float, '1/s', lambda v: v >= 0))
-            self.plan: Plan | None = None
+            self.plans = PlanBook()
             self.lockstep_plan_wait = declare(self, 'lockstep_plan_wait', float, 's', lambda v: v > 0)
             self.plan_timeout_ns = int(declare(self, 'plan_timeout', float, 's', lambda v: v > 0) * 1e9)
         self.drops = DropCounter(self.get_logger())
@@ -106,7 +105,8 @@ class WbcNode(Node):
 
     def command_is_stale(self, t: int) -> bool:
         if self.framework == 'standard':
-            return t - (self.plan.stamp_ns if self.plan is not None else 0) > self.plan_timeout_ns
+            latest = self.plans.latest
+            return t - (latest.stamp_ns if latest is not None else 0) > self.plan_timeout_ns
         return t - max(self.latest_command_ns, 0) > self.command_timeout_ns
 
     def on_command(self, msg: MomentumRate):
@@ -130,23 +130,24 @@ class WbcNode(Node):
         except MalformedMessage as exc:
             self.drops.drop('/asim/lip_trajectory', str(exc))
             return
-        if self.plan is not None and plan.stamp_ns < self.plan.stamp_ns:
-            self.drops.drop('/asim/lip_trajectory', 'plan older than the current one')
+        reason = self.plans.add(plan)
+        if reason:
+            self.drops.drop('/asim/lip_trajectory', reason)
             return
-        self.plan = plan
         self.track_pending()
 
     def track_pending(self):
         """Standard framework: answer the states whose plan is there, oldest first."""
         for t in sorted(self.states):
             q, v, since = self.states[t]
-            if not plan_ready_for(self.plan, t, self.mode, since, self.lockstep_plan_wait):
+            if not plan_ready_for(self.plans.latest, t, self.mode, since, self.lockstep_plan_wait):
                 break
-            if t - self.plan.stamp_ns > self.plan_timeout_ns:
+            plan = self.plans.for_state(t)
+            if t - plan.stamp_ns > self.plan_timeout_ns:
                 break   # a stale plan: the watchdog answers
             del self.states[t]
             self.step_timer.start()
-            x_lip, _, x_ddot = self.plan.lip_acceleration_at(self.template, t)
+            x_lip, _, x_ddot = plan.lip_acceleration_at(self.template, t)
             result = self.tracker.compute(q, v, float(x_lip[0]), float(x_lip[3]), x_ddot)
             self.counts['answered'] += 1
             self.counts['saturated'] += int(result.saturated)
