@@ -102,3 +102,5 @@ def peek_stamp_ns(raw: bytes) -> int:
 # queues, so that recorders and probes with deep queues of their own lose nothing.
 CONTROL_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+# Plans come ten times less often and each one matters to the states of its period: keep a few.
+PLAN_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 
 from asim_sim import robot
 from asim_sim.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
-from asim_sim.messages import CONTROL_QOS, STATE_QOS, DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
+from asim_sim.messages import CONTROL_QOS, PLAN_QOS, STATE_QOS, DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
 from asim_sim.node_main import run_node
 from asim_sim.params import declare
 
@@ -61,6 +61,7 @@ class WbcNode(Node):
         self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.commands: dict[int, np.ndarray] = {}
         self.latest_command_ns = -1
+        self.first_state_ns: int | None = None
         self.answered_ns = -1
         self.counts = {'answered': 0, 'watchdog': 0, 'saturated': 0, 'qp_not_converged': 0}
         self.watchdog_active = False
@@ -72,7 +73,7 @@ class WbcNode(Node):
         if self.framework == 'proposed':
             self.create_subscription(MomentumRate, '/asim/momentum_rate', self.on_command, CONTROL_QOS)
         else:
-            self.create_subscription(LipTrajectory, '/asim/lip_trajectory', self.on_plan, CONTROL_QOS)
+            self.create_subscription(LipTrajectory, '/asim/lip_trajectory', self.on_plan, PLAN_QOS)
         self.get_logger().info(f'wbc ready: framework={self.framework}, torque limit {torque_limit} N*m')
 
     def on_joint_state(self, msg: JointState):
@@ -89,6 +90,8 @@ class WbcNode(Node):
         if t <= self.answered_ns:
             self.drops.drop('/joint_states', 'stamp not newer than the last answered state')
             return
+        if self.first_state_ns is None:
+            self.first_state_ns = t
         self.states[t] = (q, v, time.monotonic())
         if self.framework == 'standard':
             self.track_pending()
@@ -107,7 +110,10 @@ class WbcNode(Node):
         if self.framework == 'standard':
             latest = self.plans.latest
             return t - (latest.stamp_ns if latest is not None else 0) > self.plan_timeout_ns
-        return t - max(self.latest_command_ns, 0) > self.command_timeout_ns
+        # Before the first command, staleness counts from the first state this node saw, so that
+        # a wbc joining a running graph gives the interface `command_timeout` to answer.
+        reference = self.latest_command_ns if self.latest_command_ns >= 0 else self.first_state_ns
+        return t - reference > self.command_timeout_ns
 
     def on_command(self, msg: MomentumRate):
         u = (msg.k_dot, msg.l_x_dot, msg.l_z_dot)
