@@ -7,10 +7,8 @@ import os
 from pathlib import Path
 
 import numpy as np
-import pytest
 from asim_msgs.msg import JointTorque, LipTrajectory, MomentumRate, RobotState
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from asim_sim.bag import BagReader
@@ -56,14 +54,14 @@ def test_a_30_s_realtime_run_is_recorded_completely(graph_factory, tmp_path):
     # Every topic of the contract that the proposed graph publishes is there, each one gap-free:
     # the publishers' sequence numbers run 1, 2, 3, ... up to the last message sent.
     # (/diagnostics has a publisher per node, so its sequence numbers interleave: not checked.)
+    # From the first message on: the sim does not step before the recorder is subscribed, and
+    # the publishers are transient local, so a recorder that matches a controller late still
+    # receives what that controller sent before.
     for topic in ('/clock', '/joint_states', '/asim/robot_state', '/asim/lip_trajectory',
                   '/asim/momentum_rate', '/asim/certificate', '/asim/joint_torque'):
         seq = sorted(sequences.get(topic, []))
         assert seq, f'{topic} missing from the bag'
-        assert seq == list(range(seq[0], seq[0] + len(seq))), f'{topic}: gaps in {seq[:5]}...'
-    # The sim does not step before the recorder is subscribed: its topics are there from the first.
-    for topic in ('/clock', '/joint_states', '/asim/robot_state'):
-        assert min(sequences[topic]) == 1, f'{topic}: the first messages are missing'
+        assert seq == list(range(1, len(seq) + 1)), f'{topic}: gaps or a late start in {seq[:5]}...'
 
     decoded = decode_with_rosbags(path, {'/joint_states', '/asim/robot_state'})
     stamps = [stamp_ns(m) for m in decoded['/joint_states']]
@@ -81,8 +79,6 @@ def test_a_30_s_realtime_run_is_recorded_completely(graph_factory, tmp_path):
     assert compared > 20_000
 
 
-@pytest.mark.skip(reason='not reliable yet: about one run in three the fresh controllers never answer the '
-                         'first replayed state (start-up handshake of the paced replay)')
 def test_replayed_states_and_plans_reproduce_the_recorded_commands(graph_factory, tmp_path):
     bags = tmp_path / 'bags'
     graph, probe = graph_factory('--mode', 'lockstep', '--duration', '3', '--bag-dir', str(bags),
@@ -92,8 +88,12 @@ def test_replayed_states_and_plans_reproduce_the_recorded_commands(graph_factory
     path = only_bag(bags)
     original = decode_with_rosbags(path, {'/asim/momentum_rate', '/asim/joint_torque'})
 
-    # A fresh interface and wbc, fed only with the recorded states and plans, in the recorded
-    # order and paced like lockstep: the next state goes out once the previous one is answered.
+    # A fresh interface and wbc, fed only with the recorded states and plans, paced like
+    # lockstep: the next state goes out once the previous one is answered. The order is causal,
+    # by header stamp (a plan answers the state of its stamp), not the bag's order of reception.
+    states, plans = {}, {}
+    for m in BagReader(path).messages(topics=['/joint_states', '/asim/lip_trajectory']):
+        (states if m.topic == '/joint_states' else plans)[peek_stamp_ns(m.data)] = m.data
     controllers, watcher = graph_factory('--only', 'interface,wbc', '--mode', 'lockstep')
     commands = watcher.record(MomentumRate, '/asim/momentum_rate', depth=10000)
     torques = watcher.record(JointTorque, '/asim/joint_torque', depth=10000)
@@ -101,36 +101,34 @@ def test_replayed_states_and_plans_reproduce_the_recorded_commands(graph_factory
                        and watcher.node.count_subscribers('/asim/lip_trajectory') > 0
                        and watcher.node.count_subscribers('/joint_states') >= 2,
                        60, 'the controllers to start')
-    types = {'/joint_states': JointState, '/asim/lip_trajectory': LipTrajectory, '/clock': Clock}
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-    publishers = {topic: watcher.node.create_publisher(msg_type, topic, qos) for topic, msg_type in types.items()}
-    watcher.spin_until(lambda: all(p.get_subscription_count() > 0 for t, p in publishers.items() if t != '/clock'),
+    state_pub = watcher.node.create_publisher(JointState, '/joint_states', qos)
+    plan_pub = watcher.node.create_publisher(LipTrajectory, '/asim/lip_trajectory', qos)
+    watcher.spin_until(lambda: state_pub.get_subscription_count() >= 2 and plan_pub.get_subscription_count() >= 1,
                        60, 'the controllers to subscribe')
-    def wait_for_answer(t, timeout=20.0):
-        watcher.spin_until(lambda: torques and stamp_ns(torques[-1]) >= t, timeout, f'the answer to {t} ns')
 
-    previous, first = None, []
-    for m in BagReader(path).messages(topics=list(types)):
-        if m.topic == '/joint_states':
-            t = peek_stamp_ns(m.data)
-            if previous is not None and t > previous:
-                if not first[-1:] or first[-1] is not None:
-                    # Like the sim, repeat the first state (and its plan) until it is answered:
-                    # the fresh controllers may still be discovering one another.
-                    for _ in range(10):
-                        try:
-                            wait_for_answer(previous, timeout=2.0)
-                            break
-                        except AssertionError:
-                            for topic, data in first:
-                                publishers[topic].publish(data)
-                    first.append(None)
-                wait_for_answer(previous)         # (the plan of a state follows it in the bag)
-            previous = t
-        if not first or first[-1] is not None:
-            first.append((m.topic, m.data))
-        publishers[m.topic].publish(m.data)       # the recorded bytes, unchanged
-    wait_for_answer(previous)
+    def answered(t):
+        return bool(torques) and stamp_ns(torques[-1]) >= t
+
+    def send(t):
+        state_pub.publish(states[t])             # the recorded bytes, unchanged
+        if t in plans:
+            plan_pub.publish(plans[t])
+
+    stamps = sorted(states)
+    # Like the sim, repeat the first state (and its plan) until it is answered: the fresh
+    # controllers may still be discovering the publishers (and one another).
+    for _ in range(30):
+        send(stamps[0])
+        try:
+            watcher.spin_until(lambda: answered(stamps[0]), 1.0, 'the first answer')
+            break
+        except AssertionError:
+            pass
+    for t in stamps:
+        if t != stamps[0]:
+            send(t)
+        watcher.spin_until(lambda: answered(t), 20.0, f'the answer to the state at {t} ns')
 
     recorded_u = {stamp_ns(m): (m.k_dot, m.l_x_dot, m.l_z_dot) for m in original['/asim/momentum_rate']}
     recorded_tau = {stamp_ns(m): list(m.effort) for m in original['/asim/joint_torque']}

@@ -8,6 +8,10 @@ from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+DIAGNOSTICS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -40,7 +44,8 @@ class Diagnostics:
         self.node = node
         self.report = report          # () -> (level, message, {key: value})
         self.period = period
-        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # Transient local like every publisher of the graph: a late recorder still gets it.
+        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self._next = time.monotonic() + period
 
     def maybe_publish(self, stamp=None):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[3]))
 _domains = itertools.count()
@@ -87,9 +87,12 @@ class Probe:
         self.executor.add_node(self.node)
         self.received: dict[str, list] = {}
 
-    def record(self, msg_type, topic: str, depth: int = 1000):
+    def record(self, msg_type, topic: str, depth: int = 1000, history: bool = True):
+        """Keeps every message of `topic`. With `history` the reader is transient local, like
+        the graph's publishers: what they sent before the probe matched them still arrives."""
         self.received[topic] = []
-        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+        durability = DurabilityPolicy.TRANSIENT_LOCAL if history else DurabilityPolicy.VOLATILE
+        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, durability=durability)
         self.node.create_subscription(msg_type, topic, self.received[topic].append, qos)
         return self.received[topic]
 

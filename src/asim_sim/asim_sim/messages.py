@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from . import robot
 
@@ -98,9 +98,19 @@ def peek_stamp_ns(raw: bytes) -> int:
 
 # Subscriptions of the control loop keep only the newest sample: a node that falls behind
 # skips to the present instead of answering a backlog of states nobody waits for any more (in
-# lockstep there is one state in flight, so nothing is skipped). Publishers keep deep reliable
-# queues, so that recorders and probes with deep queues of their own lose nothing.
+# lockstep there is one state in flight, so nothing is skipped).
 CONTROL_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+# Events where every one counts (pushes).
 STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 # Plans come ten times less often and each one matters to the states of its period: keep a few.
 PLAN_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Every publisher of the graph keeps its last seconds of messages for late readers: discovery
+# between two given processes sometimes takes seconds here, and a recorder (or a probe) that
+# matches a publisher late still receives what it missed. Volatile readers (the controllers)
+# are compatible with it and get nothing old.
+PUBLISH_DEPTH = 5000
+PUBLISH_QOS = QoSProfile(depth=PUBLISH_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Readers that want that history: the recorder and test probes.
+HISTORY_QOS = QoSProfile(depth=PUBLISH_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -29,15 +29,19 @@ How messages are taken
     the loop sleeps. Because the node does not spin, it serves no parameter services.
 
 QoS
-    Reliable, volatile, KEEP_LAST(``queue_depth``) readers, created at start so that they match
-    publishers as soon as those appear. KEEP_LAST (not KEEP_ALL) so that a recorder that falls
-    behind can never block or slow down the publishers of the control loop. If a publisher that
-    only offers best effort shows up, the topic's reader is re-created best effort (a reliable
-    reader would never match it), and a warning says so.
+    Reliable, transient-local, KEEP_LAST(``queue_depth``) readers, created at start so that they
+    match publishers as soon as those appear. Every publisher of the graph is transient local
+    with a history of a few seconds (asim_sim.messages.PUBLISH_QOS): when discovery between the
+    recorder and a node is slow, the messages published before they matched still arrive.
+    KEEP_LAST (not KEEP_ALL) so that a recorder that falls behind can never block or slow down
+    the publishers of the control loop. If a publisher that only offers best effort or volatile
+    durability shows up (a reader asking for more would never match it), the topic's reader is
+    re-created with what that publisher offers, and a warning says so.
 
 Times (the choice rosbag2 makes too)
     log time     = reception time of the message (the middleware's receive timestamp, system
-                   clock, ns since the Unix epoch). Replay paces by it.
+                   clock, ns since the Unix epoch). Replay paces by it. History that a publisher
+                   delivers when it matches the recorder late is logged when it arrives.
     publish time = the publisher's source timestamp (system clock when it was sent).
     sequence     = the publisher's sequence number (mod 2**32).
     Simulation time is not a per-message MCAP field: it is in /clock (recorded like any topic)
@@ -123,7 +127,7 @@ def import_message(type_name: str):
 
 
 class _Topic:
-    __slots__ = ('topic', 'type_name', 'msg_type', 'sub', 'reliability', 'channel_id',
+    __slots__ = ('topic', 'type_name', 'msg_type', 'sub', 'reliability', 'durability', 'channel_id',
                  'count', 'warned', 'publishers', 'last_seq', 'gaps')
 
     def __init__(self, topic, type_name, msg_type):
@@ -132,6 +136,7 @@ class _Topic:
         self.msg_type = msg_type
         self.sub = None
         self.reliability = ReliabilityPolicy.RELIABLE
+        self.durability = DurabilityPolicy.TRANSIENT_LOCAL
         self.channel_id: Optional[int] = None
         self.count = 0
         self.warned: set = set()
@@ -159,17 +164,19 @@ class Recorder:
                                  f'not recording it')
                 continue
             entry = _Topic(topic, type_name, msg_type)
-            self._subscribe(entry, ReliabilityPolicy.RELIABLE)
+            self._subscribe(entry, entry.reliability, entry.durability)
             self.topics.append(entry)
 
-    def _subscribe(self, entry: _Topic, reliability: ReliabilityPolicy) -> None:
+    def _subscribe(self, entry: _Topic, reliability: ReliabilityPolicy,
+                   durability: DurabilityPolicy) -> None:
         if entry.sub is not None:
             self.node.destroy_subscription(entry.sub)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.queue_depth,
-                         reliability=reliability, durability=DurabilityPolicy.VOLATILE)
+                         reliability=reliability, durability=durability)
         entry.sub = self.node.create_subscription(entry.msg_type, entry.topic, _never_called,
                                                   qos, raw=True)
         entry.reliability = reliability
+        entry.durability = durability
 
     # -- the hot path ------------------------------------------------------------------------
     def drain(self) -> int:
@@ -242,7 +249,8 @@ class Recorder:
         return entry.channel_id
 
     def check_graph(self) -> None:
-        """Adapts a reader to best-effort publishers; warns about publishers of another type."""
+        """Adapts a reader to publishers that offer less (best effort, volatile); warns about
+        publishers of another type."""
         for entry in self.topics:
             infos = self.node.get_publishers_info_by_topic(entry.topic)
             entry.publishers = sum(1 for i in infos if i.topic_type == entry.type_name)
@@ -251,15 +259,22 @@ class Recorder:
                     entry.warned.add(info.topic_type)
                     self.log.warning(f'{entry.topic}: a publisher offers type {info.topic_type},'
                                      f' the recorder expects {entry.type_name}; not recorded')
-            best_effort = any(
-                info.topic_type == entry.type_name
-                and int(info.qos_profile.reliability) == int(ReliabilityPolicy.BEST_EFFORT)
-                for info in infos)
-            if best_effort and entry.reliability == ReliabilityPolicy.RELIABLE:
-                self.drain()
-                self._subscribe(entry, ReliabilityPolicy.BEST_EFFORT)
+            offers = [info.qos_profile for info in infos if info.topic_type == entry.type_name]
+            best_effort = any(int(q.reliability) == int(ReliabilityPolicy.BEST_EFFORT)
+                              for q in offers)
+            volatile = any(int(q.durability) == int(DurabilityPolicy.VOLATILE) for q in offers)
+            reliability, durability = entry.reliability, entry.durability
+            if best_effort and reliability == ReliabilityPolicy.RELIABLE:
+                reliability = ReliabilityPolicy.BEST_EFFORT
                 self.log.warning(f'{entry.topic}: a publisher offers only best effort; '
                                  f'recording it best effort (messages can be lost)')
+            if volatile and durability == DurabilityPolicy.TRANSIENT_LOCAL:
+                durability = DurabilityPolicy.VOLATILE
+                self.log.warning(f'{entry.topic}: a publisher is volatile; recording it volatile '
+                                 f'(what it sent before the recorder matched it is lost)')
+            if (reliability, durability) != (entry.reliability, entry.durability):
+                self.drain()
+                self._subscribe(entry, reliability, durability)
 
     def counts(self) -> Dict[str, int]:
         return {e.topic: e.count for e in self.topics if e.count}

@@ -25,7 +25,7 @@ from . import robot
 from .balance import FallThresholds
 from .diagnostics import ERROR, OK, WARN, Diagnostics
 from .node_main import run_node
-from .messages import CONTROL_QOS, STATE_QOS, Throttle, ns_from_stamp, stamp_from_ns
+from .messages import CONTROL_QOS, PUBLISH_QOS, Throttle, ns_from_stamp, stamp_from_ns
 from .params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
 
@@ -115,10 +115,10 @@ class SimNode(Node):
         self.rtf_mark = (time.monotonic(), 0)
         self.diagnostics = Diagnostics(self, self.report)
 
-        self.clock_pub = self.create_publisher(Clock, '/clock', STATE_QOS)
-        self.joint_pub = self.create_publisher(JointState, '/joint_states', STATE_QOS)
-        self.state_pub = self.create_publisher(RobotState, '/asim/robot_state', STATE_QOS)
-        self.push_pub = self.create_publisher(PushEvent, '/asim/push_event', 10)
+        self.clock_pub = self.create_publisher(Clock, '/clock', PUBLISH_QOS)
+        self.joint_pub = self.create_publisher(JointState, '/joint_states', PUBLISH_QOS)
+        self.state_pub = self.create_publisher(RobotState, '/asim/robot_state', PUBLISH_QOS)
+        self.push_pub = self.create_publisher(PushEvent, '/asim/push_event', PUBLISH_QOS)
         self.torque_sub = self.create_subscription(JointTorque, '/asim/joint_torque', self.on_torque, CONTROL_QOS)
         self.create_service(Push, '/asim/push', self.on_push)
         self.create_service(Trigger, '/asim/reset', self.on_reset)
