@@ -30,6 +30,7 @@ class Plan:
         self.stamp_ns = stamp_ns(msg)
         self.replan_ns = int(round(msg.replan_period * 1e9))
         self.template_reset = msg.template_reset
+        self.received = time.monotonic()      # wall time, to tell a slow MPC from a gone one
 
     def template_at(self, template, t_ns: int):
         return template_on_plan(template, self.t, self.lip_x, self.lip_l_x, self.u_lip,
@@ -42,15 +43,17 @@ class Plan:
 
 
 def plan_ready_for(plan: Plan | None, t: int, mode: str, waiting_since: float, wait: float) -> bool:
-    """Whether the state at t may use `plan`. In realtime any plan will do (the newest one); in
+    """Whether the state at t may use `plan`, the newest one. In realtime any plan will do; in
     lockstep the state waits for the plan of its replanning period, so that runs are
-    deterministic, unless it has waited `wait` s of wall time (the MPC may be gone)."""
+    deterministic, unless it has waited `wait` s of wall time or no plan has come for that long
+    (the MPC is gone: states are answered at once, on the stale plan, until it is back)."""
     if plan is None:
         return False
     if mode == 'realtime':
         return True
     needed = t - t % plan.replan_ns
-    return plan.stamp_ns >= needed or time.monotonic() - waiting_since > wait
+    now = time.monotonic()
+    return plan.stamp_ns >= needed or now - waiting_since > wait or now - plan.received > wait
 
 
 class PlanBook:

@@ -36,6 +36,12 @@ def test_lockstep_waits_for_the_plan_of_the_period():
     assert not plan_ready_for(None, 0, 'realtime', waiting_since=0.0, wait=1.0)
 
 
+def test_lockstep_stops_waiting_once_the_plans_stopped_coming():
+    plan = Plan(plan_message(10_000_000))
+    plan.received -= 2.0          # the newest plan came 2 s of wall time ago: the MPC is gone
+    assert plan_ready_for(plan, 20_000_000, 'lockstep', waiting_since=math.inf, wait=1.0)
+
+
 @pytest.mark.parametrize('change', ['nan', 'length', 'times'])
 def test_malformed_plans_are_refused(change):
     msg = plan_message(0)

@@ -24,6 +24,7 @@ from asim_interface.template import ILX, IX, lip_state
 from asim_sim.diagnostics import OK, WARN, Diagnostics
 from asim_sim.messages import CONTROL_QOS, PUBLISH_QOS, DropCounter, Throttle, peek_stamp_ns, stamp_from_ns
 from asim_sim.node_main import run_node
+from asim_sim.robot import ACTUATED_JOINTS
 from asim_sim.params import ParameterError, declare
 
 from .template_mpc import FRAMEWORKS, MpcPlan, make_mpc
@@ -65,7 +66,8 @@ class MpcNode(Node):
         self.drops = DropCounter(self.get_logger())
         self.warn_throttle = Throttle(1.0)
         self.plan: MpcPlan | None = None
-        self.plan_stamp_ns = 0
+        self.plan_stamp_ns = -1
+        self.joint_count = len(ACTUATED_JOINTS)
         self.last_message: LipTrajectory | None = None
         self.episode: int | None = None
         self.counts = {'solves': 0, 'not_converged': 0, 'slack_active': 0, 'skipped_stale': 0}
@@ -94,8 +96,14 @@ class MpcNode(Node):
             self.drops.drop('/asim/robot_state', f'cannot read: {exc}')
             return
         q, v = np.asarray(state.joint_position), np.asarray(state.joint_velocity)
+        if q.shape != (self.joint_count,) or v.shape != (self.joint_count,):
+            self.drops.drop('/asim/robot_state', f'joint state is not {self.joint_count} positions and velocities')
+            return
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             self.drops.drop('/asim/robot_state', 'non-finite joint state')
+            return
+        if t <= self.plan_stamp_ns:
+            self.drops.drop('/asim/robot_state', 'stamp not newer than the last plan')
             return
         if self.mode == 'realtime' and self.get_clock().now().nanoseconds - t > self.replan_ns:
             self.counts['skipped_stale'] += 1   # a newer trigger is already waiting

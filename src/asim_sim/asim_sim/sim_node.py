@@ -184,9 +184,13 @@ class SimNode(Node):
     # --- stepping --------------------------------------------------------------------------
     def advance(self):
         """Take one control step (or the pending reset) and publish the new state."""
+        # lockstep: an unanswered step waited `lockstep_timeout` in vain (missing); realtime: the
+        # answer missed its deadline and the last torque is held (late), or there never was one.
         if self.answered:
             self.counters['answered'] += 1
-        elif self.torque.latest is None:
+        elif self.pending_reset:
+            pass
+        elif self.mode == 'lockstep' or self.torque.latest is None:
             self.counters['missing'] += 1
         else:
             self.counters['late'] += 1

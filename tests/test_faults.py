@@ -1,0 +1,288 @@
+"""Faults across the graph, started as a user would (scripts/run.sh, one node per script where a
+node must be killed or started on its own): start order, a killed and restarted MPC, the
+watchdogs, malformed messages on every subscribed topic, parameters out of range."""
+from __future__ import annotations
+
+import math
+import os
+import random
+import signal
+import time
+
+import numpy as np
+import pytest
+from asim_msgs.msg import JointTorque, LipTrajectory, MomentumRate, PushEvent, RobotState
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from asim_sim.graph import unique_domain_id
+from asim_sim.messages import stamp_from_ns, stamp_ns
+from asim_sim.robot import ACTUATED_JOINTS
+
+PROBE = f'test_probe_{os.getpid()}'
+NODES = ('sim', 'mpc', 'interface', 'wbc')
+
+
+def latest_diagnostics(messages) -> dict[str, dict]:
+    """node name -> {'level', 'message', key: value} of its newest status."""
+    out = {}
+    for array in messages:
+        for status in array.status:
+            values = {kv.key: kv.value for kv in status.values}
+            out[status.name] = dict(values, level=int.from_bytes(status.level, 'little')
+                                    if isinstance(status.level, bytes) else int(status.level),
+                                    message=status.message)
+    return out
+
+
+def pause(probe, seconds: float):
+    """Let `seconds` of wall time pass while the probe keeps receiving (part of a scenario:
+    a staggered start, an outage), never to wait for a condition."""
+    deadline = time.monotonic() + seconds
+    probe.spin_until(lambda: time.monotonic() >= deadline, seconds + 5, 'the pause')
+
+
+def start_graph(graph_factory, order, domain, mode, sim_args=()):
+    """Each node of `order` through its own scripts/run.sh, in that order, in one domain; the sim
+    waits for the other nodes and the probe before its first step. The probe (of the first
+    graph) records the robot state and /diagnostics from the start."""
+    graphs, probe, states, diagnostics = {}, None, None, None
+    for node in order:
+        args = ['--only', node, '--mode', mode]
+        if node == 'sim':
+            args += [a for n in NODES if n != 'sim' for a in ('--wait-for', n)]
+            args += ['--wait-for', PROBE, *sim_args]
+        graph, p = graph_factory(*args, domain_id=domain)
+        graphs[node] = graph
+        if probe is None:
+            probe = p
+            states = probe.record(RobotState, '/asim/robot_state', depth=20000)
+            diagnostics = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
+            probe.record(JointState, '/joint_states', depth=10)
+    return graphs, probe, states, diagnostics
+
+
+def kill_node(graph, node: str):
+    """kill -9 the node process (its run.sh then exits too)."""
+    os.kill(graph.node_pids()[node], signal.SIGKILL)
+    graph.wait(30)
+
+
+def never_fell(states):
+    fallen = [m for m in states if m.fallen]
+    assert not fallen, f'fell at {stamp_ns(fallen[0]) / 1e9:.3f} s: {fallen[0].fallen_reason}'
+
+
+def test_nodes_started_in_any_order_balance(graph_factory):
+    order = list(NODES)
+    seed = random.randrange(1 << 16)
+    rng = random.Random(seed)
+    rng.shuffle(order)
+    print(f'start order {order} (seed {seed})')
+    domain = unique_domain_id()
+    graphs, probe, states = {}, None, None
+    for node in order:
+        part, p, s, _ = start_graph(graph_factory, [node], domain, 'realtime', ('--duration', '6'))
+        graphs.update(part)
+        if probe is None:
+            probe, states = p, s
+        pause(probe, rng.uniform(0.2, 1.5))     # the next node joins a graph already up
+    sim = graphs['sim']
+    probe.spin_until(lambda: sim.proc.poll() is not None, 120, 'the 6 s run to end')
+    assert sim.proc.returncode == 0, sim.log()[-3000:]
+    assert states and stamp_ns(states[-1]) >= 5.9e9
+    never_fell(states)
+    assert max(abs(m.com_x - states[0].com_x) for m in states) < 0.05
+    for node, graph in graphs.items():
+        if node != 'sim':
+            assert graph.proc.poll() is None, f'{node} exited: {graph.log()[-2000:]}'
+
+
+def test_a_killed_mpc_restarted_rejoins_and_the_robot_keeps_balancing(graph_factory):
+    domain = unique_domain_id()
+    graphs, probe, states, diagnostics = start_graph(
+        graph_factory, ['sim', 'interface', 'wbc', 'mpc'], domain, 'lockstep')
+    commands = probe.record(MomentumRate, '/asim/momentum_rate', depth=20000)
+    plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=2000)
+    probe.spin_until(lambda: states and stamp_ns(states[-1]) > 1.5e9, 120, '1.5 s of simulation')
+    kill_node(graphs['mpc'], 'mpc')
+    killed_at = stamp_ns(states[-1])
+    pause(probe, 0.5)                                       # the outage
+    restarted, _ = graph_factory('--only', 'mpc', '--mode', 'lockstep', domain_id=domain)
+    probe.spin_until(lambda: plans and stamp_ns(plans[-1]) > killed_at, 60, 'a plan from the restarted mpc')
+    back_at = stamp_ns(plans[-1])
+    probe.spin_until(lambda: stamp_ns(states[-1]) > back_at + 2e9, 120, '2 s after the restart')
+
+    outage = [m for m in commands if killed_at < stamp_ns(m) < back_at]
+    stale = [m for m in outage if m.plan_stale]
+    first_new = next(m for m in plans if stamp_ns(m) > killed_at)
+    print(f'mpc gone from {killed_at / 1e9:.3f} s to {back_at / 1e9:.3f} s of sim time; '
+          f'{len(stale)} of {len(outage)} commands on the held template; '
+          f'CoM moved at most {1e3 * max(abs(m.com_x - states[0].com_x) for m in states):.1f} mm')
+    never_fell(states)
+    if back_at - killed_at > 0.15e9:        # longer than the interface's plan_timeout (0.1 s)
+        assert stale, 'the interface did not hold the template while the plan was stale'
+    assert first_new.template_reset                        # the new mpc starts from the measurement
+    late = [m for m in commands if stamp_ns(m) > back_at + 1e9]
+    assert late and not any(m.plan_stale for m in late)    # and the interface follows it again
+    assert graphs['sim'].proc.poll() is None and graphs['interface'].proc.poll() is None
+
+
+def test_watchdogs_hold_the_template_damp_the_joints_and_count_missing_answers(graph_factory):
+    domain = unique_domain_id()
+    graphs, probe, states, diagnostics = start_graph(
+        graph_factory, ['sim', 'mpc', 'interface', 'wbc'], domain, 'lockstep',
+        ('--set', 'sim.lockstep_timeout=0.05'))
+    torques = probe.record(JointTorque, '/asim/joint_torque', depth=20000)
+    joints = probe.record(JointState, '/joint_states', depth=20000)
+    commands = probe.record(MomentumRate, '/asim/momentum_rate', depth=20000)
+    probe.spin_until(lambda: states and stamp_ns(states[-1]) > 1.0e9, 120, '1 s of simulation')
+
+    # Without plans the interface holds the template at rest and says so.
+    kill_node(graphs['mpc'], 'mpc')
+    probe.spin_until(lambda: commands and commands[-1].plan_stale, 60, 'commands on a held template')
+    probe.spin_until(lambda: 'stale' in latest_diagnostics(diagnostics).get('interface', {}).get('message', ''),
+                     30, 'the interface to report the stale plan')
+    assert int(latest_diagnostics(diagnostics)['interface']['stale_plan']) > 0
+
+    kill_node(graphs['interface'], 'interface')
+    killed_at = stamp_ns(states[-1])
+    probe.spin_until(lambda: stamp_ns(states[-1]) > killed_at + 0.3e9, 60, 'steps without the interface')
+    # The wbc answers with pure joint damping, tau = -d qdot, once the commands are stale.
+    damping = 5.0                                           # wbc.yaml watchdog_damping
+    velocity = {stamp_ns(m): np.array(m.velocity) for m in joints}
+    damped = [m for m in torques if stamp_ns(m) > killed_at + 0.1e9 and stamp_ns(m) in velocity]
+    assert len(damped) > 100
+    for m in damped:
+        assert np.allclose(m.effort, -damping * velocity[stamp_ns(m)], atol=1e-9), stamp_ns(m)
+    probe.spin_until(lambda: 'stale' in latest_diagnostics(diagnostics).get('wbc', {}).get('message', ''),
+                     30, 'the wbc to report stale commands')
+    assert int(latest_diagnostics(diagnostics)['wbc']['watchdog']) > 100
+
+    # Without the wbc no answer comes: the sim counts every step as missing and goes on.
+    kill_node(graphs['wbc'], 'wbc')
+    gone_at = stamp_ns(states[-1])
+    probe.spin_until(lambda: stamp_ns(states[-1]) > gone_at + 0.02e9, 60, 'steps without answers')
+    probe.spin_until(lambda: int(latest_diagnostics(diagnostics).get('sim', {}).get('missing', 0)) > 10,
+                     30, 'the sim to count missing answers')
+    assert graphs['sim'].proc.poll() is None
+
+
+# -- malformed messages on every subscribed topic ---------------------------------------------------
+
+def malformed_messages(t_ns: int):
+    """(topic, message, what is wrong) for every topic a node subscribes; t_ns is the newest sim
+    time seen, so that out-of-order stamps are in the past (a future stamp is not malformed)."""
+    old = stamp_from_ns(max(t_ns - 500_000_000, 0) // 10_000_000 * 10_000_000)
+    now = stamp_from_ns(t_ns)
+    names = list(ACTUATED_JOINTS)
+    out = []
+
+    def joint_state(stamp, name, position, velocity):
+        m = JointState(name=name, position=position, velocity=velocity, effort=[0.0] * len(name))
+        m.header.stamp = stamp
+        return m
+    out += [('/joint_states', joint_state(now, names, [0.1] * 3, [0.0] * 4), 'wrong length'),
+            ('/joint_states', joint_state(now, names, [math.nan] * 4, [0.0] * 4), 'NaN'),
+            ('/joint_states', joint_state(now, ['hip', 'knee', 'a', 'b'], [0.0] * 4, [0.0] * 4), 'unknown names'),
+            ('/joint_states', joint_state(old, names, [0.3, -0.3, 0.0, 0.0], [0.0] * 4), 'old stamp')]
+
+    def robot_state(stamp, q, v):
+        m = RobotState(joint_position=q, joint_velocity=v)
+        m.header.stamp = stamp
+        return m
+    out += [('/asim/robot_state', robot_state(old, [0.0] * 2, [0.0] * 4), 'wrong length'),
+            ('/asim/robot_state', robot_state(old, [0.0] * 4, [math.inf] * 4), 'infinite'),
+            ('/asim/robot_state', robot_state(old, [0.3, -0.3, 0.0, 0.0], [0.0] * 4), 'old stamp')]
+
+    def plan(stamp, n, t=None, x=0.0):
+        m = LipTrajectory(replan_period=0.01)
+        m.header.stamp = stamp
+        m.t = t if t is not None else [0.04 * i for i in range(n + 1)]
+        m.lip_x, m.lip_l_x, m.u_lip = [x] * (n + 1), [0.0] * (n + 1), [x] * n
+        return m
+    bad_length = plan(now, 5)
+    bad_length.u_lip = [0.0]
+    out += [('/asim/lip_trajectory', bad_length, 'wrong length'),
+            ('/asim/lip_trajectory', plan(now, 5, x=math.nan), 'NaN'),
+            ('/asim/lip_trajectory', plan(now, 5, t=[0.0] * 6), 'knot times not increasing'),
+            ('/asim/lip_trajectory', plan(old, 5, x=0.3), 'old stamp')]
+
+    def rate(stamp, k):
+        m = MomentumRate(k_dot=k, l_x_dot=5.0, l_z_dot=0.0)
+        m.header.stamp = stamp
+        return m
+    out += [('/asim/momentum_rate', rate(now, math.nan), 'NaN'),
+            ('/asim/momentum_rate', rate(old, 3.0), 'old stamp')]
+
+    def torque(stamp, name, effort):
+        m = JointTorque(name=name, effort=effort)
+        m.header.stamp = stamp
+        return m
+    out += [('/asim/joint_torque', torque(now, names, [1.0] * 3), 'wrong length'),
+            ('/asim/joint_torque', torque(now, ['hip', 'knee', 'a', 'b'], [1.0] * 4), 'unknown names'),
+            ('/asim/joint_torque', torque(now, names, [math.nan] * 4), 'NaN'),
+            ('/asim/joint_torque', torque(old, names, [20.0] * 4), 'old stamp')]
+
+    push = PushEvent(body='link3', duration=math.nan)
+    push.header.stamp = now
+    negative = PushEvent(body='link3', duration=-1.0)
+    negative.header.stamp = now
+    out += [('/asim/push_event', push, 'NaN'), ('/asim/push_event', negative, 'negative duration')]
+    return out
+
+
+def test_malformed_messages_on_every_topic_are_dropped_and_counted(graph_factory, tmp_path):
+    graph, probe = graph_factory('--mode', 'lockstep', '--duration', '4', '--no-record', '--wait-for', PROBE)
+    states = probe.record(RobotState, '/asim/robot_state', depth=20000)
+    diagnostics = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
+    probe.record(JointState, '/joint_states', depth=10)
+    probe.spin_until(lambda: states and stamp_ns(states[-1]) > 1.0e9, 120, '1 s of simulation')
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    kinds = malformed_messages(0)
+    publishers = {topic: probe.node.create_publisher(type(msg), topic, qos) for topic, msg, _ in kinds}
+    probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in publishers.values()), 30,
+                     'every fuzzed topic to have its subscribers')
+    sent, newest, rounds = 0, 0, 0
+    while graph.proc.poll() is None and newest < 3.5e9:
+        newest = max(stamp_ns(m) for m in states[-50:] if m.header.frame_id == 'world')
+        by_topic: dict[str, list] = {}
+        for topic, msg, _ in malformed_messages(newest):
+            by_topic.setdefault(topic, []).append(msg)
+        for topic, msgs in by_topic.items():       # one of each topic per round, kinds in turn
+            publishers[topic].publish(msgs[rounds % len(msgs)])
+            sent += 1
+        rounds += 1
+        pause(probe, 0.01)
+    print(f'{sent} malformed messages sent')
+    probe.spin_until(lambda: graph.proc.poll() is not None, 120, 'the run to end')
+    assert graph.proc.returncode == 0, graph.log()[-3000:]
+    states = [m for m in states if m.header.frame_id == 'world']   # the sim's, not the fuzzed ones
+    never_fell(states)
+    assert stamp_ns(states[-1]) >= 3.99e9
+    assert max(abs(m.com_x - states[0].com_x) for m in states) < 0.02
+    diag = latest_diagnostics(diagnostics)
+    # Every node counted what it dropped (one in ten robot states is read by the mpc).
+    assert int(diag['sim']['dropped_torques']) > 50
+    assert int(diag['sim']['missing']) == 0        # and no real answer was pushed out by them
+    for node in ('mpc', 'interface', 'wbc'):
+        assert int(diag[node]['dropped']) > 10, (node, diag[node])
+
+
+# -- parameters out of range ------------------------------------------------------------------------
+
+@pytest.mark.parametrize('node, setting, parameter', [
+    ('interface', 'interface.design_decay_rate=0.0', 'design_decay_rate'),
+    ('interface', 'interface.design_decay_rate=-0.5', 'design_decay_rate'),
+    ('mpc', 'mpc.horizon_steps=0', 'horizon_steps'),
+    ('wbc', 'all.torque_limit=-10.0', 'torque_limit'),
+    ('sim', 'all.friction=-0.2', 'friction'),
+    ('mpc', 'mpc.framework=hybrid', 'framework'),
+    ('wbc', 'wbc.framework=hybrid', 'framework'),
+])
+def test_a_parameter_out_of_range_stops_the_node_naming_it(graph_factory, node, setting, parameter):
+    graph, _ = graph_factory('--only', node, '--set', setting)
+    assert graph.wait(60) != 0
+    log = graph.log()
+    assert parameter in log and 'Traceback' not in log, log[-2000:]
