@@ -9,8 +9,9 @@
 #   --bag-dir DIR                   where the recorder writes its bag (default: bags/)
 #   --no-record                     do not start the recorder
 #   --only NODE[,NODE...]           start only these nodes (sim, mpc, interface, wbc, recorder)
-#   --wait-for NODE                 in lockstep, also wait for this node (e.g. a test probe) to
-#                                   subscribe /joint_states before the first step (repeatable)
+#   --wait-for NODE                 the sim also waits for this node (another node started on its
+#                                   own, a test probe) to subscribe the robot state before its
+#                                   first step, in both modes (repeatable)
 #   --set NODE.PARAM=VALUE          override one ROS parameter of one node (repeatable),
 #                                   e.g. --set sim.initial_posture=[0.1,0,-0.78,0.78];
 #                                   NODE "all" sets it for every node, e.g. --set all.friction=0.3
@@ -22,7 +23,7 @@
 set -euo pipefail
 
 ASIM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; }
 
 FRAMEWORK=proposed
 MODE=realtime
