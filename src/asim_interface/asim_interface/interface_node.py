@@ -22,7 +22,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from asim_sim.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
-from asim_sim.messages import (CONTROL_QOS, PLAN_QOS, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage, joint_vectors,
+from asim_sim.messages import (control_qos, PLAN_QOS, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage, joint_vectors,
                                stamp_from_ns, stamp_ns)
 from asim_sim.node_main import run_node
 from asim_sim.params import ParameterError, declare
@@ -69,7 +69,7 @@ class InterfaceNode(Node):
         self.diagnostics = Diagnostics(self, self.report)
         self.command_pub = self.create_publisher(MomentumRate, '/asim/momentum_rate', PUBLISH_QOS)
         self.certificate_pub = self.create_publisher(Certificate, '/asim/certificate', PUBLISH_QOS)
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, CONTROL_QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state, control_qos(self.mode))
         self.create_subscription(LipTrajectory, '/asim/lip_trajectory', self.on_plan, PLAN_QOS)
         self.create_subscription(PushEvent, '/asim/push_event', self.on_push, STATE_QOS)
         self.get_logger().info(

@@ -22,7 +22,7 @@ from asim_interface.parameters import declare_design
 from asim_interface.robot_models import template_and_contact
 from asim_interface.template import ILX, IX, lip_state
 from asim_sim.diagnostics import OK, WARN, Diagnostics
-from asim_sim.messages import CONTROL_QOS, PLAN_PUBLISH_QOS, DropCounter, Throttle, peek_stamp_ns, stamp_from_ns
+from asim_sim.messages import control_qos, PLAN_PUBLISH_QOS, DropCounter, Throttle, peek_stamp_ns, stamp_from_ns
 from asim_sim.node_main import run_node
 from asim_sim.robot import ACTUATED_JOINTS
 from asim_sim.params import ParameterError, declare
@@ -75,7 +75,7 @@ class MpcNode(Node):
         self.diagnostics = Diagnostics(self, self.report)
         self.plan_pub = self.create_publisher(LipTrajectory, '/asim/lip_trajectory', PLAN_PUBLISH_QOS)
         # Raw: only one state in `replan_period` is needed, the others are skipped unparsed.
-        self.create_subscription(RobotState, '/asim/robot_state', self.on_robot_state, CONTROL_QOS, raw=True)
+        self.create_subscription(RobotState, '/asim/robot_state', self.on_robot_state, control_qos(self.mode), raw=True)
         self.get_logger().info(
             f'mpc ready: framework={self.framework}, horizon {self.mpc.config.horizon:.2f} s '
             f'({config["horizon_steps"]} knots), replan every {self.replan_ns / 1e6:.0f} ms, '

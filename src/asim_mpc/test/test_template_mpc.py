@@ -14,6 +14,8 @@ TOL = 2e-3
 
 
 def make(template, design, contact, **config):
+    # No wall-clock limit on a solve: what is tested is the solution, whatever the machine's load.
+    config.setdefault('time_limit', 0.0)
     return TemplateMpc(template, design, contact, replace(MpcConfig(), **config))
 
 

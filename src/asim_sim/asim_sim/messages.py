@@ -96,11 +96,13 @@ def peek_stamp_ns(raw: bytes) -> int:
     return sec * NS + nanosec
 
 
-# Subscriptions of the control loop keep only the newest few samples: a node that falls behind
-# skips to the present instead of answering a backlog of states nobody waits for any more (in
-# lockstep there is one state in flight, so nothing is skipped). More than one, so that a burst
-# of foreign (or malformed) messages on the same topic does not push the real state out.
-CONTROL_QOS = QoSProfile(depth=4, reliability=ReliabilityPolicy.RELIABLE)
+# Subscriptions of the control loop. In realtime they keep only the newest sample: a node that
+# falls behind skips to the present instead of answering a backlog of states nobody waits for
+# any more (a state pushed out by a foreign message costs one late step, which is counted). In
+# lockstep there is one state in flight, so there is no backlog to skip, and a few samples keep
+# a burst of foreign (or malformed) messages from pushing out the state the sim waits for.
+def control_qos(mode: str) -> QoSProfile:
+    return QoSProfile(depth=1 if mode == 'realtime' else 4, reliability=ReliabilityPolicy.RELIABLE)
 # Events where every one counts (pushes).
 STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 # Plans come ten times less often and each one matters to the states of its period: keep a few.

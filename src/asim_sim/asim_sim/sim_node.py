@@ -25,7 +25,7 @@ from . import robot
 from .balance import FallThresholds
 from .diagnostics import ERROR, OK, WARN, Diagnostics
 from .node_main import run_node
-from .messages import CONTROL_QOS, PUBLISH_QOS, Throttle, ns_from_stamp, stamp_from_ns
+from .messages import control_qos, PUBLISH_QOS, Throttle, ns_from_stamp, stamp_from_ns
 from .params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
 
@@ -119,7 +119,7 @@ class SimNode(Node):
         self.joint_pub = self.create_publisher(JointState, '/joint_states', PUBLISH_QOS)
         self.state_pub = self.create_publisher(RobotState, '/asim/robot_state', PUBLISH_QOS)
         self.push_pub = self.create_publisher(PushEvent, '/asim/push_event', PUBLISH_QOS)
-        self.torque_sub = self.create_subscription(JointTorque, '/asim/joint_torque', self.on_torque, CONTROL_QOS)
+        self.torque_sub = self.create_subscription(JointTorque, '/asim/joint_torque', self.on_torque, control_qos(self.mode))
         self.create_service(Push, '/asim/push', self.on_push)
         self.create_service(Trigger, '/asim/reset', self.on_reset)
         self.get_logger().info(

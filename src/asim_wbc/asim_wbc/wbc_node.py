@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 
 from asim_sim import robot
 from asim_sim.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
-from asim_sim.messages import CONTROL_QOS, PLAN_QOS, PUBLISH_QOS, DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
+from asim_sim.messages import control_qos, PLAN_QOS, PUBLISH_QOS, DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
 from asim_sim.node_main import run_node
 from asim_sim.params import declare
 
@@ -69,9 +69,9 @@ class WbcNode(Node):
         self.step_timer = StepTimer()
         self.diagnostics = Diagnostics(self, self.report)
         self.torque_pub = self.create_publisher(JointTorque, '/asim/joint_torque', PUBLISH_QOS)
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, CONTROL_QOS)
+        self.create_subscription(JointState, '/joint_states', self.on_joint_state, control_qos(self.mode))
         if self.framework == 'proposed':
-            self.create_subscription(MomentumRate, '/asim/momentum_rate', self.on_command, CONTROL_QOS)
+            self.create_subscription(MomentumRate, '/asim/momentum_rate', self.on_command, control_qos(self.mode))
         else:
             self.create_subscription(LipTrajectory, '/asim/lip_trajectory', self.on_plan, PLAN_QOS)
         self.get_logger().info(f'wbc ready: framework={self.framework}, torque limit {torque_limit} N*m')
