@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Brings up the asim node graph: sim, template MPC, interface, whole-body controller, recorder.
+# Brings up the asim node graph: sim, template MPC, interface, whole-body controller, markers,
+# recorder.
 #
 # Usage: scripts/run.sh [options]
 #   --framework proposed|standard   control framework (default: proposed)
@@ -8,7 +9,12 @@
 #   --duration S                    stop after S seconds of simulation time (default: until Ctrl-C)
 #   --bag-dir DIR                   where the recorder writes its bag (default: bags/)
 #   --no-record                     do not start the recorder
-#   --only NODE[,NODE...]           start only these nodes (sim, mpc, interface, wbc, recorder)
+#   --no-markers                    do not start the markers node (/asim/markers for Foxglove)
+#   --viewer                        open MuJoCo's interactive viewer on the simulation (needs a
+#                                   display: without DISPLAY or WAYLAND_DISPLAY it says so and
+#                                   the graph runs headless)
+#   --only NODE[,NODE...]           start only these nodes (sim, mpc, interface, wbc, markers,
+#                                   recorder)
 #   --wait-for NODE                 in lockstep, also wait for this node (e.g. a test probe) to
 #                                   subscribe /joint_states before the first step (repeatable)
 #   --set NODE.PARAM=VALUE          override one ROS parameter of one node (repeatable),
@@ -22,13 +28,15 @@
 set -euo pipefail
 
 ASIM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'; }
 
 FRAMEWORK=proposed
 MODE=realtime
 DURATION=0
 BAG_DIR="$ASIM_ROOT/bags"
 RECORD=1
+MARKERS=1
+VIEWER=0
 ONLY=""
 declare -a SETS=()
 declare -a WAIT_FOR=()
@@ -39,6 +47,8 @@ while [ $# -gt 0 ]; do
     --duration) DURATION="${2:?--duration needs a value}"; shift 2 ;;
     --bag-dir) BAG_DIR="${2:?--bag-dir needs a value}"; shift 2 ;;
     --no-record) RECORD=0; shift ;;
+    --no-markers) MARKERS=0; shift ;;
+    --viewer) VIEWER=1; shift ;;
     --only) ONLY="${2:?--only needs a value}"; shift 2 ;;
     --wait-for) WAIT_FOR+=("${2:?--wait-for needs a node name}"); shift 2 ;;
     --set) SETS+=("${2:?--set needs NODE.PARAM=VALUE}"); shift 2 ;;
@@ -58,22 +68,31 @@ source "$ASIM_ROOT/scripts/env.sh"
 
 # The graph of each framework (the standard one has no approximate-simulation interface).
 if [ "$FRAMEWORK" = proposed ]; then NODES=(sim mpc interface wbc); else NODES=(sim mpc wbc); fi
+[ "$MARKERS" = 1 ] && NODES+=(markers)
 [ "$RECORD" = 1 ] && NODES+=(recorder)
 if [ -n "$ONLY" ]; then IFS=',' read -r -a NODES <<< "$ONLY"; fi
 
 package_of() {
   case "$1" in
-    sim|recorder) echo asim_sim ;;
+    sim|markers|recorder) echo asim_sim ;;
     mpc) echo asim_mpc ;;
     interface) echo asim_interface ;;
     wbc) echo asim_wbc ;;
-    *) echo "run.sh: unknown node '$1' (sim, mpc, interface, wbc, recorder)" >&2; return 1 ;;
+    *) echo "run.sh: unknown node '$1' (sim, mpc, interface, wbc, markers, recorder)" >&2; return 1 ;;
   esac
 }
 
 mkdir -p "$BAG_DIR"
 BAG_PATH="$BAG_DIR/$(date +%Y%m%d-%H%M%S)_${FRAMEWORK}.mcap"
 ROBOT_YAML="$ASIM_ROOT/src/asim_sim/config/sim.yaml"
+
+# The viewer needs a display; without one the graph still runs, and says why there is no window.
+if [ "$VIEWER" = 1 ] && [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ]; then
+  echo "[run.sh] --viewer: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set), so no" \
+       "viewer window; the graph runs headless. Render the recorded bag instead:" \
+       "scripts/render.py BAG -o run.mp4" >&2
+  VIEWER=0
+fi
 
 declare -A PIDS=()
 # Per-run parameters go into a last params file, so that they win over the packages' YAML
@@ -87,7 +106,7 @@ OVERRIDES="$(mktemp "${TMPDIR:-/tmp}/asim-run-XXXXXX.yaml")"
       kv="${s#*.}"; echo "    ${kv%%=*}: ${kv#*=}"
     fi
   done
-  for node in sim mpc interface wbc recorder; do
+  for node in sim mpc interface wbc markers recorder; do
     echo "$node:"
     echo "  ros__parameters:"
     echo "    framework: $FRAMEWORK"
@@ -100,8 +119,10 @@ OVERRIDES="$(mktemp "${TMPDIR:-/tmp}/asim-run-XXXXXX.yaml")"
           [ "$n" != sim ] && lockstep_nodes+="\"$n\", "
         done
         [ -n "$lockstep_nodes" ] || lockstep_nodes='"", '
-        echo "    lockstep_nodes: [${lockstep_nodes%, }]" ;;
+        echo "    lockstep_nodes: [${lockstep_nodes%, }]"
+        [ "$VIEWER" = 1 ] && echo "    viewer: true" ;;
       recorder) echo "    bag_path: \"$BAG_PATH\"" ;;
+      markers) ;;   # not spun: it stamps from the states it draws and needs no clock
       *) echo "    use_sim_time: true" ;;
     esac
     for s in "${SETS[@]+"${SETS[@]}"}"; do
@@ -126,7 +147,7 @@ WATCHER=""
 stop_all() {
   trap - INT TERM EXIT
   [ -n "$WATCHER" ] && kill "$WATCHER" 2>/dev/null
-  local order=(sim mpc interface wbc recorder) node pid
+  local order=(sim mpc interface wbc markers recorder) node pid
   for node in "${order[@]}"; do
     pid="${PIDS[$node]:-}"
     [ -n "$pid" ] || continue

@@ -73,7 +73,7 @@ fi
   # shellcheck disable=SC1091
   source "$ASIM_ROOT/scripts/env.sh"
   python - <<'PY' || die "the environment is incomplete (see the import error above)"
-import mujoco, pinocchio, osqp, numpy, scipy, mcap, rclpy  # noqa: F401
+import mujoco, pinocchio, osqp, numpy, scipy, mcap, av, rclpy  # noqa: F401
 from asim_msgs.msg import RobotState  # noqa: F401
 PY
 )

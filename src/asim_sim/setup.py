@@ -24,6 +24,7 @@ setup(
         'console_scripts': [
             'sim = asim_sim.sim_node:main',
             'recorder = asim_sim.recorder_node:main',
+            'markers = asim_sim.markers_node:main',
         ],
     },
 )

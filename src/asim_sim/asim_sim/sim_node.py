@@ -28,6 +28,7 @@ from .node_main import run_node
 from .messages import CONTROL_QOS, STATE_QOS, Throttle, ns_from_stamp, stamp_from_ns
 from .params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
+from .viewer import open_viewer
 
 # s of wall time the realtime loop may fall behind before it gives the time up.
 MAX_LAG = 0.005
@@ -114,6 +115,13 @@ class SimNode(Node):
         self.latency_ms: deque[float] = deque(maxlen=120_000)
         self.rtf_mark = (time.monotonic(), 0)
         self.diagnostics = Diagnostics(self, self.report)
+        self.viewer = None
+        if declare(self, 'viewer', bool, "open MuJoCo's interactive viewer (needs a display)"):
+            self.viewer, why = open_viewer(self.sim.model, self.sim.data)
+            if self.viewer is None:
+                self.get_logger().warn(f'viewer: {why}')
+            else:
+                self.get_logger().info('viewer: MuJoCo viewer opened (closing its window leaves the sim running)')
 
         self.clock_pub = self.create_publisher(Clock, '/clock', STATE_QOS)
         self.joint_pub = self.create_publisher(JointState, '/joint_states', STATE_QOS)
@@ -204,7 +212,9 @@ class SimNode(Node):
             self.sim.step(self.hold)
             self.step_index += 1
         self.counters['steps'] += 1
-        self.publish_state()
+        gt = self.publish_state()
+        if self.viewer is not None:
+            self.viewer.maybe_sync(gt, self.sim.push)
         self.diagnostics.maybe_publish(stamp_from_ns(self.stamp_ns))
 
     def publish_state(self):
@@ -248,6 +258,7 @@ class SimNode(Node):
             self.get_logger().warn(f'balance lost at t={self.stamp_ns / 1e9:.3f} s: {gt.fallen_reason}')
         elif not gt.fallen:
             self._fall_logged = False
+        return gt
 
     def report(self):
         c = self.counters
@@ -345,7 +356,14 @@ def run(node: SimNode, executor):
 
 
 def main(args=None):
-    run_node(SimNode, 'sim', spin=run, args=args)
+    def spin(node, executor):
+        try:
+            run(node, executor)
+        finally:
+            if node.viewer is not None:
+                node.viewer.close()
+
+    run_node(SimNode, 'sim', spin=spin, args=args)
 
 
 if __name__ == '__main__':

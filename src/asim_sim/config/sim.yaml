@@ -21,3 +21,4 @@ sim:
     max_push_duration: 5.0      # s, longer pushes are rejected
     fall_max_foot_tilt_deg: 5.0       # deg, foot tilt beyond which balance is lost
     fall_min_com_height_ratio: 0.75   # fallen when the CoM drops below this fraction of nominal
+    viewer: false               # open MuJoCo's interactive viewer (run.sh --viewer; needs a display)
