@@ -4,7 +4,8 @@ The viewer runs in its own thread (``mujoco.viewer.launch_passive``); the sim ha
 state at most ``rate`` times a second of wall time, with the CoM, the CoP and an active push drawn
 into the viewer's user scene. Physics is untouched: the viewer shows the sim's own model and data.
 Mouse perturbations in the viewer are not applied (the sim clears applied forces every step);
-push the robot with scripts/push.sh.
+push the robot with scripts/push.sh. Drawing costs CPU: with software OpenGL (no GPU) on a busy
+machine the realtime loop falls behind while the window is open.
 
 Without a display (neither DISPLAY nor WAYLAND_DISPLAY set) or when the window cannot be opened,
 :func:`open_viewer` returns the reason instead of a viewer, and the sim runs headless.
@@ -78,6 +79,12 @@ class LiveViewer:
             self.closed = True
             try:
                 self.handle.close()
+                # Let the viewer's thread take its window down before the process ends: GLFW
+                # terminating under it makes X abort the process midway (GLXBadDrawable).
+                give_up = time.monotonic() + 3.0
+                while self.handle.is_running() and time.monotonic() < give_up:
+                    time.sleep(0.02)
+                time.sleep(0.2)
             except Exception:   # noqa: BLE001  (closing a window that is already gone)
                 pass
 
@@ -93,4 +100,12 @@ def open_viewer(model, data) -> Tuple[Optional[LiveViewer], str]:
         handle = mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)
     except Exception as exc:   # noqa: BLE001  (no GL on the display, glfw missing, ...)
         return None, f'could not open the MuJoCo viewer ({exc}); running without it'
+    from .render import View
+
+    view = View()
+    with handle.lock():     # the side view of the rendered videos; the mouse can change it
+        handle.cam.lookat[:] = [0.0, 0.0, view.lookat_z]
+        handle.cam.distance = view.distance
+        handle.cam.azimuth = view.azimuth
+        handle.cam.elevation = view.elevation
     return LiveViewer(handle, model, data), ''
