@@ -2,6 +2,7 @@
 """A video (or PNG frames) of a recorded asim run, rendered offscreen with MuJoCo.
 
   scripts/render.py BAG -o out.mp4 [--fps 30] [--width 960 --height 540] [--frames DIR]
+                    [--start S] [--end S]
 
 BAG is a bag written by the recorder (scripts/run.sh): a .mcap file or a rosbag2 bag directory.
 The robot is posed from each recorded /asim/robot_state (foot pose and joint positions through
@@ -20,7 +21,8 @@ and a caption with the framework, the simulation time and the impulse of the pus
 The video lasts as long as the recording (simulation time): round(duration x fps) frames, frame
 k showing the newest state at or before t0 + k / fps. It is H.264 in MP4 (yuv420p), written with
 PyAV; width and height must be even. With --frames DIR every frame is also written as
-DIR/frame_00000.png, ...; with --frames and no -o only the PNGs are written.
+DIR/frame_00000.png, ...; with --frames and no -o only the PNGs are written. --start and --end
+(seconds from the first recorded state) keep a part of the run.
 
 No display is needed: MuJoCo renders through EGL (or OSMesa) with Mesa's software renderer where
 there is no GPU; set MUJOCO_GL to force one. When neither works the script says which Debian
@@ -76,6 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--width', type=positive_even, default=960, help='pixels (default 960)')
     p.add_argument('--height', type=positive_even, default=540, help='pixels (default 540)')
     p.add_argument('--frames', metavar='DIR', type=Path, help='also write every frame as a PNG here')
+    p.add_argument('--start', type=float, default=0.0, metavar='S',
+                   help='first frame, s after the first recorded state (default 0)')
+    p.add_argument('--end', type=float, default=None, metavar='S',
+                   help='stop before this time, s after the first recorded state (default: the end)')
     return p
 
 
@@ -148,6 +154,13 @@ def render(args: argparse.Namespace) -> int:
     if not run.plans:
         say(f'note: no {T_PLAN} in the bag: the template is not drawn')
 
+    first = round(args.start * args.fps)
+    last = len(run.frames) if args.end is None else min(len(run.frames), round(args.end * args.fps))
+    if first >= last:
+        say(f'error: --start {args.start} / --end {args.end} leave no frame of the '
+            f'{len(run.frames) / args.fps:.2f} s recording')
+        return 1
+    run.frames = run.frames[first:last]
     n = len(run.frames)
     duration = n / args.fps
     say(f'{n} frames ({duration:.2f} s at {args.fps:g} fps, {args.width} x {args.height}), '
@@ -176,7 +189,7 @@ def render(args: argparse.Namespace) -> int:
                 writer.write(image)
             if args.frames:
                 from PIL import Image
-                Image.fromarray(image).save(args.frames / f'frame_{k:05d}.png')
+                Image.fromarray(image).save(args.frames / f'frame_{first + k:05d}.png')
             if n >= 20 and (k + 1) % max(1, n // 10) == 0:
                 say(f'{k + 1}/{n} frames')
     finally:
@@ -197,6 +210,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.output is None and args.frames is None:
         parser.error('nothing to write: give -o OUT.mp4, --frames DIR or both')
+    if args.start < 0 or (args.end is not None and args.end <= args.start):
+        parser.error('--start must be >= 0 and --end after it')
     if args.output is not None and args.output.suffix.lower() != '.mp4':
         parser.error(f'the video is written as MP4: -o must end in .mp4, got {args.output}')
     _bootstrap.ensure_environment(__file__)

@@ -7,7 +7,7 @@ OpenGL without a display: MuJoCo renders offscreen through EGL or OSMesa, chosen
 environment variable MUJOCO_GL *before* mujoco is imported. :func:`choose_gl_backend` tries
 them in a child process (a failed GL start can take the process down) and says which Debian
 package is missing when none works. On a machine without a GPU, Mesa's software rasteriser
-(llvmpipe) does the work: about 0.1 s a frame at 640 x 480 on one core.
+(llvmpipe) does the work: a few hundredths of a second per frame at 960 x 540 on an idle core.
 """
 from __future__ import annotations
 
@@ -148,15 +148,20 @@ class View:
 
 class SceneMarkers:
     """Draws marker descriptions into a MuJoCo scene (an offscreen renderer's or a viewer's
-    user scene), shifted by ``offset`` (to keep them in front of the robot in a side view).
-    Links and texts are left out: MuJoCo draws the robot itself, captions go onto images."""
+    user scene), shifted by ``offset`` (to keep them in front of the robot in a side view), the
+    namespaces of ``FRONT`` twice as far (so that the CoM stays visible in front of the LIP's
+    see-through mass). Links and texts are left out: MuJoCo draws the robot itself, captions go
+    onto images."""
+
+    FRONT = ('com', 'cop', 'push')
 
     def __init__(self, scene, offset=(0.0, 0.0, 0.0)):
         import mujoco
 
         self._mj = mujoco
         self.scene = scene
-        self.offset = np.asarray(offset, dtype=float)
+        self.base_offset = np.asarray(offset, dtype=float)
+        self.offset = self.base_offset
 
     def _new_geom(self):
         scn = self.scene
@@ -194,6 +199,7 @@ class SceneMarkers:
         """Marker descriptions into the scene, as far as it has room."""
         gt = self._mj.mjtGeom
         for s in specs:
+            self.offset = self.base_offset * (2.0 if s.ns in self.FRONT else 1.0)
             if s.kind == mk.SPHERE:
                 self._shape(gt.mjGEOM_SPHERE, [0.5 * s.scale[0]] * 3, s.position, s.orientation,
                             s.colour)
@@ -252,6 +258,9 @@ def render_model():
     material.texrepeat = [10, 10]     # 1 m squares on the 20 m ground
     spec.geom(robot.GROUND_GEOM).material = 'asim_floor'
     model = spec.compile()
+    # MuJoCo's 4096-pixel shadow map costs a software renderer most of a frame, whatever the
+    # picture's size; 1024 looks the same at these sizes and renders two to four times faster.
+    model.vis.quality.shadowsize = 1024
     model.vis.headlight.ambient[:] = [0.25, 0.25, 0.25]
     model.vis.headlight.diffuse[:] = [0.3, 0.3, 0.3]
     return model
