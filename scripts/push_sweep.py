@@ -73,8 +73,9 @@ class Trials:
         self.framework = framework
         self.settle = settle
         extra = [x for s in sets for x in ('--set', s)]
+        # Nothing is recorded or watched: no markers either (they would only cost CPU).
         self.graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--no-record',
-                           '--wait-for', f'test_probe_{os.getpid()}', *extra)
+                           '--no-markers', '--wait-for', f'test_probe_{os.getpid()}', *extra)
         self.probe = Probe(self.graph.domain_id)
         self.states = self.probe.record(RobotState, '/asim/robot_state', depth=2000)
         self.probe.spin_until(lambda: len(self.states) > 10, 180, f'the {framework} graph to start')

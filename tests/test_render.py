@@ -115,3 +115,55 @@ def test_render_refuses_what_is_not_a_bag(tmp_path):
     done = subprocess.run([sys.executable, str(ROOT / 'scripts' / 'render.py'), str(not_a_bag)],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and 'nothing to write' in done.stderr
+
+
+def test_markers_node_survives_malformed_input(graph_factory):
+    """Bad states, plans and push events are dropped and counted; good ones are still drawn."""
+    from asim_msgs.msg import LipTrajectory, PushEvent, RobotState
+    from builtin_interfaces.msg import Time
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from visualization_msgs.msg import MarkerArray
+
+    graph, probe = graph_factory('--only', 'markers')
+    arrays = probe.record(MarkerArray, '/asim/markers')
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    pubs = {t: probe.node.create_publisher(m, t, qos) for t, m in
+            [('/asim/robot_state', RobotState), ('/asim/lip_trajectory', LipTrajectory),
+             ('/asim/push_event', PushEvent)]}
+    probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 60,
+                     'the markers node to subscribe')
+
+    def state(t_ns, **changes):
+        s = RobotState()
+        s.header.stamp = Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+        s.joint_position = [0.0, 0.0, -0.785, 0.785]
+        s.com_z, s.cop_x, s.in_contact = 1.9, 0.0, True
+        for k, v in changes.items():
+            setattr(s, k, v)
+        return s
+
+    bad_plan = LipTrajectory(t=[0.0, 0.04], lip_x=[0.0], lip_l_x=[0.0, 0.0], u_lip=[0.0], mass=4.0,
+                             com_height=1.9, omega=2.27)
+    pubs['/asim/lip_trajectory'].publish(bad_plan)
+    bad_push = PushEvent(body='nose', duration=0.1)
+    pubs['/asim/push_event'].publish(bad_push)
+    t = 0
+    for bad in (dict(foot_pitch=float('nan')), dict(com_x=float('inf'))):
+        pubs['/asim/robot_state'].publish(state(t, **bad))
+        t += 40_000_000
+        probe.executor.spin_once(timeout_sec=0.3)
+    for _ in range(20):
+        pubs['/asim/robot_state'].publish(state(t))
+        t += 40_000_000
+        probe.executor.spin_once(timeout_sec=0.05)
+    probe.spin_until(lambda: len(arrays) >= 5, 30, 'marker arrays from good states')
+    assert graph.proc.poll() is None, graph.log()[-2000:]          # still running
+    good = {stamp_ns(a.markers[0]) for a in arrays}
+    assert not good & {0, 40_000_000}                               # the bad states were not drawn
+    for array in arrays:
+        assert not [m for m in array.markers if m.ns in ('lip', 'push')]
+    graph.stop()
+    summary = [line for line in graph.log_path.read_text().splitlines() if line.startswith('[markers]')]
+    assert summary, graph.log_path.read_text()[-2000:]
+    for topic in ('/asim/robot_state', '/asim/lip_trajectory', '/asim/push_event'):
+        assert topic in summary[-1], summary[-1]
