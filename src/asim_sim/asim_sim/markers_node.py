@@ -94,6 +94,7 @@ class MarkersNode:
         self.period_ns = int(round(self.period * 1e9))
         self.next_due = None
         self.plan = None
+        self.plan_raw = None
         self.pushes: list[mk.PushView] = []
         self.published = 0
         node.get_logger().info(f'markers: /asim/markers every {self.period:g} s of simulation time')
@@ -118,11 +119,8 @@ class MarkersNode:
             except Exception as exc:   # noqa: BLE001  (bad CDR raises plain runtime errors)
                 self.drops.drop('/asim/push_event', str(exc))
         plans = self._take_all(self.plan_sub, LipTrajectory)
-        if plans:             # only the newest one is ever drawn
-            try:
-                self.plan = mk.PlanView.from_msg(deserialize_message(plans[-1], LipTrajectory))
-            except Exception as exc:   # noqa: BLE001
-                self.drops.drop('/asim/lip_trajectory', str(exc))
+        if plans:             # only the newest one is ever drawn: parsed when it is
+            self.plan_raw = plans[-1]
         states = self._take_all(self.state_sub, RobotState)
         if not states:
             return False
@@ -138,6 +136,12 @@ class MarkersNode:
             self.plan = None
         if self.next_due is not None and stamp < self.next_due:
             return False
+        if self.plan_raw is not None:
+            raw_plan, self.plan_raw = self.plan_raw, None
+            try:
+                self.plan = mk.PlanView.from_msg(deserialize_message(raw_plan, LipTrajectory))
+            except Exception as exc:   # noqa: BLE001
+                self.drops.drop('/asim/lip_trajectory', str(exc))
         try:
             state = mk.StateView.from_msg(deserialize_message(raw, RobotState))
             plan = self.plan if self.plan is not None and self.plan.episode == state.episode \
