@@ -47,6 +47,11 @@ FRAMEWORKS = ('proposed', 'standard')
 LIP_DIM = 2          # moving template state [x, l_x]
 # Relative size under which a design's matching residual counts as exact.
 MATCHING_TOL = 1e-9
+# The contact slack variable is the violation, as a fraction of the total weight, times this
+# (see _task_model). A "solved" plan whose CoP leaves the sole by more than SOLE_TOLERANCE (m)
+# is not used (the fallback plan is).
+SLACK_VARIABLE_SCALE = 200.0
+SOLE_TOLERANCE = 1.0e-3
 
 
 @dataclass(frozen=True)
@@ -287,10 +292,15 @@ class TemplateMpc:
         row_div = cwc.row_scales(self.contact, g_mat) * self.contact.total_weight
         g_mat, h_vec = g_mat / row_div[:, None], h_vec / row_div
         self.cwc_g, self.cwc_h = g_mat, h_vec
-        # The slack variable is the violation (fraction of the weight) times the linear
-        # penalty, so that its cost gradient is 1: OSQP's relative tolerances scale with the
-        # largest cost coefficient, and a raw penalty of 1e4 would loosen them by as much.
-        self.slack_unit = float(self.config.slack_weight_linear)
+        # The slack variable is the violation (fraction of the weight) times
+        # SLACK_VARIABLE_SCALE. OSQP's primal tolerance is relative to the largest entry of
+        # A z (an infinity norm over all rows), so the slack must stay of the order of the
+        # other rows: scaled by the linear penalty (1e4), as it once was, a violation of a
+        # fraction of the weight after a push made that tolerance tens of units wide and OSQP
+        # reported "solved" for plans with the template CoP metres outside the sole. The
+        # cost gradient (linear penalty / scale = 50) loosens the dual tolerance less; 200
+        # keeps calm plans within 0.5 mm of the exact ones and pushed ones within the sole.
+        self.slack_unit = SLACK_VARIABLE_SCALE
         coef = np.hstack([g_mat @ z_s, g_mat @ z_u])
         gain = np.einsum('rj,jk,ikl->irl', g_mat, z_e, self.error_maps[:n])
         self.contact_rows = _group_rows(coef, np.tile(h_vec - g_mat @ z_0, (n, 1)), gain)
@@ -353,8 +363,9 @@ class TemplateMpc:
             q[self._s_col(i):self._s_col(i) + LIP_DIM] = -2.0 * weight @ ref
         q[self._u_col(0):self._u_col(0) + n] = -2.0 * self.lip_r * centre
         if self.proposed:
-            # One unit of the slack variable costs 1 (see _task_model).
-            q[self._slack_col(0):self._slack_col(0) + n] = 1.0
+            # One unit of the slack variable is 1 / slack_unit of the weight (see _task_model).
+            q[self._slack_col(0):self._slack_col(0) + n] = (self.config.slack_weight_linear
+                                                             / self.slack_unit)
         return q
 
     # ---- solve --------------------------------------------------------------------------
@@ -385,12 +396,20 @@ class TemplateMpc:
         self._solver.update(l=self._l, u=self._u, **update)
         result = self._solver.solve(raise_error=False)
         status = str(result.info.status)
-        if result.info.status_val == osqp.SolverStatus.OSQP_SOLVED:
+        usable = result.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        if usable:
             z = np.array(result.x)
             s = z[:LIP_DIM * (self.n + 1)].reshape(self.n + 1, LIP_DIM)
             u = z[self._u_col(0):self._u_col(0) + self.n].copy()
-            plan = self._make_plan(s, u, e0, status, result.info.iter, True)
-        else:
+            heel, toe = self.sole_bounds
+            # The template CoP bounds are hard: a "solved" answer outside them is not one.
+            if np.all(np.isfinite(z)) and np.all((u >= heel - SOLE_TOLERANCE)
+                                                 & (u <= toe + SOLE_TOLERANCE)):
+                plan = self._make_plan(s, u, e0, status, result.info.iter, True)
+            else:
+                usable = False
+                status = f'{status} (CoP outside the sole)'
+        if not usable:
             plan = self._fallback_plan(s0, e0, status, result.info.iter)
         plan.solve_time_ms = 1e3 * (time.perf_counter() - start)
         self._previous = plan
