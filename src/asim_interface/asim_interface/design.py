@@ -3,7 +3,8 @@
 Everything the certificate rests on is computed here and nowhere else:
 - P, Q, R from the matching conditions P A2 = A1 P + B1 Q, C2 = C1 P and B1 R = P B2, which
   make the interface reproduce the template exactly (gamma = 0);
-- K, the feedback of the interface, by continuous LQR on the task model;
+- K, the feedback of the interface, by continuous LQR on the task model, with an optional
+  penalty on the foot moment of the correction that couples CoM errors into k_dot;
 - M and lam of the simulation function V = sqrt(e^T M e), e = x_task - P x_lip.
 With them the interface u_task = R u_lip + Q x_lip + K (x_task - P x_lip) gives
 ||y1 - y2|| <= V(t) <= V(0) exp(-lam t), and `verify_design` checks every condition numerically.
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm, solve_continuous_are, solve_continuous_lyapunov, sqrtm
 
-from .template import ILX, ILXDOT, IX, STATE_DIM, TASK_INPUT_DIM, LipTemplate
+from .template import IKDOT, ILX, ILXDOT, IX, STATE_DIM, TASK_INPUT_DIM, LipTemplate
 
 # LQR weights of the interface feedback K, in SI units of e = [x, z, k, l_x, l_z] and of
 # u_task = [k_dot, l_x_dot, l_z_dot]. R = I keeps the momentum rates that K asks for inside
@@ -25,6 +26,16 @@ from .template import ILX, ILXDOT, IX, STATE_DIM, TASK_INPUT_DIM, LipTemplate
 # ones (10) let the CoM drift further. Position errors decay at about 0.9 /s.
 DEFAULT_STATE_WEIGHTS = (25.0, 25.0, 1.0, 1.0, 1.0)
 DEFAULT_INPUT_WEIGHTS = (1.0, 1.0, 1.0)
+# Weight (1/(N*m)^2) of the foot moment that the error feedback adds, n_e = k_dot + h l_x_dot -
+# m g e_x (see ankle_moment_row). Zero gives the plain LQR, whose K leaves angular momentum
+# decoupled (k_dot = -k): the angular momentum a push leaves is unloaded at the toe, and braking
+# the CoM moves the centre of pressure by h l_x_dot / weight on top. A positive weight makes
+# the LQR spend k_dot against h l_x_dot, so that the feedback brakes the CoM harder while the
+# centre of pressure moves less (the hip strategy; angular momentum is stored for a while and
+# returned later). 0.3 lifted the largest recovered push on link3 from about 4 to 4.5 N*s in a
+# closed loop with the MPC (single-process, MuJoCo); 1 and above tipped the foot sooner (k_dot
+# chatter and the arms running into their aligned, singular posture).
+DEFAULT_MOMENT_WEIGHT = 0.3
 # Certify this fraction of the slowest closed-loop decay rate: strictly below it, so that the
 # shifted closed loop stays Hurwitz and M is well conditioned.
 DEFAULT_RATE_FRACTION = 0.9
@@ -105,12 +116,41 @@ def matching_maps(template: LipTemplate) -> tuple[np.ndarray, np.ndarray, np.nda
     return p, q, r
 
 
-def lqr_gain(a: np.ndarray, b: np.ndarray, state_weights, input_weights) -> np.ndarray:
-    """Continuous LQR gain K with u = K e (note the sign: A + B K is the closed loop)."""
+def ankle_moment_row(template: LipTemplate) -> tuple[np.ndarray, np.ndarray]:
+    """(c_e, c_u) with n_e = c_e @ e + c_u @ u: the moment about the foot origin O (N*m) that
+    an error e and a momentum-rate correction u add to the template's, linearised at the
+    nominal CoM height h with the moving mass m (the one the task state refers to):
+        n_e = k_dot + h l_x_dot - m g e_x.
+    -n_e / (weight) is the shift of the centre of pressure it causes (cwc.contact_wrench).
+    """
+    c_e = np.zeros(STATE_DIM)
+    c_e[IX] = -template.mass * template.g
+    c_u = np.zeros(TASK_INPUT_DIM)
+    c_u[IKDOT] = 1.0
+    c_u[ILXDOT] = template.com_height
+    return c_e, c_u
+
+
+def lqr_gain(a: np.ndarray, b: np.ndarray, state_weights, input_weights,
+             cross_rows=None) -> np.ndarray:
+    """Continuous LQR gain K with u = K e (note the sign: A + B K is the closed loop).
+
+    cross_rows: optional (weight, c_e, c_u) adding weight * (c_e @ e + c_u @ u)^2 to the
+    running cost, a penalty on a combination of state and input (cross term N = w c_e c_u^T).
+    """
     qw = _weight_matrix(state_weights, a.shape[0], 'state_weights')
     rw = _weight_matrix(input_weights, b.shape[1], 'input_weights')
-    s = solve_continuous_are(a, b, qw, rw)
-    return -np.linalg.solve(rw, b.T @ s)
+    nw = np.zeros((a.shape[0], b.shape[1]))
+    if cross_rows is not None:
+        w, c_e, c_u = cross_rows
+        if w < 0.0 or not np.isfinite(w):
+            raise ValueError(f'the cross-term weight must be finite and >= 0, got {w}')
+        c_e, c_u = np.asarray(c_e, float), np.asarray(c_u, float)
+        qw = qw + w * np.outer(c_e, c_e)
+        rw = rw + w * np.outer(c_u, c_u)
+        nw = w * np.outer(c_e, c_u)
+    s = solve_continuous_are(a, b, qw, rw, s=nw)
+    return -np.linalg.solve(rw, b.T @ s + nw.T)
 
 
 def _weight_matrix(w, n: int, name: str) -> np.ndarray:
@@ -157,8 +197,12 @@ def gamma_gain(m: np.ndarray, b1: np.ndarray, r: np.ndarray, p: np.ndarray, b2: 
 
 
 def design_interface(template: LipTemplate, lam: float | None = None, state_weights=None,
-                     input_weights=None) -> InterfaceDesign:
+                     input_weights=None, moment_weight: float | None = None) -> InterfaceDesign:
     """Build the full design. lam=None certifies DEFAULT_RATE_FRACTION of the decay rate.
+
+    K is the LQR gain of the task model for the state and input weights plus moment_weight
+    times the squared foot moment of the correction (ankle_moment_row); moment_weight=None
+    takes DEFAULT_MOMENT_WEIGHT.
 
     No check is made here (a too large lam still yields a design): call verify_design.
     """
@@ -167,7 +211,9 @@ def design_interface(template: LipTemplate, lam: float | None = None, state_weig
     p, q, r = matching_maps(template)
     sw = DEFAULT_STATE_WEIGHTS if state_weights is None else state_weights
     iw = DEFAULT_INPUT_WEIGHTS if input_weights is None else input_weights
-    k = lqr_gain(a1, b1, sw, iw)
+    mw = DEFAULT_MOMENT_WEIGHT if moment_weight is None else float(moment_weight)
+    cross = (mw, *ankle_moment_row(template)) if mw != 0.0 else None
+    k = lqr_gain(a1, b1, sw, iw, cross)
     a_cl = a1 + b1 @ k
     if lam is None:
         lam = DEFAULT_RATE_FRACTION * decay_rate(a_cl)

@@ -16,7 +16,10 @@ def declare_design(node, template: LipTemplate) -> InterfaceDesign:
                             lambda v: len(v) == 5 and min(v) > 0, '5 positive weights')
     input_weights = declare(node, 'design_input_weights', 'floats', 'LQR weights of u_task',
                             lambda v: len(v) == 3 and min(v) > 0, '3 positive weights')
-    design = design_interface(template, lam, state_weights, input_weights)
+    moment_weight = declare(node, 'design_moment_weight', float,
+                            'LQR weight of the foot moment of the correction, 1/(N*m)^2',
+                            lambda v: v >= 0, 'must be >= 0')
+    design = design_interface(template, lam, state_weights, input_weights, moment_weight)
     try:
         verify_design(design)
     except DesignCheckError as exc:

@@ -6,6 +6,10 @@
                                                      # slowest decay rate of A1 + B1 K (0.935 with these weights)
     design_state_weights: [25.0, 25.0, 1.0, 1.0, 1.0]  # LQR weights of e = [x, z, k, l_x, l_z] (SI)
     design_input_weights: [1.0, 1.0, 1.0]            # LQR weights of u_task = [k_dot, l_x_dot, l_z_dot]
+    design_moment_weight: 0.3                        # 1/(N*m)^2, LQR weight of the foot moment
+                                                     # k_dot + h l_x_dot - m g e_x of the correction:
+                                                     # > 0 couples CoM errors into k_dot (hip strategy),
+                                                     # 0 gives the decoupled LQR (k_dot = -k)
 
 interface:
   ros__parameters:

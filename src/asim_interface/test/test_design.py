@@ -2,9 +2,11 @@
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.linalg import solve_continuous_are
 
 from asim_interface.design import (DEFAULT_RATE_FRACTION, DesignCheckError, InterfaceDesign,
-                                   design_interface, max_certifiable_rate, verify_design)
+                                   ankle_moment_row, design_interface, lqr_gain,
+                                   max_certifiable_rate, verify_design)
 from asim_interface.template import lip_state
 
 
@@ -100,3 +102,52 @@ def test_weights_shape_checked(template):
 def test_full_weight_matrix_accepted(template):
     d = design_interface(template, state_weights=np.diag([25.0, 25.0, 1.0, 1.0, 1.0]))
     verify_design(d)
+
+
+def test_zero_moment_weight_gives_the_decoupled_lqr(template):
+    d = design_interface(template, moment_weight=0.0)
+    verify_design(d)
+    # Three independent channels: k_dot regulates k alone.
+    assert np.allclose(d.K[0], [0.0, 0.0, -1.0, 0.0, 0.0], atol=1e-9)
+    assert d.K[1, 2] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_moment_weight_couples_com_errors_into_k_dot(template):
+    d = design_interface(template, moment_weight=0.3)
+    verify_design(d)
+    c_e, c_u = ankle_moment_row(template)
+    # A push forward leaves l_x > 0: the correction brakes it (l_x_dot < 0) and k_dot > 0
+    # takes up part of the moment h l_x_dot, so per newton of braking the CoP moves less
+    # than without the weight (where the moment is h l_x_dot exactly).
+    e = np.array([0.0, 0.0, 0.0, 4.0, 0.0])
+    plain = design_interface(template, moment_weight=0.0)
+    u, u_plain = d.K @ e, plain.K @ e
+    assert u[1] < 0.0 and u[0] > 0.0
+    per_newton = abs(c_e @ e + c_u @ u) / abs(u[1])
+    per_newton_plain = abs(c_e @ e + c_u @ u_plain) / abs(u_plain[1])
+    assert per_newton_plain == pytest.approx(template.com_height)
+    assert per_newton < 0.9 * per_newton_plain
+    # ... and stays in the (z, l_z) channel what it was: that channel has no moment.
+    assert np.allclose(d.K[2], plain.K[2])
+
+
+def test_cross_term_lqr_matches_the_completed_square(template):
+    """LQR with a penalty w (c_e e + c_u u)^2 equals, after completing the square, the plain
+    LQR of A - B R^-1 N^T with state weight Q - N R^-1 N^T (a check independent of the
+    Riccati solver's own cross-term option)."""
+    a, b = template.task_matrices()
+    w = 0.3
+    c_e, c_u = ankle_moment_row(template)
+    q = np.diag([25.0, 25.0, 1.0, 1.0, 1.0]) + w * np.outer(c_e, c_e)
+    r = np.eye(3) + w * np.outer(c_u, c_u)
+    n = w * np.outer(c_e, c_u)
+    r_inv = np.linalg.inv(r)
+    s = solve_continuous_are(a - b @ r_inv @ n.T, b, q - n @ r_inv @ n.T, r)
+    expected = -r_inv @ (b.T @ s + n.T)
+    k = lqr_gain(a, b, [25.0, 25.0, 1.0, 1.0, 1.0], [1.0, 1.0, 1.0], (w, c_e, c_u))
+    assert np.allclose(k, expected, atol=1e-8)
+
+
+def test_negative_moment_weight_rejected(template):
+    with pytest.raises(ValueError):
+        design_interface(template, moment_weight=-1.0)
