@@ -102,6 +102,15 @@ class SimNode(Node):
         clock_period = declare(self, 'clock_period', float, 's between /clock messages',
                                lambda v: v >= config.control_period, 'at least one control period')
         self.clock_every = max(1, int(round(clock_period * 1e9 / self.period_ns)))
+        # A requested reset is applied at the first step whose stamp is a multiple of this:
+        # a replanning instant of the MPC, so that the first state of the new episode is the
+        # one the plan of the new episode is made from. (Applied at any other step, the states
+        # up to the next replanning instant were answered from the last plan of the previous
+        # episode, e.g. a falling robot's, and the proposed framework could fall right after
+        # the reset.)
+        self.reset_align_ns = int(round(declare(
+            self, 'reset_alignment', float, 's', lambda v: v >= config.control_period,
+            'at least one control period') * 1e9))
         self.step_index = 0
         self.episode = 0
         self.pending_reset = False
@@ -131,6 +140,11 @@ class SimNode(Node):
     @property
     def stamp_ns(self) -> int:
         return self.step_index * self.period_ns
+
+    @property
+    def reset_due(self) -> bool:
+        """A reset is pending and the next step's stamp is a reset instant."""
+        return self.pending_reset and ((self.step_index + 1) * self.period_ns) % self.reset_align_ns == 0
 
     @property
     def answered(self) -> bool:
@@ -177,7 +191,8 @@ class SimNode(Node):
     def on_reset(self, request: Trigger.Request, response: Trigger.Response):
         self.pending_reset = True
         response.success = True
-        response.message = f'reset to the initial state at the next control step (episode {self.episode + 1})'
+        response.message = (f'reset to the initial state at the next reset instant (every '
+                            f'{self.reset_align_ns / 1e6:g} ms; episode {self.episode + 1})')
         self.get_logger().info(response.message)
         return response
 
@@ -192,7 +207,7 @@ class SimNode(Node):
             self.counters['late'] += 1
         if self.torque.latest is not None:
             self.hold = self.torque.latest
-        if self.pending_reset:
+        if self.reset_due:
             self.pending_reset = False
             self.episode += 1
             self.sim.reset()
@@ -323,7 +338,7 @@ def run(node: SimNode, executor):
     while rclpy.ok() and not node.finished:
         if node.mode == 'lockstep':
             give_up = time.monotonic() + node.lockstep_timeout
-            while not node.answered and not node.pending_reset:
+            while not node.answered and not node.reset_due:
                 remaining = give_up - time.monotonic()
                 if remaining <= 0:
                     break

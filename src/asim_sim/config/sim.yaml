@@ -15,6 +15,9 @@ sim:
                                 # clock serves timers and logs (at 1 kHz it would cost every node a callback per step)
     duration: 0.0               # s of simulation time to run, 0 = until stopped
     lockstep_timeout: 1.0       # s of wall time to wait for a torque answer before counting it missing
+    reset_alignment: 0.01       # s; /asim/reset takes effect at the next step whose stamp is a multiple
+                                # of this (the MPC's replanning period), so that the new episode starts
+                                # on a replanning instant and no state of it is answered from an old plan
     lockstep_nodes: [""]        # nodes that must subscribe /joint_states before the first step (run.sh lists the graph)
     initial_posture: [0.0, 0.0, -0.7853981633974483, 0.7853981633974483]  # rad, joint1..joint4
     max_push_force: 1000.0      # N, larger pushes are rejected
