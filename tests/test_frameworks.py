@@ -1,5 +1,6 @@
 """Both frameworks in the same harness (lockstep, through scripts/run.sh): the standard LIP MPC +
-QP tracker balances and both recover a small push with /asim/reset between trials."""
+QP tracker balances and both recover a small push with /asim/reset between trials; a push on the
+arm tip between the two frameworks' measured limits is recovered by the proposed framework only."""
 from __future__ import annotations
 
 import os
@@ -51,3 +52,34 @@ def test_small_push_is_recovered_after_a_reset(graph_factory, framework):
     assert recovered, why
     assert max(abs(s.l_x) for s in window) > 0.3   # the push did move the robot
     assert any(p.episode == 1 and p.template_reset for p in plans)
+
+
+# Backward push at the tip of link4 (results/push_sweep.json and a 0.05 N*s bisection of this
+# case): the standard framework recovered 3.72 N*s and fell at 3.75, the proposed one recovered
+# 3.81 and fell at 3.84. 3.78 N*s sits in the middle of that gap, 0.03 N*s from each measured
+# limit: the gap is narrow (about 2% of the impulse), so this checks the order of the limits
+# on this case, not a large advantage. (Repeated trials at 3.78 gave the same outcomes.)
+BETWEEN_LIMITS_IMPULSE = 3.78
+
+
+@pytest.mark.parametrize('framework', ['proposed', 'standard'])
+def test_push_between_the_limits_is_recovered_by_proposed_only(graph_factory, framework):
+    graph, probe = graph_factory('--framework', framework, '--mode', 'lockstep', '--no-record',
+                                 '--wait-for', PROBE)
+    states = probe.record(RobotState, '/asim/robot_state', depth=1000)
+    probe.record(JointState, '/joint_states', depth=1000)
+    probe.spin_until(lambda: states and stamp_ns(states[-1]) > 0.5e9, 120, 'the graph to run')
+    request = Push.Request()
+    request.body, request.point.z, request.duration = 'link4', 1.05, 0.1
+    request.force.x = -BETWEEN_LIMITS_IMPULSE / request.duration
+    assert probe.call(Push, '/asim/push', request).accepted
+    push_at = stamp_ns(states[-1])
+    criteria = RecoveryCriteria()
+    end = push_at + int((0.1 + criteria.settle_time + 0.05) * 1e9)
+    probe.spin_until(lambda: stamp_ns(states[-1]) > end or states[-1].fallen, 300, 'the push to settle')
+    window = [s for s in states if stamp_ns(s) >= push_at]
+    t = np.array([stamp_ns(s) / 1e9 for s in window])
+    recovered, why = criteria.assess(t, [s.com_x - s.foot_x for s in window],
+                                     [s.l_x / TEMPLATE.mass for s in window], [s.fallen for s in window],
+                                     push_at / 1e9 + 0.1, CONTACT.sole_centre)
+    assert recovered == (framework == 'proposed'), why
