@@ -215,7 +215,7 @@ def test_plan_after_a_hard_push_keeps_the_template_cop_on_the_sole(template, des
     # Measured state 0.1 s after a 5 N*s push on the top of the trunk (foot already rocking),
     # template still at rest: the contact rows need slack. With the slack variable scaled by
     # the linear penalty, OSQP called "solved" a plan with the template CoP at 3.8 m.
-    mpc = make(template, design, contact)
+    mpc = make(template, design, contact, time_limit=0.0)   # no wall-clock limit: load-proof
     x_lip0 = lip_state(0.0, -0.0015, template.com_height)
     x_task0 = np.array([0.0517, 1.9248, 1.9283, 4.916, -0.297])
     plan = mpc.solve(x_lip0, x_task0, contact.sole_centre)
