@@ -142,9 +142,9 @@ def test_watchdogs_hold_the_template_damp_the_joints_and_count_missing_answers(g
     # Without plans the interface holds the template at rest and says so.
     kill_node(graphs['mpc'], 'mpc')
     probe.spin_until(lambda: commands and commands[-1].plan_stale, 60, 'commands on a held template')
-    probe.spin_until(lambda: 'stale' in latest_diagnostics(diagnostics).get('interface', {}).get('message', ''),
+    probe.spin_until(lambda: 'stale' in latest_diagnostics(diagnostics).get('interface', {}).get('message', '')
+                     and int(latest_diagnostics(diagnostics)['interface']['stale_plan']) > 0,
                      30, 'the interface to report the stale plan')
-    assert int(latest_diagnostics(diagnostics)['interface']['stale_plan']) > 0
 
     kill_node(graphs['interface'], 'interface')
     killed_at = stamp_ns(states[-1])
@@ -156,9 +156,9 @@ def test_watchdogs_hold_the_template_damp_the_joints_and_count_missing_answers(g
     assert len(damped) > 100
     for m in damped:
         assert np.allclose(m.effort, -damping * velocity[stamp_ns(m)], atol=1e-9), stamp_ns(m)
-    probe.spin_until(lambda: 'stale' in latest_diagnostics(diagnostics).get('wbc', {}).get('message', ''),
-                     30, 'the wbc to report stale commands')
-    assert int(latest_diagnostics(diagnostics)['wbc']['watchdog']) > 100
+    probe.spin_until(lambda: 'stale' in latest_diagnostics(diagnostics).get('wbc', {}).get('message', '')
+                     and int(latest_diagnostics(diagnostics)['wbc']['watchdog']) > 100,
+                     30, 'the wbc to report stale commands and count its damping answers')
 
     # Without the wbc no answer comes: the sim counts every step as missing and goes on.
     kill_node(graphs['wbc'], 'wbc')

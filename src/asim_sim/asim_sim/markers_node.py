@@ -84,8 +84,10 @@ class MarkersNode:
         self.kin = mk.RobotKinematics()
         self.state_sub = node.create_subscription(RobotState, '/asim/robot_state', _never_called,
                                                   control_qos('realtime'), raw=True)   # the newest only
+        # Transient local: a markers node that matches the mpc late still gets its newest plans.
         self.plan_sub = node.create_subscription(LipTrajectory, '/asim/lip_trajectory', _never_called,
-                                                 PLAN_QOS, raw=True)
+                                                 QoSProfile(depth=PLAN_QOS.depth, reliability=ReliabilityPolicy.RELIABLE,
+                                                            durability=DurabilityPolicy.TRANSIENT_LOCAL), raw=True)
         self.push_sub = node.create_subscription(PushEvent, '/asim/push_event', _never_called,
                                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
                                                  raw=True)
