@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Push the running robot from a shell through /asim/push and print the answer.
-# Usage: scripts/push.sh [--body B] [--fx N] [--fz N] [--px M] [--pz M] [--duration S] [--reset]
+# Usage: scripts/push.sh [--body B] [--fx N] [--fz N] [--px M] [--pz M] [--duration S] [--at T] [--reset]
 #   e.g. scripts/push.sh --body link3 --fx 40 --pz 1.0 --duration 0.1
 # Exit status: 0 accepted, 1 rejected, 2 no service. Uses $ROS_DOMAIN_ID like run.sh.
 set -euo pipefail

@@ -2,8 +2,9 @@
 """Largest recovered push, by bisection, for each framework: the push-recovery comparison.
 
 For every case (body, point, direction, duration) and framework, pushes of growing impulse are
-applied from rest at the nominal posture, with /asim/reset between trials, in lockstep mode (so
-each trial is deterministic). A trial is recovered when the robot never falls and is back near
+applied from rest at the nominal posture, with /asim/reset between trials, in lockstep mode, each
+push scheduled 0.5 s of simulation time into its trial's episode (so each trial is
+deterministic). A trial is recovered when the robot never falls and is back near
 rest `--settle` seconds after the push (asim_sim.balance.RecoveryCriteria). The largest
 recovered impulse is found to `--resolution` N*s. One graph per framework runs in parallel, each
 in its own ROS domain.
@@ -27,6 +28,9 @@ import time
 from pathlib import Path
 
 import _bootstrap
+
+# s of simulation time from the start of a trial's episode (its reset) to the push.
+PUSH_DELAY = 0.5
 
 ROOT = Path(__file__).resolve().parents[1]
 # Default cases: the top of the trunk (link3, at the arms' joint) and the tip of an arm (link4).
@@ -105,18 +109,22 @@ class Trials:
         if not answer.success:
             raise RuntimeError(f'reset refused: {answer.message}')
         self.probe.spin_until(lambda: self.states[-1].episode > episode, 60, 'the reset')
-        # Rest a moment in the new episode so that the controllers have re-initialised.
-        self.run_until(self.now() + 0.5)
+        reset_at = next(s for s in self.states if s.episode == self.states[-1].episode).header.stamp
+        # The push starts a fixed time into the new episode (the controllers have re-initialised
+        # and the robot is at rest): every trial starts from the same state, at the same phase of
+        # the replanning period, so a sweep gives the same answer each time.
+        push_at = reset_at.sec + reset_at.nanosec * 1e-9 + PUSH_DELAY
         request = Push.Request()
         request.body = case['body']
         request.point.x, request.point.y, request.point.z = case['point']
         request.duration = case['duration']
         request.force.x = (1.0 if case['direction'] == '+x' else -1.0) * impulse / case['duration']
+        request.start_time = push_at
         start = len(self.states)
         answer = self.probe.call(Push, '/asim/push', request)
         if not answer.accepted:
             raise RuntimeError(f'push refused: {answer.message}')
-        push_end = self.now() + case['duration']
+        push_end = push_at + case['duration']
         self.run_until(push_end + self.settle + 0.01, stop=lambda s: s.fallen)
         window = [s for s in self.states[start:] if s.episode == self.states[-1].episode]
         if not window:

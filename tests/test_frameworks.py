@@ -68,12 +68,17 @@ def test_push_between_the_limits_is_recovered_by_proposed_only(graph_factory, fr
                                  '--wait-for', PROBE)
     states = probe.record(RobotState, '/asim/robot_state', depth=1000)
     probe.record(JointState, '/joint_states', depth=1000)
-    probe.spin_until(lambda: states and stamp_ns(states[-1]) > 0.5e9, 120, 'the graph to run')
+    probe.spin_until(lambda: states and stamp_ns(states[-1]) > 0.2e9, 120, 'the graph to run')
+    # Exactly like a trial of the sweep: a reset, then the push 0.5 s into the new episode.
+    assert probe.call(Trigger, '/asim/reset', Trigger.Request()).success
+    probe.spin_until(lambda: states[-1].episode == 1, 30, 'the reset')
+    push_at = stamp_ns(next(s for s in states if s.episode == 1)) + 500_000_000
     request = Push.Request()
     request.body, request.point.z, request.duration = 'link4', 1.05, 0.1
     request.force.x = -BETWEEN_LIMITS_IMPULSE / request.duration
-    assert probe.call(Push, '/asim/push', request).accepted
-    push_at = stamp_ns(states[-1])
+    request.start_time = push_at / 1e9
+    answer = probe.call(Push, '/asim/push', request)
+    assert answer.accepted, answer.message
     criteria = RecoveryCriteria()
     end = push_at + int((0.1 + criteria.settle_time + 0.05) * 1e9)
     probe.spin_until(lambda: stamp_ns(states[-1]) > end or states[-1].fallen, 300, 'the push to settle')

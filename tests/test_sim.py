@@ -24,12 +24,14 @@ def stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def push_request(body='link3', fx=0.0, fy=0.0, fz=0.0, px=0.0, py=0.0, pz=0.0, duration=0.1):
+def push_request(body='link3', fx=0.0, fy=0.0, fz=0.0, px=0.0, py=0.0, pz=0.0, duration=0.1,
+                 start_time=0.0):
     req = Push.Request()
     req.body = body
     req.force.x, req.force.y, req.force.z = fx, fy, fz
     req.point.x, req.point.y, req.point.z = px, py, pz
     req.duration = duration
+    req.start_time = start_time
     return req
 
 
@@ -74,6 +76,10 @@ def test_clock_advances_and_joint_states_every_control_period(standing):
     (dict(fx=5000.0), 'exceeds the maximum'),
     (dict(body='link9'), 'valid bodies: foot, link1, link2, link3, link4, link5'),
     (dict(fy=10.0), 'planar'),
+    (dict(start_time=math.nan), 'finite'),
+    (dict(start_time=-1.0), '>= 0'),
+    (dict(start_time=0.001), 'has passed'),
+    (dict(start_time=1e6), 'ahead'),
 ])
 def test_bad_push_is_rejected_and_changes_nothing(standing, request_kwargs, expected):
     graph, probe, topics = standing
@@ -154,6 +160,30 @@ def test_another_push_while_active_is_rejected(standing):
     assert first.accepted, first.message
     second = probe.call(Push, '/asim/push', push_request(fx=1.0, duration=0.1))
     assert not second.accepted and 'another push' in second.message
+
+
+def test_a_push_scheduled_ahead_starts_at_its_time(standing):
+    graph, probe, topics = standing
+    probe.spin_until(lambda: topics['push'] or True, 1, 'the pushes so far')
+    if topics['push']:                  # let an earlier test's push end
+        last = topics['push'][-1]
+        end = stamp_ns(last) + int(last.duration * 1e9) + 2 * PERIOD_NS
+        probe.spin_until(lambda: stamp_ns(topics['state'][-1]) > end, 10, 'the last push to end')
+    before = len(topics['push'])
+    at = stamp_ns(topics['state'][-1]) / 1e9 + 0.3004          # rounded up to the next step
+    first = probe.call(Push, '/asim/push', push_request(fx=1.0, duration=0.05, start_time=at))
+    assert first.accepted and 'scheduled' in first.message, first.message
+    second = probe.call(Push, '/asim/push', push_request(fx=1.0, duration=0.05))
+    assert not second.accepted and 'scheduled' in second.message, second.message
+    probe.spin_until(lambda: len(topics['push']) > before, 10, 'the scheduled push')
+    event = topics['push'][-1]
+    assert stamp_ns(event) == -(-round(at * 1e9) // PERIOD_NS) * PERIOD_NS
+    start = stamp_ns(event)
+    probe.spin_until(lambda: stamp_ns(topics['state'][-1]) > start + 60_000_000, 10, 'the scheduled push to end')
+    waiting = [s for s in topics['state'] if start - 200_000_000 < stamp_ns(s) <= start]
+    during = [s for s in topics['state'] if start < stamp_ns(s) < start + 50_000_000]
+    assert waiting and not any(s.push_active for s in waiting)     # nothing before its time
+    assert during and all(s.push_active for s in during)
 
 
 def test_zero_torque_falls_then_reset_restores_initial_state(standing):

@@ -19,6 +19,8 @@ def parse(argv=None):
     for axis in 'xyz':
         p.add_argument(f'--p{axis}', type=float, default=0.0, help=f'point {axis} in m, body frame')
     p.add_argument('--duration', type=float, default=0.1, help='s (default 0.1)')
+    p.add_argument('--at', type=float, default=0.0, metavar='T',
+                   help='start at T s of simulation time (default 0: with the next step)')
     p.add_argument('--reset', action='store_true', help='call /asim/reset instead of pushing')
     p.add_argument('--timeout', type=float, default=10.0, help='s to wait for the service (default 10)')
     return p.parse_args(argv)
@@ -50,6 +52,7 @@ def main(argv=None) -> int:
         request.force.x, request.force.y, request.force.z = args.fx, args.fy, args.fz
         request.point.x, request.point.y, request.point.z = args.px, args.py, args.pz
         request.duration = args.duration
+        request.start_time = args.at
         response = call(node, Push, '/asim/push', request, args.timeout)
         if response is None:
             print(f'no answer from /asim/push within {args.timeout} s: is the graph running?')

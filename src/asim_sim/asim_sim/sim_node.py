@@ -115,6 +115,7 @@ class SimNode(Node):
         self.step_index = 0
         self.episode = 0
         self.pending_reset = False
+        self.scheduled_push: tuple[Push.Request, int] | None = None    # (request, start stamp)
         self.torque = TorqueInbox(robot.ACTUATED_JOINTS)
         self.warn_throttle = Throttle(2.0)
         self.hold = np.zeros(len(robot.ACTUATED_JOINTS))
@@ -174,11 +175,30 @@ class SimNode(Node):
     def on_push(self, request: Push.Request, response: Push.Response):
         force = [request.force.x, request.force.y, request.force.z]
         point = [request.point.x, request.point.y, request.point.z]
-        reason = self.sim.validate_push(request.body, force, point, request.duration)
+        reason = (self.sim.validate_push(request.body, force, point, request.duration)
+                  or self.sim.validate_start_time(request.start_time, self.stamp_ns / 1e9))
+        if not reason and self.scheduled_push is not None:
+            reason = (f'another push is scheduled for t={self.scheduled_push[1] / 1e9:.3f} s; wait '
+                      f'until it has ended (pushes are not queued)')
         if reason:
             response.accepted, response.message = False, f'push rejected: {reason}'
             self.get_logger().warn(response.message)
             return response
+        start_ns = -(-int(round(request.start_time * 1e9)) // self.period_ns) * self.period_ns
+        response.accepted = True
+        if start_ns <= self.stamp_ns:
+            response.message = self.begin_push(request)
+        else:
+            self.scheduled_push = (request, start_ns)
+            response.message = (f'push on {request.body} scheduled for t={start_ns / 1e9:.3f} s '
+                                f'(simulation time is {self.stamp_ns / 1e9:.3f} s)')
+        self.get_logger().info(response.message)
+        return response
+
+    def begin_push(self, request: Push.Request) -> str:
+        """Start a validated push with the next physics step and announce it."""
+        force = [request.force.x, request.force.y, request.force.z]
+        point = [request.point.x, request.point.y, request.point.z]
         push = self.sim.start_push(request.body, force, point, request.duration)
         event = PushEvent()
         event.header.stamp = stamp_from_ns(self.stamp_ns)
@@ -190,11 +210,8 @@ class SimNode(Node):
         event.duration = push.duration
         event.impulse.x, event.impulse.y, event.impulse.z = (push.force * push.duration).tolist()
         self.push_pub.publish(event)
-        response.accepted = True
-        response.message = (f'push on {push.body}: force {push.force.tolist()} N for {push.duration:.3f} s '
-                            f'from t={self.stamp_ns / 1e9:.3f} s, impulse {np.linalg.norm(push.force) * push.duration:.3f} N*s')
-        self.get_logger().info(response.message)
-        return response
+        return (f'push on {push.body}: force {push.force.tolist()} N for {push.duration:.3f} s '
+                f'from t={self.stamp_ns / 1e9:.3f} s, impulse {np.linalg.norm(push.force) * push.duration:.3f} N*s')
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response):
         self.pending_reset = True
@@ -221,6 +238,9 @@ class SimNode(Node):
             self.hold = self.torque.latest
         if self.reset_due:
             self.pending_reset = False
+            if self.scheduled_push is not None:
+                self.scheduled_push = None
+                self.get_logger().info('the reset cancelled the scheduled push')
             self.episode += 1
             self.sim.reset()
             self.torque.clear()
@@ -228,6 +248,10 @@ class SimNode(Node):
             self.step_index += 1
             self.sim.data.time = self.stamp_ns / 1e9
         else:
+            if self.scheduled_push is not None and self.stamp_ns >= self.scheduled_push[1]:
+                request, _ = self.scheduled_push
+                self.scheduled_push = None
+                self.get_logger().info(self.begin_push(request))
             self.sim.step(self.hold)
             self.step_index += 1
         self.counters['steps'] += 1

@@ -15,6 +15,9 @@ import numpy as np
 from . import robot
 from .balance import FallThresholds
 
+# s; a push may be scheduled at most this far ahead of the simulation time.
+MAX_PUSH_LEAD = 60.0
+
 
 @dataclass
 class SimConfig:
@@ -221,6 +224,20 @@ class BalancerSim:
             return f'point {point.tolist()} is more than 5 m from the body origin'
         if self.push is not None:
             return 'another push is still active; wait until it ends (pushes are not queued)'
+        return ''
+
+    @staticmethod
+    def validate_start_time(start_time: float, now: float) -> str:
+        """Empty string when a push may start at `start_time` (s of sim time; 0 = at once)."""
+        if not math.isfinite(start_time):
+            return f'start_time must be finite, got {start_time}'
+        if start_time < 0.0:
+            return f'start_time must be >= 0 s (0: with the next step), got {start_time}'
+        if 0.0 < start_time < now:
+            return f'start_time {start_time} s has passed (simulation time is {now:.3f} s)'
+        if start_time > now + MAX_PUSH_LEAD:
+            return (f'start_time {start_time} s is more than {MAX_PUSH_LEAD:g} s ahead of the '
+                    f'simulation time ({now:.3f} s)')
         return ''
 
     def start_push(self, body: str, force, point, duration: float) -> Push:
