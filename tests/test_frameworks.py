@@ -54,12 +54,14 @@ def test_small_push_is_recovered_after_a_reset(graph_factory, framework):
     assert any(p.episode == 1 and p.template_reset for p in plans)
 
 
-# Backward push at the tip of link4 (results/push_sweep.json and a 0.05 N*s bisection of this
-# case): the standard framework recovered 3.72 N*s and fell at 3.75, the proposed one recovered
-# 3.81 and fell at 3.84. 3.78 N*s sits in the middle of that gap, 0.03 N*s from each measured
-# limit: the gap is narrow (about 2% of the impulse), so this checks the order of the limits
-# on this case, not a large advantage. (Repeated trials at 3.78 gave the same outcomes.)
-BETWEEN_LIMITS_IMPULSE = 3.78
+# Backward push at the tip of link4, 0.5 s after a reset (a 0.05 N*s bisection of this case,
+# `scripts/push_sweep.py --body link4 --point 0 0 1.05 --directions=-x --resolution 0.05`): the
+# standard framework recovered 3.625 N*s and fell at 3.656, 3.688 and 3.75; the proposed one
+# recovered 3.75 and 3.781 and fell at 3.8125. 3.72 N*s lies between trials each framework was
+# seen to fail and to recover: the gap is narrow (about 4% of the impulse), so this checks the
+# order of the two limits on this case, not a large advantage. Trials are deterministic (lockstep,
+# push scheduled at a fixed time into the episode).
+BETWEEN_LIMITS_IMPULSE = 3.72
 
 
 @pytest.mark.parametrize('framework', ['proposed', 'standard'])

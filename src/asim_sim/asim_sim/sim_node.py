@@ -122,7 +122,9 @@ class SimNode(Node):
         self.counters = {'steps': 0, 'answered': 0, 'late': 0, 'missing': 0, 'overruns': 0}
         # Wall time each state was published, to time the answer that comes back for it.
         self.published_at: dict[int, float] = {}
-        self.latency_ms: deque[float] = deque(maxlen=120_000)
+        # The last 10 s at 1 kHz: the diagnostics give the latency of now, and the percentiles
+        # computed each second stay cheap (a 120 000-sample window cost a 1 MB array a second).
+        self.latency_ms: deque[float] = deque(maxlen=10_000)
         self.rtf_mark = (time.monotonic(), 0)
         self.diagnostics = Diagnostics(self, self.report)
         self.viewer = None
