@@ -180,7 +180,10 @@ for node in "${NODES[@]}"; do
   mapfile -t args < <(node_args "$node" "$pkg")
   # Each node in its own session, so that a terminal Ctrl-C reaches only this script, which
   # then stops the nodes in order.
-  setsid "$exe" "${args[@]}" < /dev/null &
+  # The recorder and the markers node are not in the control loop: on a machine with few cores
+  # they run at a lower CPU priority, so that the sim and the controllers get the cores first.
+  case "$node" in recorder|markers) prio=(nice -n 10) ;; *) prio=() ;; esac
+  setsid "${prio[@]+"${prio[@]}"}" "$exe" "${args[@]}" < /dev/null &
   PIDS[$node]=$!
   # Tests use this list to make sure no node outlives them.
   [ -n "${ASIM_PID_FILE:-}" ] && echo "$node ${PIDS[$node]}" >> "$ASIM_PID_FILE"

@@ -6,9 +6,9 @@
 
 Every --sample seconds of wall time it reads each node's resident memory (/proc) and the sim's
 counters from /diagnostics (steps, late and missing answers), and prints a line. Pushes come at
-random times (on average one every 20 s) on link3, link4 or link5, in +x or -x, with an impulse
-well below the recovery limits (0.5 to 2 N*s over 0.1 s); a fall, should one happen, is counted
-and followed by /asim/reset. At the end the bag is checked: readable, not truncated, every topic
+random times (at least 5 s apart, on average one every 20 s) on link3, link4 or link5, in +x or -x, with an impulse
+below the lockstep recovery limits (0.5 to 2 N*s over 0.1 s); a fall, should one happen, is
+counted, marked on the push before it and followed by /asim/reset. At the end the bag is checked: readable, not truncated, every topic
 of one publisher gap-free from its first message, one joint state per control step.
 
 Reported: memory per node over time and its growth after warm-up (the first quarter of the run,
@@ -43,6 +43,12 @@ def rss_mb(pid: int) -> float:
     except OSError:
         pass
     return float('nan')
+
+
+def push_gap(rng) -> float:
+    """Wall seconds to the next push: at least 5 s (the robot settles from the last one), 20 s
+    on average."""
+    return 5.0 + rng.expovariate(1 / 15.0)
 
 
 def latest_status(messages, name: str) -> dict:
@@ -104,7 +110,7 @@ def soak(args) -> dict:
         pids = {name: pid for name, pid in graph.node_pids().items()}
         start = time.monotonic()
         next_sample = start
-        next_push = start + rng.expovariate(1 / 20.0)
+        next_push = start + push_gap(rng)
         previous = None
         while graph.proc.poll() is None:
             now = time.monotonic()
@@ -121,10 +127,12 @@ def soak(args) -> dict:
                 except AssertionError:
                     pushes.append({'wall_s': round(now - start, 1), 'body': body,
                                    'impulse': round(impulse, 2), 'accepted': False})
-                next_push = now + rng.expovariate(1 / 20.0)
+                next_push = now + push_gap(rng)
             sim = latest_status(diags, 'sim')
             if sim.get('fallen') == 'True':
                 falls += 1
+                if pushes:
+                    pushes[-1]['fell'] = True
                 probe.call(Trigger, '/asim/reset', Trigger.Request(), timeout=5.0)
                 deadline = time.monotonic() + 10
                 probe.spin_until(lambda: latest_status(diags, 'sim').get('fallen') != 'True'
@@ -190,6 +198,9 @@ def markdown(result: dict) -> str:
               f'median {result["late_fraction_first_half_median"]:.3f} in the first half, '
               f'{result["late_fraction_second_half_median"]:.3f} in the second, p99 {result["late_fraction_p99"]:.3f}.'
               if result['late_fraction_first_half_median'] is not None and len(result['samples']) > 1 else '', '']
+    fell = [p for p in result['push_list'] if p.get('fell')]
+    if fell:
+        lines += ['Falls after: ' + ', '.join(f'{p["body"]} {p["impulse"]:+.2f} N*s' for p in fell) + '.', '']
     bag = result['bag']
     lines.append(f'Bag complete: {bag.get("complete")} (truncated: {bag.get("truncated")}; joint states '
                  f'{bag.get("joint_states", {}).get("distinct_stamps")} of '
