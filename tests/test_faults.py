@@ -17,7 +17,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from asim_sim.graph import unique_domain_id
-from asim_sim.messages import stamp_from_ns, stamp_ns
+from asim_sim.messages import ns_from_stamp, stamp_from_ns, stamp_ns
 from asim_sim.robot import ACTUATED_JOINTS
 
 PROBE = f'test_probe_{os.getpid()}'
@@ -112,20 +112,26 @@ def test_a_killed_mpc_restarted_rejoins_and_the_robot_keeps_balancing(graph_fact
     restarted, _ = graph_factory('--only', 'mpc', '--mode', 'lockstep', domain_id=domain)
     probe.spin_until(lambda: plans and stamp_ns(plans[-1]) > killed_at, 60, 'a plan from the restarted mpc')
     back_at = stamp_ns(plans[-1])
-    probe.spin_until(lambda: stamp_ns(states[-1]) > back_at + 2e9, 120, '2 s after the restart')
+    # The interface follows the new plans once it has discovered the new mpc (which can take a
+    # few seconds of wall time here; meanwhile it keeps answering on the held template).
+    probe.spin_until(lambda: commands and ns_from_stamp(commands[-1].plan_stamp) > killed_at, 60,
+                     'the interface to use a plan of the restarted mpc')
+    followed_at = stamp_ns(commands[-1])
+    probe.spin_until(lambda: stamp_ns(states[-1]) > followed_at + 1e9, 120, '1 s on the new plans')
 
     outage = [m for m in commands if killed_at < stamp_ns(m) < back_at]
     stale = [m for m in outage if m.plan_stale]
     first_new = next(m for m in plans if stamp_ns(m) > killed_at)
-    print(f'mpc gone from {killed_at / 1e9:.3f} s to {back_at / 1e9:.3f} s of sim time; '
+    print(f'mpc gone from {killed_at / 1e9:.3f} s to {back_at / 1e9:.3f} s of sim time, followed again '
+          f'from {followed_at / 1e9:.3f} s; '
           f'{len(stale)} of {len(outage)} commands on the held template; '
           f'CoM moved at most {1e3 * max(abs(m.com_x - states[0].com_x) for m in states):.1f} mm')
     never_fell(states)
     if back_at - killed_at > 0.15e9:        # longer than the interface's plan_timeout (0.1 s)
         assert stale, 'the interface did not hold the template while the plan was stale'
     assert first_new.template_reset                        # the new mpc starts from the measurement
-    late = [m for m in commands if stamp_ns(m) > back_at + 1e9]
-    assert late and not any(m.plan_stale for m in late)    # and the interface follows it again
+    late = [m for m in commands if stamp_ns(m) > followed_at]
+    assert late and not any(m.plan_stale for m in late)    # and the interface keeps following it
     assert graphs['sim'].proc.poll() is None and graphs['interface'].proc.poll() is None
 
 

@@ -13,6 +13,7 @@ from sensor_msgs.msg import JointState
 
 from asim_sim.bag import BagReader
 from asim_sim.messages import peek_stamp_ns, stamp_ns
+from rosbags_reader import decode_with_rosbags
 
 PROBE = f'test_probe_{os.getpid()}'
 PERIOD_NS = 1_000_000
@@ -22,18 +23,6 @@ def only_bag(folder: Path) -> Path:
     bags = sorted(folder.glob('*.mcap'))
     assert len(bags) == 1, bags
     return bags[0]
-
-
-def decode_with_rosbags(path: Path, topics: set[str]) -> dict[str, list]:
-    """Messages decoded by rosbags (its own CDR decoder) from the schemas stored in the bag."""
-    from rosbags.highlevel import AnyReader
-
-    out = {t: [] for t in topics}
-    with AnyReader([path]) as reader:
-        for conn, _, raw in reader.messages():
-            if conn.topic in out:
-                out[conn.topic].append(reader.deserialize(raw, conn.msgtype))
-    return out
 
 
 def test_a_30_s_realtime_run_is_recorded_completely(graph_factory, tmp_path):

@@ -13,23 +13,12 @@ from geometry_msgs.msg import Point, Vector3
 from rosgraph_msgs.msg import Clock
 
 from asim_sim.messages import ns_from_stamp, stamp_ns
+from rosbags_reader import decode_with_rosbags
 
 ROOT = Path(__file__).resolve().parents[1]
 DURATION = 10.0
 PUSH_AT = 2.0           # s of sim time
 FPS = 30
-
-
-def decode(path: Path, topics: set[str]) -> dict[str, list]:
-    """Messages decoded by rosbags, from the definitions stored in the bag only."""
-    from rosbags.highlevel import AnyReader
-
-    out = {t: [] for t in topics}
-    with AnyReader([path]) as reader:
-        for conn, _, raw in reader.messages():
-            if conn.topic in out:
-                out[conn.topic].append(reader.deserialize(raw, conn.msgtype))
-    return out
 
 
 @pytest.fixture(scope='module')
@@ -52,7 +41,7 @@ def pushed_run(module_graphs):
 
 
 def test_markers_are_recorded_and_decode_with_rosbags(pushed_run):
-    data = decode(pushed_run, {'/asim/markers', '/asim/robot_state', '/asim/push_event'})
+    data = decode_with_rosbags(pushed_run, {'/asim/markers', '/asim/robot_state', '/asim/push_event'})
     arrays = data['/asim/markers']
     # 30 Hz of simulation time over the 10 s run (polling may skip the odd one).
     assert 0.9 * DURATION * FPS <= len(arrays) <= DURATION * FPS + 2, len(arrays)
