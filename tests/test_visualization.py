@@ -110,14 +110,13 @@ def test_markers_node_survives_malformed_input(graph_factory):
     """Bad states, plans and push events are dropped and counted; good ones are still drawn."""
     from asim_msgs.msg import LipTrajectory, PushEvent, RobotState
     from builtin_interfaces.msg import Time
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from asim_sim.messages import history_qos
     from visualization_msgs.msg import MarkerArray
 
     graph, probe = graph_factory('--only', 'markers')
     arrays = probe.record(MarkerArray, '/asim/markers')
     # Transient local like the graph's publishers (the markers node asks it of plans).
-    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    qos = history_qos(100)
     pubs = {t: probe.node.create_publisher(m, t, qos) for t, m in
             [('/asim/robot_state', RobotState), ('/asim/lip_trajectory', LipTrajectory),
              ('/asim/push_event', PushEvent)]}

@@ -8,10 +8,8 @@ from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-DIAGNOSTICS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from .messages import history_qos
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -45,7 +43,7 @@ class Diagnostics:
         self.report = report          # () -> (level, message, {key: value})
         self.period = period
         # Transient local like every publisher of the graph: a late recorder still gets it.
-        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', history_qos(100))
         self._next = time.monotonic() + period
 
     def maybe_publish(self, stamp=None):

@@ -15,7 +15,9 @@ from pathlib import Path
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from .messages import history_qos
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[3]))
 _domains = itertools.count()
@@ -91,8 +93,7 @@ class Probe:
         """Keeps every message of `topic`. With `history` the reader is transient local, like
         the graph's publishers: what they sent before the probe matched them still arrives."""
         self.received[topic] = []
-        durability = DurabilityPolicy.TRANSIENT_LOCAL if history else DurabilityPolicy.VOLATILE
-        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+        qos = history_qos(depth) if history else QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(msg_type, topic, self.received[topic].append, qos)
         return self.received[topic]
 

@@ -21,14 +21,14 @@ import rclpy
 from asim_msgs.msg import LipTrajectory, PushEvent, RobotState
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Point
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from . import markers as mk
-from .messages import PLAN_QOS, control_qos, DropCounter, MalformedMessage, peek_stamp_ns, stamp_from_ns
+from .messages import PLAN_QOS, control_qos, history_qos, DropCounter, MalformedMessage, peek_stamp_ns, stamp_from_ns
 from .params import ParameterError, declare
 
 _TYPES = {mk.CUBE: Marker.CUBE, mk.SPHERE: Marker.SPHERE, mk.CYLINDER: Marker.CYLINDER,
@@ -86,14 +86,12 @@ class MarkersNode:
                                                   control_qos('realtime'), raw=True)   # the newest only
         # Transient local: a markers node that matches the mpc late still gets its newest plans.
         self.plan_sub = node.create_subscription(LipTrajectory, '/asim/lip_trajectory', _never_called,
-                                                 QoSProfile(depth=PLAN_QOS.depth, reliability=ReliabilityPolicy.RELIABLE,
-                                                            durability=DurabilityPolicy.TRANSIENT_LOCAL), raw=True)
+                                                 history_qos(PLAN_QOS.depth), raw=True)
         self.push_sub = node.create_subscription(PushEvent, '/asim/push_event', _never_called,
                                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
                                                  raw=True)
         # Transient local like every publisher of the graph (5 s of history for a late recorder).
-        self.pub = node.create_publisher(MarkerArray, '/asim/markers', QoSProfile(
-            depth=150, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.pub = node.create_publisher(MarkerArray, '/asim/markers', history_qos(150))
         self.drops = DropCounter(node.get_logger())
         self.period_ns = int(round(self.period * 1e9))
         self.next_due = None

@@ -111,12 +111,12 @@ PLAN_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # between two given processes sometimes takes seconds here, and a recorder (or a probe) that
 # matches a publisher late still receives what it missed. Volatile readers (the controllers)
 # are compatible with it and get nothing old.
-PUBLISH_DEPTH = 5000         # 5 s of a 1 kHz topic
-PUBLISH_QOS = QoSProfile(depth=PUBLISH_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# Plans (100 Hz, a few kB each): the same 5 s of history.
-PLAN_PUBLISH_QOS = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# Readers that want that history: the recorder and test probes.
-HISTORY_QOS = QoSProfile(depth=PUBLISH_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+def history_qos(depth: int) -> QoSProfile:
+    """Reliable, transient local, KEEP_LAST(depth): a publisher that keeps its last `depth`
+    messages for late readers, or a reader that asks for them."""
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+PUBLISH_QOS = history_qos(5000)         # 5 s of a 1 kHz topic
+PLAN_PUBLISH_QOS = history_qos(500)     # plans (100 Hz, a few kB each): the same 5 s
