@@ -40,7 +40,10 @@ def assert_standing_at_the_centre(state: RobotState):
 
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 def test_balances_for_30_s(graph_factory, mode):
-    graph, probe, (states,) = start(graph_factory, mode, 30.0, record=[(RobotState, '/asim/robot_state')])
+    # The control loop alone: on two cores the realtime loop is CPU-bound (most answers arrive a
+    # period or two late), and the markers node, which is not part of it, takes a share of a core.
+    graph, probe, (states,) = start(graph_factory, mode, 30.0, '--no-markers',
+                                    record=[(RobotState, '/asim/robot_state')])
     probe.spin_until(lambda: graph.proc.poll() is not None, 400, 'the 30 s run to end')
     assert graph.proc.returncode == 0, graph.log()
     assert stamp_ns(states[-1]) >= 29.9e9
