@@ -48,7 +48,8 @@ def test_markers_are_recorded_and_decode_with_rosbags(pushed_run):
     states = {stamp_ns(m): m for m in data['/asim/robot_state']}
     push = data['/asim/push_event'][0]
     push_start = ns_from_stamp(push.start)
-    with_arrow = with_plan = 0
+    with_arrow = 0
+    drew_plan = []
     for array in arrays:
         first, *rest = array.markers
         assert first.action == 3                                  # DELETEALL
@@ -62,7 +63,7 @@ def test_markers_are_recorded_and_decode_with_rosbags(pushed_run):
         com = next(m for m in by_ns['com'] if m.type == 2)
         assert (com.pose.position.x, com.pose.position.z) == (state.com_x, state.com_z)
         assert len(by_ns['support_polygon'][0].points) == 5
-        with_plan += 'lip' in by_ns and 'lip_plan' in by_ns      # the template and its plan
+        drew_plan.append('lip' in by_ns and 'lip_plan' in by_ns)   # the template and its plan
         arrows = [m for m in by_ns.get('push', []) if m.type == 0]
         if push_start <= t < push_start + 100_000_000:
             assert arrows, t
@@ -71,7 +72,11 @@ def test_markers_are_recorded_and_decode_with_rosbags(pushed_run):
             head = arrows[0].points[1]
             assert arrows[0].points[0].x < head.x                # pushed along +x
     assert with_arrow >= 3
-    assert with_plan >= len(arrays) - 2          # all but the arrays drawn before the first plan
+    # Every array from the first plan on draws the template: only arrays drawn before the markers
+    # node had discovered the mpc (which can take a second or two here) lack it.
+    first = drew_plan.index(True)
+    assert all(drew_plan[first:]), drew_plan[first:].count(False)
+    assert first < 3 * FPS, first
 
 
 def test_a_10_s_bag_renders_into_an_mp4_of_the_right_length(pushed_run, tmp_path):
