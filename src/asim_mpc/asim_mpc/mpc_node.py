@@ -6,7 +6,9 @@ centroidal state (plus `template_offset_x`). The measured task state x_task(0) e
 proposed framework's constraints; the standard framework re-plans from the measured CoM state.
 A solve is triggered by the /asim/robot_state of each replanning instant (it carries the joint
 state of its stamp, so the task state is measured exactly as the interface measures it from
-/joint_states), so lockstep runs are deterministic. The other states are skipped unparsed.
+/joint_states), so lockstep runs are deterministic. The other states are skipped unparsed. In
+realtime the state of the instant itself may have been pushed out of the one-deep queue: the
+first state of each replanning period triggers the solve instead.
 """
 from __future__ import annotations
 
@@ -85,7 +87,7 @@ class MpcNode(Node):
     def on_robot_state(self, raw: bytes):
         try:
             t = peek_stamp_ns(raw)
-            if t % self.replan_ns:
+            if not self.is_trigger(t):
                 return
             if self.last_message is not None and t == self.plan_stamp_ns:
                 # The sim repeats its first state until it is answered: send the same plan.
@@ -109,6 +111,11 @@ class MpcNode(Node):
             self.counts['skipped_stale'] += 1   # a newer trigger is already waiting
             return
         self.solve(t, self.centroidal.task_state(q, v), state)
+
+    def is_trigger(self, t: int) -> bool:
+        if self.mode == 'lockstep' or t == self.plan_stamp_ns:
+            return t % self.replan_ns == 0
+        return t // self.replan_ns > self.plan_stamp_ns // self.replan_ns
 
     # --- planning --------------------------------------------------------------------------
     def template_start(self, t: int, x_task: np.ndarray, episode: int) -> tuple[np.ndarray, bool]:

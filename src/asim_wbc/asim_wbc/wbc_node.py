@@ -6,6 +6,12 @@ Standard framework: a whole-body QP tracks the template plan (/asim/lip_trajecto
 under the rigid-body dynamics, the contact wrench cone and the torque limits.
 When the latest command (momentum rate or plan) is older than `command_timeout` of sim time, the
 watchdog answers with joint damping instead.
+
+In lockstep a state is answered with the command of its own stamp only (deterministic). In
+realtime the loop cannot wait for that pairing: a command whose state was pushed out of the
+one-deep queue answers the newest state instead, and a state whose command is more than
+`command_hold` late is answered from the newest command (a zero-order hold of u_task through
+the current dynamics), so that a busy interface delays the momentum rate but never the torque.
 """
 from __future__ import annotations
 
@@ -41,6 +47,7 @@ class WbcNode(Node):
         torque_limit = declare(self, 'torque_limit', float, 'N*m', lambda v: v > 0)
         self.command_timeout_ns = int(declare(self, 'command_timeout', float, 's', lambda v: v > 0) * 1e9)
         self.watchdog_damping = declare(self, 'watchdog_damping', float, 'N*m*s/rad', lambda v: v >= 0)
+        self.command_hold_ns = int(declare(self, 'command_hold', float, 's', lambda v: v > 0) * 1e9)
         posture = dict(kp_posture=declare(self, 'posture_kp', float, '1/s^2', lambda v: v >= 0),
                        kd_posture=declare(self, 'posture_kd', float, '1/s', lambda v: v >= 0),
                        torque_limit=torque_limit)
@@ -60,10 +67,11 @@ class WbcNode(Node):
         self.drops = DropCounter(self.get_logger())
         self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.commands: dict[int, np.ndarray] = {}
+        self.newest_command: np.ndarray | None = None
         self.latest_command_ns = -1
         self.first_state_ns: int | None = None
         self.answered_ns = -1
-        self.counts = {'answered': 0, 'watchdog': 0, 'saturated': 0, 'qp_not_converged': 0}
+        self.counts = {'answered': 0, 'held': 0, 'watchdog': 0, 'saturated': 0, 'qp_not_converged': 0}
         self.watchdog_active = False
         self.last_answer: JointTorque | None = None
         self.step_timer = StepTimer()
@@ -96,8 +104,11 @@ class WbcNode(Node):
         if self.framework == 'standard':
             self.track_pending()
         elif t in self.commands:
-            self.watchdog_active = False
-            self.answer(t)
+            self.answer(t, self.commands.pop(t))
+        elif (self.mode == 'realtime' and self.newest_command is not None
+              and self.command_hold_ns < t - self.latest_command_ns <= self.command_timeout_ns):
+            self.counts['held'] += 1
+            self.answer(t, self.newest_command)
         if t in self.states and self.command_is_stale(t):
             # No fresh momentum-rate command: hold still with damping rather than guess.
             del self.states[t]
@@ -121,14 +132,21 @@ class WbcNode(Node):
             self.drops.drop('/asim/momentum_rate', 'non-finite momentum rate')
             return
         t = stamp_ns(msg)
-        # Even a command too late to use shows that the interface is alive.
-        self.latest_command_ns = max(self.latest_command_ns, t)
+        command = np.array(u)
+        if t > self.latest_command_ns:
+            # Even a command too late to use shows that the interface is alive.
+            self.latest_command_ns, self.newest_command = t, command
         if t <= self.answered_ns:
-            self.drops.drop('/asim/momentum_rate', 'stamp not newer than the last answered state')
-            return
-        self.commands[t] = np.array(u)
+            if self.mode == 'lockstep':
+                self.drops.drop('/asim/momentum_rate', 'stamp not newer than the last answered state')
+            return     # realtime: a newer state was answered from the held command
         if t in self.states:
-            self.answer(t)
+            self.answer(t, command)
+        elif self.mode == 'realtime' and self.states and max(self.states) > t:
+            # Its own state was dropped unread: the command answers the state the robot is in now.
+            self.answer(max(self.states), command)
+        else:
+            self.commands[t] = command
 
     def on_plan(self, msg: LipTrajectory):
         try:
@@ -162,10 +180,11 @@ class WbcNode(Node):
             self.publish(t, result.tau)
             self.step_timer.stop()
 
-    def answer(self, t: int):
+    def answer(self, t: int, u_task: np.ndarray):
         self.step_timer.start()
         q, v, _ = self.states.pop(t)
-        result = self.controller.compute(q, v, self.commands.pop(t))
+        result = self.controller.compute(q, v, u_task)
+        self.watchdog_active = False
         self.counts['answered'] += 1
         self.counts['saturated'] += int(result.saturated)
         self.publish(t, result.tau)

@@ -4,7 +4,9 @@ wbc:
     framework: proposed        # proposed: feedback linearization of u_task; standard: QP tracker of the LIP
     posture_kp: 100.0          # 1/s^2, null-space posture task back to the nominal posture
     posture_kd: 20.0           # 1/s
-    command_timeout: 0.02      # s of sim time; older commands are stale and the watchdog takes over
+    command_timeout: 0.05      # s of sim time; older commands are stale and the watchdog takes over
+    command_hold: 0.005        # s; realtime only: a state whose own command is this late is answered
+                               # from the newest command (held u_task, current dynamics)
     watchdog_damping: 5.0      # N*m*s/rad, safe torque tau = -d * qdot while commands are stale
     # Standard framework only: the whole-body QP tracker of the LIP plan.
     plan_timeout: 0.1          # s of sim time; an older plan is stale and the watchdog takes over
