@@ -58,8 +58,8 @@ SOLE_TOLERANCE = 1.0e-3
 class MpcConfig:
     """Horizon, weights and solver settings of the template MPC (SI units)."""
 
-    horizon_steps: int = 25
-    dt: float = 0.04
+    horizon_steps: int = 40
+    dt: float = 0.075
     framework: str = 'proposed'
     cwc_method: str = 'tight'
     # Stage cost q_x (x - c)^2 + q_l l_x^2 + r_u (u_lip - c)^2, c the support centre; in

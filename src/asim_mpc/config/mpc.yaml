@@ -4,8 +4,9 @@ mpc:
   ros__parameters:
     framework: proposed          # proposed: contact-aware with the task model; standard: LIP only
     replan_period: 0.01          # s of sim time between solves (100 Hz)
-    horizon_steps: 25            # knots; with knot_dt the horizon is 1.0 s
-    knot_dt: 0.04                # s
+    horizon_steps: 40            # knots; with knot_dt the horizon is 3.0 s: a 1 s horizon ends before
+                                 # a large push is caught and lets the template drift (README, results)
+    knot_dt: 0.075               # s
     cwc_method: tight            # tight (h*l_x_dot kept exact) or vertex (the poster's inner approximation)
     weight_com_x: 100.0          # 1/m^2, CoM over the support centre
     weight_l_x: 1.0              # 1/(N*s)^2, template at rest

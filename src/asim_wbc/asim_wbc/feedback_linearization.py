@@ -19,6 +19,15 @@ posture, projected so that it cannot change the realised momentum rate:
 
 The torque is then tau = rnea(q, v, q_ddot) + D v. Friction and centre of pressure are not
 checked here: the upstream MPC keeps u_task inside the contact constraints.
+
+When that torque exceeds a limit, u_task cannot be realised exactly. Clipping each joint on its
+own solves neither task: after a push on an arm tip the clipped torque spins the fast arm up
+further, both arm joints stay at their limit and the sole unloads within 0.1 s. Instead the
+torque within the limits that best meets both tasks is used (bounded least squares):
+
+    min |A M^-1 (tau - b) + a - u_task|^2 + w |M^-1 (tau - b) - p|^2,  |tau| <= limit,
+
+with b = rnea(q, v, 0) + D v, so that q_ddot = M^-1 (tau - b).
 """
 from __future__ import annotations
 
@@ -26,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from scipy.optimize import lsq_linear
 
 from asim_interface.centroidal import CentroidalModel
 from asim_sim import robot
@@ -34,6 +44,10 @@ from asim_sim import robot
 # component acts, so they shape internal motion (arm counter-rotation), never the momentum.
 DEFAULT_KP_POSTURE = 100.0
 DEFAULT_KD_POSTURE = 20.0
+# Weight w of the posture task against the momentum rate when the torques saturate,
+# (N / (rad/s^2))^2. With fast arms the posture task (a brake) dominates. Push sweeps (in-process,
+# 0.1 N*s): 1e-4 behaves like clipping, 1 gives up too much of u_task; 0.1 recovered the most.
+DEFAULT_SATURATION_POSTURE_WEIGHT = 0.1
 
 
 # Below this smallest singular value of A the inverse is damped, up to SINGULAR_DAMPING_MAX^2.
@@ -54,12 +68,12 @@ def singular_damping(sigma_min: float) -> float:
 class FeedbackLinearizationResult:
     """One controller answer.
 
-    tau: joint torques (N*m), joint1..joint4, already clipped to the torque limit.
+    tau: joint torques (N*m), joint1..joint4, within the torque limit.
     q_ddot: joint accelerations the fixed-foot model has under `tau` (equal to the designed ones
         unless saturated).
     x_task: [x, z, k, l_x, l_z] of the moving bodies at the given state.
     saturated: True when at least one torque was clipped.
-    u_task_error: realised minus commanded u_task on the model under the clipped torque; zeros
+    u_task_error: realised minus commanded u_task on the model under the saturated torque; zeros
         when not saturated (the command is then realised exactly).
     """
 
@@ -81,6 +95,7 @@ class FeedbackLinearization:
     torque_limit: symmetric bound |tau_i| <= limit (scalar or one per joint, N*m); None or inf
         disables clipping.
     joint_damping: viscous damping to compensate (N*m*s/rad); None takes the description's.
+    saturation_posture_weight: w of the saturated answer (module docstring).
     """
 
     def __init__(
@@ -92,6 +107,7 @@ class FeedbackLinearization:
         kd_posture=DEFAULT_KD_POSTURE,
         torque_limit=None,
         joint_damping=None,
+        saturation_posture_weight=DEFAULT_SATURATION_POSTURE_WEIGHT,
     ):
         self.centroidal = CentroidalModel(model)
         self.model = self.centroidal.model
@@ -113,6 +129,10 @@ class FeedbackLinearization:
         if np.any(self.torque_limit <= 0.0):
             raise ValueError('torque_limit must be positive')
         self._limited = bool(np.any(np.isfinite(self.torque_limit)))
+        if not (np.isfinite(saturation_posture_weight) and saturation_posture_weight > 0.0):
+            raise ValueError('saturation_posture_weight must be positive')
+        self._posture_pull = float(np.sqrt(saturation_posture_weight))
+        self._no_acceleration = np.zeros(nv)
         self._zero_error = np.zeros(3)
         self._zero_error.setflags(write=False)
 
@@ -150,15 +170,24 @@ class FeedbackLinearization:
         damping = self.joint_damping * v
         tau = pin.rnea(self.model, self.data, q, v, q_ddot) + damping
 
-        if self._limited:
-            if (np.abs(tau) > self.torque_limit).any():
-                clipped = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
-                # What the model actually does under the clipped torque.
-                q_ddot_sat = pin.aba(self.model, self.data, q, v, clipped - damping).copy()
-                error = A @ q_ddot_sat + a - u_task
-                return FeedbackLinearizationResult(clipped, q_ddot_sat, x_task, True, error)
-
+        if self._limited and (np.abs(tau) > self.torque_limit).any():
+            return self.saturated_answer(q, v, u_task, x_task, A, a, p)
         return FeedbackLinearizationResult(tau, q_ddot, x_task, False, self._zero_error)
+
+    def saturated_answer(self, q, v, u_task, x_task, A, a, p) -> FeedbackLinearizationResult:
+        """The torque within the limits whose momentum rate is closest to u_task (docstring of
+        the module)."""
+        bias = pin.rnea(self.model, self.data, q, v, self._no_acceleration) + self.joint_damping * v
+        m_inv = pin.computeMinverse(self.model, self.data, q)
+        m_inv = np.triu(m_inv) + np.triu(m_inv, 1).T    # pinocchio fills the upper triangle
+        gain = A @ m_inv
+        w = self._posture_pull
+        lhs = np.vstack([gain, w * m_inv])
+        rhs = np.concatenate([u_task - a + gain @ bias, w * (p + m_inv @ bias)])
+        tau = lsq_linear(lhs, rhs, bounds=(-self.torque_limit, self.torque_limit), method='bvls').x
+        tau = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
+        q_ddot = m_inv @ (tau - bias)
+        return FeedbackLinearizationResult(tau, q_ddot, x_task, True, A @ q_ddot + a - u_task)
 
 
 def damping_torque(v, damping) -> np.ndarray:

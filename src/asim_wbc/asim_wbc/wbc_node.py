@@ -52,7 +52,9 @@ class WbcNode(Node):
                        kd_posture=declare(self, 'posture_kd', float, '1/s', lambda v: v >= 0),
                        torque_limit=torque_limit)
         if self.framework == 'proposed':
-            self.controller = FeedbackLinearization(**posture)
+            self.controller = FeedbackLinearization(
+                **posture, saturation_posture_weight=declare(
+                    self, 'saturation_posture_weight', float, '(N*s^2/rad)^2', lambda v: v > 0))
         else:
             self.template, contact = template_and_contact(
                 mu=declare(self, 'friction', float, '', lambda v: 0 < v <= 5))

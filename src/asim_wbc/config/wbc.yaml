@@ -4,6 +4,8 @@ wbc:
     framework: proposed        # proposed: feedback linearization of u_task; standard: QP tracker of the LIP
     posture_kp: 100.0          # 1/s^2, null-space posture task back to the nominal posture
     posture_kd: 20.0           # 1/s
+    saturation_posture_weight: 0.1   # proposed: when a torque limit binds, the torque within the limits
+                                     # minimising |u_task error|^2 + w |posture acceleration error|^2
     command_timeout: 0.05      # s of sim time; older commands are stale and the watchdog takes over
     command_hold: 0.005        # s; realtime only: a state whose own command is this late is answered
                                # from the newest command (held u_task, current dynamics)

@@ -10,6 +10,7 @@ import pytest
 from asim_sim import robot
 from asim_wbc.feedback_linearization import (
     FeedbackLinearization,
+    DEFAULT_SATURATION_POSTURE_WEIGHT,
     FeedbackLinearizationResult,
     damping_torque,
 )
@@ -83,7 +84,12 @@ def test_posture_target_changes_only_null_space(fl):
     np.testing.assert_allclose(_realised_u(fl, q, v, b_res.tau)[0], u, atol=1e-8)
 
 
-def test_torque_clipping_is_reported(fl):
+def _saturation_cost(ctrl, q, v, u, tau, weight=DEFAULT_SATURATION_POSTURE_WEIGHT):
+    realised, qdd = _realised_u(ctrl, q, v, tau)
+    return float(np.sum((realised - u) ** 2) + weight * np.sum((qdd - ctrl.posture_acceleration(q, v)) ** 2))
+
+
+def test_saturated_torque_realises_the_closest_momentum_rate(fl):
     q, v = NOMINAL.copy(), np.zeros(4)
     u = np.zeros(3)
     free = fl.compute(q, v, u)
@@ -91,15 +97,20 @@ def test_torque_clipping_is_reported(fl):
     assert np.max(np.abs(free.tau)) > 3.0
 
     limit = 2.0
-    clipped_ctrl = FeedbackLinearization(fl.model, torque_limit=limit)
-    res = clipped_ctrl.compute(q, v, u)
+    limited = FeedbackLinearization(fl.model, torque_limit=limit)
+    res = limited.compute(q, v, u)
     assert res.saturated
     assert np.all(np.abs(res.tau) <= limit + 1e-12)
-    np.testing.assert_allclose(res.tau, np.clip(free.tau, -limit, limit))
     realised, qdd = _realised_u(fl, q, v, res.tau)
     np.testing.assert_allclose(res.q_ddot, qdd, atol=1e-9)
     np.testing.assert_allclose(res.u_task_error, realised - u, atol=1e-9)
     assert np.linalg.norm(res.u_task_error) > 1e-3
+    # No torque within the limits does better: not clipping, not any other in the box.
+    best = _saturation_cost(limited, q, v, u, res.tau)
+    assert best <= _saturation_cost(limited, q, v, u, np.clip(free.tau, -limit, limit)) + 1e-9
+    rng = np.random.default_rng(RNG_SEED)
+    for tau in rng.uniform(-limit, limit, (200, 4)):
+        assert best <= _saturation_cost(limited, q, v, u, tau) + 1e-9
 
     # Per-joint limits; a limit that is not reached leaves the answer exact.
     loose = FeedbackLinearization(fl.model, torque_limit=[50.0, 50.0, 50.0, 50.0])
@@ -110,6 +121,25 @@ def test_torque_clipping_is_reported(fl):
 
     with pytest.raises(ValueError):
         FeedbackLinearization(fl.model, torque_limit=0.0)
+
+
+def test_saturated_answer_brakes_arms_that_clipping_would_speed_up(fl):
+    """Arms flung by a push (arm joints at 12 and -8 rad/s): the command needs far more than the
+    limit on the arm joints. Clipped joint by joint, the torque accelerates the fast arm further
+    in the direction it already spins; the saturated answer brakes it, within the limits."""
+    limit = 50.0
+    limited = FeedbackLinearization(fl.model, torque_limit=limit)
+    q, v = NOMINAL + np.array([0.0, 0.1, 0.6, -0.3]), np.array([-0.5, 1.5, 12.0, -8.0])
+    u = np.array([-1.0, -8.0, 3.0])
+    free = fl.compute(q, v, u)
+    assert np.max(np.abs(free.tau)) > limit
+    res = limited.compute(q, v, u)
+    assert res.saturated and np.all(np.abs(res.tau) <= limit + 1e-12)
+    clipped = np.clip(free.tau, -limit, limit)
+    _, clipped_qdd = _realised_u(fl, q, v, clipped)
+    assert clipped_qdd[2] * v[2] > 0.0          # clipping: the arm spins up
+    assert res.q_ddot[2] * v[2] < 0.0           # the answer: it slows down
+    assert _saturation_cost(limited, q, v, u, res.tau) < _saturation_cost(limited, q, v, u, clipped)
 
 
 def test_input_shapes_are_checked(fl):
