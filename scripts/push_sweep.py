@@ -31,6 +31,8 @@ import _bootstrap
 
 # s of simulation time from the start of a trial's episode (its reset) to the push.
 PUSH_DELAY = 0.5
+# Resets of a trial whose push call was served too late (after its start time) before giving up.
+MAX_PUSH_ATTEMPTS = 3
 
 ROOT = Path(__file__).resolve().parents[1]
 # Default cases: the top of the trunk (link3, at the arms' joint) and the tip of an arm (link4).
@@ -104,26 +106,33 @@ class Trials:
         from asim_interface.robot_models import template_and_contact
         from asim_sim.balance import RecoveryCriteria
 
-        episode = self.states[-1].episode
-        answer = self.probe.call(Trigger, '/asim/reset', Trigger.Request())
-        if not answer.success:
-            raise RuntimeError(f'reset refused: {answer.message}')
-        self.probe.spin_until(lambda: self.states[-1].episode > episode, 60, 'the reset')
-        reset_at = next(s for s in self.states if s.episode == self.states[-1].episode).header.stamp
-        # The push starts a fixed time into the new episode (the controllers have re-initialised
-        # and the robot is at rest): every trial starts from the same state, at the same phase of
-        # the replanning period, so a sweep gives the same answer each time.
-        push_at = reset_at.sec + reset_at.nanosec * 1e-9 + PUSH_DELAY
         request = Push.Request()
         request.body = case['body']
         request.point.x, request.point.y, request.point.z = case['point']
         request.duration = case['duration']
         request.force.x = (1.0 if case['direction'] == '+x' else -1.0) * impulse / case['duration']
-        request.start_time = push_at
-        start = len(self.states)
-        answer = self.probe.call(Push, '/asim/push', request)
-        if not answer.accepted:
-            raise RuntimeError(f'push refused: {answer.message}')
+        for _ in range(MAX_PUSH_ATTEMPTS):
+            episode = self.states[-1].episode
+            answer = self.probe.call(Trigger, '/asim/reset', Trigger.Request())
+            if not answer.success:
+                raise RuntimeError(f'reset refused: {answer.message}')
+            self.probe.spin_until(lambda: self.states[-1].episode > episode, 60, 'the reset')
+            reset_at = next(s for s in self.states if s.episode == self.states[-1].episode).header.stamp
+            # The push starts a fixed time into the new episode (the controllers have
+            # re-initialised and the robot is at rest): every trial starts from the same state, at
+            # the same phase of the replanning period, so a sweep gives the same answer each time.
+            push_at = reset_at.sec + reset_at.nanosec * 1e-9 + PUSH_DELAY
+            request.start_time = push_at
+            start = len(self.states)
+            answer = self.probe.call(Push, '/asim/push', request)
+            if answer.accepted:
+                break
+            if 'has passed' not in answer.message:
+                raise RuntimeError(f'push refused: {answer.message}')
+            # A loaded machine served the call after the push instant: the trial starts again.
+            print(f'  (the push call came after its start time; trial repeated: {answer.message})', flush=True)
+        else:
+            raise RuntimeError(f'push refused {MAX_PUSH_ATTEMPTS} times: {answer.message}')
         push_end = push_at + case['duration']
         self.run_until(push_end + self.settle + 0.01, stop=lambda s: s.fallen)
         window = [s for s in self.states[start:] if s.episode == self.states[-1].episode]

@@ -1,6 +1,7 @@
 """Both frameworks in the same harness (lockstep, through scripts/run.sh): the standard LIP MPC +
 QP tracker balances and both recover a small push with /asim/reset between trials; a push on the
-arm tip between the two frameworks' measured limits is recovered by the proposed framework only."""
+top of the trunk between the two frameworks' measured limits is recovered by the proposed
+framework only."""
 from __future__ import annotations
 
 import os
@@ -20,8 +21,10 @@ PROBE = f'test_probe_{os.getpid()}'
 TEMPLATE, CONTACT = template_and_contact()
 
 
-@pytest.mark.parametrize('framework', ['proposed', 'standard'])
-def test_small_push_is_recovered_after_a_reset(graph_factory, framework):
+def push_after_a_reset(graph_factory, framework: str, body: str, point_z: float, impulse_x: float):
+    """A fresh lockstep graph of `framework`, reset once (as between the trials of a sweep), then
+    pushed for 0.1 s at (0, 0, point_z) of `body` with `impulse_x` N*s, 0.5 s into the new
+    episode. Returns (recovered, why, the states from the push on, the plans)."""
     graph, probe = graph_factory('--framework', framework, '--mode', 'lockstep', '--no-record',
                                  '--wait-for', PROBE)
     states = probe.record(RobotState, '/asim/robot_state', depth=1000)
@@ -31,16 +34,17 @@ def test_small_push_is_recovered_after_a_reset(graph_factory, framework):
     probe.spin_until(lambda: states and stamp_ns(states[-1]) > 0.5e9, 120, 'the graph to run')
     probe.spin_until(lambda: plans, 60, 'a template plan')
     assert plans[-1].framework == framework
-    # A reset first, as between the trials of a sweep: the controllers re-initialise.
     assert probe.call(Trigger, '/asim/reset', Trigger.Request()).success
     probe.spin_until(lambda: states[-1].episode == 1, 30, 'the reset')
-    reset_at = stamp_ns(states[-1])
-    probe.spin_until(lambda: stamp_ns(states[-1]) > reset_at + 0.5e9, 60, 'rest after the reset')
+    reset_at = stamp_ns(next(s for s in states if s.episode == 1))
     request = Push.Request()
-    request.body, request.point.z, request.duration = 'link3', 1.0, 0.1
-    request.force.x = 10.0                  # 1 N*s, a fifth of the LIP's capture impulse
-    assert probe.call(Push, '/asim/push', request).accepted
-    push_at = stamp_ns(states[-1])
+    request.body, request.point.z, request.duration = body, point_z, 0.1
+    request.force.x = impulse_x / request.duration
+    # Scheduled on sim time, so that the push meets the same state however fast the call is.
+    request.start_time = reset_at / 1e9 + 0.5
+    answer = probe.call(Push, '/asim/push', request)
+    assert answer.accepted, answer.message
+    push_at = int(round(request.start_time * 1e9))
     criteria = RecoveryCriteria()
     end = push_at + int((0.1 + criteria.settle_time + 0.05) * 1e9)
     probe.spin_until(lambda: stamp_ns(states[-1]) > end or states[-1].fallen, 300, 'the push to settle')
@@ -49,6 +53,26 @@ def test_small_push_is_recovered_after_a_reset(graph_factory, framework):
     recovered, why = criteria.assess(t, [s.com_x - s.foot_x for s in window],
                                      [s.l_x / TEMPLATE.mass for s in window], [s.fallen for s in window],
                                      push_at / 1e9 + 0.1, CONTACT.sole_centre)
+    return recovered, why, window, plans
+
+
+@pytest.mark.parametrize('framework', ['proposed', 'standard'])
+def test_small_push_is_recovered_after_a_reset(graph_factory, framework):
+    # 1 N*s, a fifth of the LIP's capture impulse
+    recovered, why, window, plans = push_after_a_reset(graph_factory, framework, 'link3', 1.0, 1.0)
     assert recovered, why
     assert max(abs(s.l_x) for s in window) > 0.3   # the push did move the robot
     assert any(p.episode == 1 and p.template_reset for p in plans)
+
+
+@pytest.mark.parametrize('framework', ['proposed', 'standard'])
+def test_push_between_the_limits_is_recovered_by_the_proposed_framework_only(graph_factory, framework):
+    # The top of the trunk pushed backwards with 5.1 N*s: results/push_sweep.json has the
+    # standard framework's limit at 4.75 (fell at 5.0) and the proposed one's at 5.75 (5.25
+    # forwards); single-process loops over the same modules give 4.88 and 5.43.
+    recovered, why, window, _ = push_after_a_reset(graph_factory, framework, 'link3', 1.0, -5.1)
+    assert max(abs(s.l_x) for s in window) > 1.0
+    if framework == 'proposed':
+        assert recovered, why
+    else:
+        assert not recovered, 'the standard framework recovered a push above its measured limit'
