@@ -9,8 +9,15 @@ rest `--settle` seconds after the push (asim_sim.balance.RecoveryCriteria). The 
 recovered impulse is found to `--resolution` N*s. One graph per framework runs in parallel, each
 in its own ROS domain.
 
+With --single-process the same trials run without ROS, in one process per framework: the same
+modules (template MPC, interface design, feedback linearization or QP tracker, MuJoCo) with the
+parameters of the packages' YAML files (and --set), stepped in lockstep order, each trial on
+freshly built controllers. A four-case sweep of both frameworks takes about a minute: a tool to
+explore parameters before measuring them in the graph (the results are not the graph's).
+
   scripts/push_sweep.py                       default cases, both frameworks, results/ outputs
   scripts/push_sweep.py --body link3 --point 0 0 1.0 --directions +x --frameworks proposed
+  scripts/push_sweep.py --single-process --set mpc.horizon_steps=25 --out /tmp/sweep
 
 Writes a markdown table, a PNG (recovered and failed trials against impulse, J_LIP marked) and,
 with --json, {"cases": [{"body", "point", "direction", "duration", "proposed_max_impulse",
@@ -56,7 +63,13 @@ def parse():
     p.add_argument('--json', type=Path, help='also write the JSON here (default: OUT/push_sweep.json)')
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                    help='parameter override passed to run.sh (repeatable)')
-    return p.parse_args()
+    p.add_argument('--single-process', action='store_true',
+                   help='run the trials without ROS, in one process per framework (default output: '
+                        'results/single_process/)')
+    args = p.parse_args()
+    if args.single_process and args.out == ROOT / 'results':
+        args.out = ROOT / 'results' / 'single_process'
+    return args
 
 
 def cases_from(args) -> list[dict]:
@@ -145,6 +158,122 @@ class Trials:
             [s.fallen for s in window], push_end, contact.sole_centre)
 
 
+def node_parameters(node: str, sets: list[str]) -> dict:
+    """The ROS parameters `node` gets from scripts/run.sh: the shared robot limits, the shared
+    design (mpc and interface), its own YAML, then NODE.PARAM=VALUE overrides."""
+    import yaml
+    files = [('asim_sim', 'sim')]
+    if node in ('mpc', 'interface'):
+        files.append(('asim_interface', 'interface'))
+    files.append({'sim': ('asim_sim', 'sim'), 'mpc': ('asim_mpc', 'mpc'),
+                  'interface': ('asim_interface', 'interface'), 'wbc': ('asim_wbc', 'wbc')}[node])
+    params = {}
+    for pkg, name in files:
+        content = yaml.safe_load((ROOT / 'src' / pkg / 'config' / f'{name}.yaml').read_text())
+        for key in ('/**', node):
+            params.update((content.get(key) or {}).get('ros__parameters', {}))
+    for item in sets:
+        target, _, value = item.partition('=')
+        who, _, name = target.partition('.')
+        if who in (node, 'all'):
+            params[name] = yaml.safe_load(value)
+    return params
+
+
+class InProcessTrials:
+    """The trials of `Trials` without ROS: the graph's modules stepped in lockstep order in this
+    process, rebuilt for every trial (so no trial depends on the one before)."""
+
+    def __init__(self, framework: str, log_dir: Path, settle: float, sets: list[str]):
+        self.framework, self.settle = framework, settle
+        self.params = {node: node_parameters(node, sets) for node in ('sim', 'mpc', 'interface', 'wbc')}
+
+    def close(self):
+        pass
+
+    def build(self):
+        import math
+        from asim_interface.design import design_interface, verify_design
+        from asim_interface.robot_models import template_and_contact
+        from asim_mpc.template_mpc import make_mpc
+        from asim_sim.balance import FallThresholds
+        from asim_sim.simulation import BalancerSim, SimConfig
+        from asim_wbc.feedback_linearization import FeedbackLinearization
+        from asim_wbc.qp_tracker import QpTracker
+
+        sim_p, mpc_p, if_p, wbc_p = (self.params[n] for n in ('sim', 'mpc', 'interface', 'wbc'))
+        sim = BalancerSim(SimConfig(
+            physics_dt=sim_p['physics_dt'], control_period=sim_p['control_period'],
+            friction=sim_p['friction'], torque_limit=sim_p['torque_limit'],
+            initial_posture=tuple(sim_p['initial_posture']),
+            thresholds=FallThresholds(math.radians(sim_p['fall_max_foot_tilt_deg']),
+                                      sim_p['fall_min_com_height_ratio'])))
+        template, contact = template_and_contact(mu=mpc_p['friction'])
+        design = None
+        if self.framework == 'proposed':
+            design = design_interface(template, if_p['design_decay_rate'], if_p['design_state_weights'],
+                                      if_p['design_input_weights'], if_p['design_moment_weight'])
+            verify_design(design)
+        mpc = make_mpc(template, design, contact, framework=self.framework,
+                       horizon_steps=mpc_p['horizon_steps'], dt=mpc_p['knot_dt'],
+                       cwc_method=mpc_p['cwc_method'], weight_com_x=mpc_p['weight_com_x'],
+                       weight_l_x=mpc_p['weight_l_x'], weight_u_lip=mpc_p['weight_u_lip'],
+                       slack_weight_linear=mpc_p['slack_weight_linear'],
+                       slack_weight_quadratic=mpc_p['slack_weight_quadratic'], eps_abs=mpc_p['eps_abs'],
+                       eps_rel=mpc_p['eps_rel'], max_iter=mpc_p['max_iter'], time_limit=0.0)
+        posture = dict(kp_posture=wbc_p['posture_kp'], kd_posture=wbc_p['posture_kd'],
+                       torque_limit=wbc_p['torque_limit'])
+        if self.framework == 'proposed':
+            controller = FeedbackLinearization(
+                **posture, saturation_posture_weight=wbc_p['saturation_posture_weight'])
+        else:
+            controller = QpTracker(contact=contact, **posture, kp_com=wbc_p['qp_kp_com'],
+                                   kd_com=wbc_p['qp_kd_com'], kd_angular=wbc_p['qp_kd_angular'])
+        return sim, template, contact, design, mpc, controller
+
+    def trial(self, case: dict, impulse: float) -> tuple[bool, str]:
+        from asim_interface.centroidal import CentroidalModel
+        from asim_interface.template import ILX, IX
+        from asim_mpc.template_mpc import template_start
+        from asim_sim.balance import RecoveryCriteria
+
+        sim, template, contact, design, mpc, controller = self.build()
+        centroidal = CentroidalModel()
+        period = sim.config.control_period
+        replan = max(1, int(round(self.params['mpc']['replan_period'] / period)))
+        offset = self.params['mpc']['template_offset_x']
+        push_step = int(round(PUSH_DELAY / period))
+        steps = push_step + int(round((case['duration'] + self.settle + 0.01) / period))
+        force = (1.0 if case['direction'] == '+x' else -1.0) * impulse / case['duration']
+        plan, plan_step = None, 0
+        push_end = sim.time + push_step * period + case['duration']
+        t, com_x, speed, fallen = [], [], [], []
+        for i in range(steps):
+            q, v = sim.joint_positions(), sim.joint_velocities()
+            x_task = centroidal.task_state(q, v)
+            if i % replan == 0:
+                x_lip0 = template_start(self.framework, template, x_task, plan, (i - plan_step) * period, offset)
+                plan, plan_step = mpc.solve(x_lip0, x_task, contact.sole_centre), i
+            x_lip, u_lip = plan.template_at(template, (i - plan_step) * period)
+            if self.framework == 'proposed':
+                tau = controller.compute(q, v, design.u_task(x_task, x_lip, u_lip)).tau
+            else:
+                tau = controller.compute(q, v, float(x_lip[IX]), float(x_lip[ILX]),
+                                         template.omega ** 2 * (float(x_lip[IX]) - u_lip)).tau
+            if i == push_step:
+                sim.start_push(case['body'], [force, 0.0, 0.0], case['point'], case['duration'])
+            sim.step(tau)
+            truth = sim.ground_truth()
+            t.append(sim.time)
+            com_x.append(truth.com[0] - truth.foot[0])
+            speed.append(truth.l[0] / template.mass)
+            fallen.append(truth.fallen)
+            if truth.fallen:
+                break
+        return RecoveryCriteria(settle_time=self.settle).assess(
+            t, com_x, speed, fallen, push_end, contact.sole_centre)
+
+
 def bisect(trials: Trials, case: dict, resolution: float, upper: float, log) -> tuple[float, list]:
     """Largest recovered impulse (N*s) to `resolution`, and every trial (impulse, recovered)."""
     history = []
@@ -179,7 +308,8 @@ def bisect(trials: Trials, case: dict, resolution: float, upper: float, log) -> 
 def sweep_framework(framework: str, cases: list[dict], args_dict: dict, queue) -> dict:
     """Run in a child process: all cases for one framework on one graph."""
     with tempfile.TemporaryDirectory(prefix=f'asim-sweep-{framework}-') as tmp:
-        trials = Trials(framework, Path(tmp), args_dict['settle'], args_dict['sets'])
+        make = InProcessTrials if args_dict['single_process'] else Trials
+        trials = make(framework, Path(tmp), args_dict['settle'], args_dict['sets'])
         try:
             out = []
             for case in cases:
@@ -258,7 +388,8 @@ def main():
     ctx = multiprocessing.get_context('spawn')
     manager = ctx.Manager()
     queue = manager.Queue()
-    settings = dict(settle=args.settle, resolution=args.resolution, max_impulse=args.max_impulse, sets=args.set)
+    settings = dict(settle=args.settle, resolution=args.resolution, max_impulse=args.max_impulse, sets=args.set,
+                    single_process=args.single_process)
     results = {}
     with ctx.Pool(len(args.frameworks)) as pool:
         pending = [pool.apply_async(sweep_framework, (fw, cases, settings, queue)) for fw in args.frameworks]

@@ -22,14 +22,13 @@ from rclpy.serialization import deserialize_message
 from asim_interface.centroidal import CentroidalModel
 from asim_interface.parameters import declare_design
 from asim_interface.robot_models import template_and_contact
-from asim_interface.template import ILX, IX, lip_state
 from asim_sim.diagnostics import OK, WARN, Diagnostics
 from asim_sim.messages import control_qos, PLAN_PUBLISH_QOS, DropCounter, Throttle, peek_stamp_ns, stamp_from_ns
 from asim_sim.node_main import run_node
 from asim_sim.robot import ACTUATED_JOINTS
 from asim_sim.params import ParameterError, declare
 
-from .template_mpc import FRAMEWORKS, MpcPlan, make_mpc
+from .template_mpc import FRAMEWORKS, MpcPlan, make_mpc, template_start
 
 
 
@@ -120,15 +119,13 @@ class MpcNode(Node):
     # --- planning --------------------------------------------------------------------------
     def template_start(self, t: int, x_task: np.ndarray, episode: int) -> tuple[np.ndarray, bool]:
         """Template state at t, and whether the template was (re)started from the measurement."""
-        if self.plan is None or episode != self.episode:
+        restart = self.plan is None or episode != self.episode
+        if restart:
             self.mpc.reset()
             self.episode = episode
-            return lip_state(x_task[IX] + self.offset, x_task[ILX], self.template.com_height), True
-        if self.framework == 'standard':
-            # The traditional MPC closes its loop by re-planning from the measured CoM state.
-            return lip_state(x_task[IX], x_task[ILX], self.template.com_height), False
-        x_lip, _ = self.plan.template_at(self.template, (t - self.plan_stamp_ns) / 1e9)
-        return x_lip, False
+        previous = None if restart else self.plan
+        return template_start(self.framework, self.template, x_task, previous,
+                              (t - self.plan_stamp_ns) / 1e9, self.offset), restart
 
     def solve(self, t: int, x_task: np.ndarray, state: RobotState):
         x_lip0, restarted = self.template_start(t, x_task, state.episode)

@@ -535,6 +535,19 @@ def _group_rows(coef: np.ndarray, bound_const: np.ndarray, bound_gain: np.ndarra
                         bound_const=bound_const, bound_gain=bound_gain)
 
 
+def template_start(framework: str, template: LipTemplate, x_task: np.ndarray,
+                   previous: MpcPlan | None, elapsed: float, offset_x: float = 0.0) -> np.ndarray:
+    """x_lip(0) of the next solve. Without a previous plan (start-up, reset) the template starts
+    at the measured CoM state, `offset_x` away. Then the proposed framework's template, a
+    virtual system, runs on from the previous plan (`elapsed` s after its start); the standard
+    MPC closes its loop by re-planning from the measured CoM state every time."""
+    if previous is None:
+        return lip_state(x_task[IX] + offset_x, x_task[ILX], template.com_height)
+    if framework == 'standard':
+        return lip_state(x_task[IX], x_task[ILX], template.com_height)
+    return previous.template_at(template, elapsed)[0]
+
+
 def make_mpc(template: LipTemplate, design: InterfaceDesign | None, contact: cwc.ContactParams,
              **config) -> TemplateMpc:
     """TemplateMpc with MpcConfig fields given as keywords."""

@@ -1,0 +1,46 @@
+"""scripts/push_sweep.py as a user runs it: the graph sweep on a short case, the single-process
+sweep to a bracketed limit, and the outputs the issue names (JSON fields, table, plot)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
+SWEEP = ROOT / 'scripts' / 'push_sweep.py'
+FIELDS = {'body', 'point', 'direction', 'duration', 'proposed_max_impulse', 'standard_max_impulse',
+          'j_lip', 'resolution'}
+
+
+def sweep(tmp_path: Path, *args: str, timeout: float) -> dict:
+    out = tmp_path / 'out'
+    run = subprocess.run([sys.executable, str(SWEEP), '--body', 'link3', '--point', '0', '0', '1.0',
+                          '--directions', '+x', '--out', str(out), *args],
+                         capture_output=True, text=True, timeout=timeout)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert (out / 'push_sweep.md').read_text().startswith('| body |')
+    assert (out / 'push_sweep.png').stat().st_size > 10_000
+    result = json.loads((out / 'push_sweep.json').read_text())
+    assert len(result['cases']) == 1 and FIELDS <= set(result['cases'][0])
+    return result['cases'][0]
+
+
+def test_graph_sweep_of_one_trial(tmp_path):
+    # 2 N*s is recovered and the next probe (4) is above --max-impulse: one trial on a real graph.
+    case = sweep(tmp_path, '--frameworks', 'standard', '--max-impulse', '3', timeout=600)
+    assert case['standard_max_impulse'] == 2.0
+    assert case['standard_trials'] == [[2.0, True]]
+    assert case['proposed_max_impulse'] is None
+
+
+def test_single_process_sweep_brackets_the_limit(tmp_path):
+    case = sweep(tmp_path, '--single-process', '--resolution', '0.5', timeout=600)
+    for framework in ('proposed', 'standard'):
+        trials = case[f'{framework}_trials']
+        best = case[f'{framework}_max_impulse']
+        # Bracketed: a recovered trial at the answer, a failed one within the resolution above it.
+        assert [best, True] in trials, trials
+        assert any(not ok and best < j <= best + 0.5 for j, ok in trials), trials
+        assert 2.0 <= best < 8.0
