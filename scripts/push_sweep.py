@@ -29,6 +29,7 @@ import argparse
 import json
 import multiprocessing
 import os
+import signal
 import sys
 import tempfile
 import time
@@ -307,6 +308,7 @@ def bisect(trials: Trials, case: dict, resolution: float, upper: float, log) -> 
 
 def sweep_framework(framework: str, cases: list[dict], args_dict: dict, queue) -> dict:
     """Run in a child process: all cases for one framework on one graph."""
+    stop_on_sigterm()
     with tempfile.TemporaryDirectory(prefix=f'asim-sweep-{framework}-') as tmp:
         make = InProcessTrials if args_dict['single_process'] else Trials
         trials = make(framework, Path(tmp), args_dict['settle'], args_dict['sets'])
@@ -370,7 +372,16 @@ def write_outputs(cases, results, args, j_lip):
     return rows, json_path
 
 
+def stop_on_sigterm():
+    """SIGTERM unwinds like Ctrl-C, so that every graph is torn down on the way out (the pool
+    sends it to its workers when the parent stops)."""
+    def interrupt(*_):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, interrupt)
+
+
 def main():
+    stop_on_sigterm()
     args = parse()
     _bootstrap.ensure_environment(__file__)
     from asim_interface.robot_models import template_and_contact
