@@ -28,6 +28,13 @@ def unique_domain_id() -> int:
     return 101 + (os.getpid() * 13 + next(_domains)) % 100
 
 
+def _default_sigint():
+    # A runner started in the background (`cmd &` in a script) ignores SIGINT, its children
+    # inherit that, and bash cannot trap a signal ignored on entry: run.sh would not stop on
+    # Ctrl-C (stop()) and its nodes would be killed without their summaries.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class Graph:
     """scripts/run.sh in its own process group, with its output kept in a log file."""
 
@@ -40,7 +47,8 @@ class Graph:
                    ASIM_PARENT_PID=str(os.getpid()))
         self._log = open(self.log_path, 'w')
         self.proc = subprocess.Popen([str(ROOT / 'scripts' / 'run.sh'), *args], stdout=self._log,
-                                     stderr=subprocess.STDOUT, env=env, start_new_session=True)
+                                     stderr=subprocess.STDOUT, env=env, start_new_session=True,
+                                     preexec_fn=_default_sigint)
 
     def log(self) -> str:
         self._log.flush()

@@ -114,6 +114,10 @@ class MarkersNode:
 
     def poll(self) -> bool:
         """One look at the queues; True when a marker array went out."""
+        # States first: a push event or plan published before a state taken here is already in
+        # its queue by the time that queue is read (taken the other way round, a push that began
+        # between the two reads was missing from the state that shows it).
+        states = self._take_all(self.state_sub, RobotState)
         for raw in self._take_all(self.push_sub, PushEvent):
             try:
                 self.pushes.append(mk.PushView.from_msg(deserialize_message(raw, PushEvent)))
@@ -123,7 +127,6 @@ class MarkersNode:
         plans = self._take_all(self.plan_sub, LipTrajectory)
         if plans:             # only the newest one is ever drawn: parsed when it is
             self.plan_raw = plans[-1]
-        states = self._take_all(self.state_sub, RobotState)
         if not states:
             return False
         raw = states[-1]
