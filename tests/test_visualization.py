@@ -65,7 +65,10 @@ def test_markers_are_recorded_and_decode_with_rosbags(pushed_run):
         assert len(by_ns['support_polygon'][0].points) == 5
         drew_plan.append('lip' in by_ns and 'lip_plan' in by_ns)   # the template and its plan
         arrows = [m for m in by_ns.get('push', []) if m.type == 0]
-        if push_start <= t < push_start + 100_000_000:
+        # Every state the push acts on shows its arrow. (The state stamped at the push's start
+        # went out before the push began, and before its event: it may or may not have one.)
+        if state.push_active:
+            assert push_start < t <= push_start + 100_000_000, t
             assert arrows, t
         if arrows:
             with_arrow += 1
