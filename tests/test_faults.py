@@ -91,7 +91,8 @@ def test_nodes_started_in_any_order_balance(graph_factory):
     sim = graphs['sim']
     probe.spin_until(lambda: sim.proc.poll() is not None, 120, 'the 6 s run to end')
     assert sim.proc.returncode == 0, sim.log()[-3000:]
-    assert states and stamp_ns(states[-1]) >= 5.9e9
+    # The last states may still be on their way to the probe when the sim has exited.
+    probe.spin_until(lambda: states and stamp_ns(states[-1]) >= 5.9e9, 30, 'the last states')
     never_fell(states)
     assert max(abs(m.com_x - states[0].com_x) for m in states) < 0.05
     for node, graph in graphs.items():
