@@ -8,10 +8,10 @@ When the latest command (momentum rate or plan) is older than `command_timeout` 
 watchdog answers with joint damping instead.
 
 In lockstep a state is answered with the command of its own stamp only (deterministic). In
-realtime the loop cannot wait for that pairing: a command whose state was pushed out of the
-one-deep queue answers the newest state instead, and a state whose command is more than
-`command_hold` late is answered from the newest command (a zero-order hold of u_task through
-the current dynamics), so that a busy interface delays the momentum rate but never the torque.
+realtime a command whose state was pushed out of the one-deep queue answers the newest state
+instead (u_task a step or two old, through the current dynamics), so that no command of a busy
+interface is wasted; every command is still answered once, so a slow interface never makes the
+wbc compute more.
 """
 from __future__ import annotations
 
@@ -47,7 +47,6 @@ class WbcNode(Node):
         torque_limit = declare(self, 'torque_limit', float, 'N*m', lambda v: v > 0)
         self.command_timeout_ns = int(declare(self, 'command_timeout', float, 's', lambda v: v > 0) * 1e9)
         self.watchdog_damping = declare(self, 'watchdog_damping', float, 'N*m*s/rad', lambda v: v >= 0)
-        self.command_hold_ns = int(declare(self, 'command_hold', float, 's', lambda v: v > 0) * 1e9)
         posture = dict(kp_posture=declare(self, 'posture_kp', float, '1/s^2', lambda v: v >= 0),
                        kd_posture=declare(self, 'posture_kd', float, '1/s', lambda v: v >= 0),
                        torque_limit=torque_limit)
@@ -69,11 +68,10 @@ class WbcNode(Node):
         self.drops = DropCounter(self.get_logger())
         self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.commands: dict[int, np.ndarray] = {}
-        self.newest_command: np.ndarray | None = None
         self.latest_command_ns = -1
         self.first_state_ns: int | None = None
         self.answered_ns = -1
-        self.counts = {'answered': 0, 'held': 0, 'watchdog': 0, 'saturated': 0, 'qp_not_converged': 0}
+        self.counts = {'answered': 0, 'watchdog': 0, 'saturated': 0, 'qp_not_converged': 0}
         self.watchdog_active = False
         self.last_answer: JointTorque | None = None
         self.step_timer = StepTimer()
@@ -107,10 +105,6 @@ class WbcNode(Node):
             self.track_pending()
         elif t in self.commands:
             self.answer(t, self.commands.pop(t))
-        elif (self.mode == 'realtime' and self.newest_command is not None
-              and self.command_hold_ns < t - self.latest_command_ns <= self.command_timeout_ns):
-            self.counts['held'] += 1
-            self.answer(t, self.newest_command)
         if t in self.states and self.command_is_stale(t):
             # No fresh momentum-rate command: hold still with damping rather than guess.
             del self.states[t]
@@ -135,13 +129,12 @@ class WbcNode(Node):
             return
         t = stamp_ns(msg)
         command = np.array(u)
-        if t > self.latest_command_ns:
-            # Even a command too late to use shows that the interface is alive.
-            self.latest_command_ns, self.newest_command = t, command
+        # Even a command too late to use shows that the interface is alive.
+        self.latest_command_ns = max(self.latest_command_ns, t)
         if t <= self.answered_ns:
             if self.mode == 'lockstep':
                 self.drops.drop('/asim/momentum_rate', 'stamp not newer than the last answered state')
-            return     # realtime: a newer state was answered from the held command
+            return     # realtime: a newer state was answered by an earlier command
         if t in self.states:
             self.answer(t, command)
         elif self.mode == 'realtime' and self.states and max(self.states) > t:

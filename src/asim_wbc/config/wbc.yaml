@@ -7,8 +7,6 @@ wbc:
     saturation_posture_weight: 0.1   # proposed: when a torque limit binds, the torque within the limits
                                      # minimising |u_task error|^2 + w |posture acceleration error|^2
     command_timeout: 0.05      # s of sim time; older commands are stale and the watchdog takes over
-    command_hold: 0.005        # s; realtime only: a state whose own command is this late is answered
-                               # from the newest command (held u_task, current dynamics)
     watchdog_damping: 5.0      # N*m*s/rad, safe torque tau = -d * qdot while commands are stale
     # Standard framework only: the whole-body QP tracker of the LIP plan.
     plan_timeout: 0.1          # s of sim time; an older plan is stale and the watchdog takes over
