@@ -16,6 +16,7 @@ import numpy as np
 import rclpy
 from asim_msgs.msg import JointTorque, PushEvent, RobotState
 from asim_msgs.srv import Push
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -398,6 +399,11 @@ def run(node: SimNode, executor):
                     break
                 executor.spin_once(timeout_sec=remaining)
         node.advance()
+    if rclpy.ok():
+        # Let reliable subscribers (the recorder) take the last step before the publishers go:
+        # without this the final robot state was sometimes lost with the process.
+        for pub in (node.clock_pub, node.joint_pub, node.state_pub, node.push_pub):
+            pub.wait_for_all_acked(Duration(seconds=2.0))
 
 
 def main(args=None):
