@@ -397,22 +397,24 @@ def main():
     print(f'{len(cases)} case(s) x {len(args.frameworks)} framework(s); J_LIP = {j_lip:.2f} N*s', flush=True)
     started = time.monotonic()
     ctx = multiprocessing.get_context('spawn')
-    manager = ctx.Manager()
-    queue = manager.Queue()
-    settings = dict(settle=args.settle, resolution=args.resolution, max_impulse=args.max_impulse, sets=args.set,
-                    single_process=args.single_process)
-    results = {}
-    with ctx.Pool(len(args.frameworks)) as pool:
-        pending = [pool.apply_async(sweep_framework, (fw, cases, settings, queue)) for fw in args.frameworks]
-        while pending:
+    # Both as context managers: on Ctrl-C or SIGTERM the workers (and their graphs) and the
+    # manager's server process are stopped too.
+    with ctx.Manager() as manager:
+        queue = manager.Queue()
+        settings = dict(settle=args.settle, resolution=args.resolution, max_impulse=args.max_impulse, sets=args.set,
+                        single_process=args.single_process)
+        results = {}
+        with ctx.Pool(len(args.frameworks)) as pool:
+            pending = [pool.apply_async(sweep_framework, (fw, cases, settings, queue)) for fw in args.frameworks]
+            while pending:
+                while not queue.empty():
+                    print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
+                for job in [j for j in pending if j.ready()]:
+                    results.update(job.get())
+                    pending.remove(job)
+                time.sleep(0.2)
             while not queue.empty():
                 print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
-            for job in [j for j in pending if j.ready()]:
-                results.update(job.get())
-                pending.remove(job)
-            time.sleep(0.2)
-        while not queue.empty():
-            print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
     rows, json_path = write_outputs(cases, results, args, j_lip)
     print((args.out / 'push_sweep.md').read_text())
     print(f'wrote {json_path}, {args.out / "push_sweep.md"}, {args.out / "push_sweep.png"} '

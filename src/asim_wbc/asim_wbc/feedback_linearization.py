@@ -72,7 +72,7 @@ class FeedbackLinearizationResult:
     q_ddot: joint accelerations the fixed-foot model has under `tau` (equal to the designed ones
         unless saturated).
     x_task: [x, z, k, l_x, l_z] of the moving bodies at the given state.
-    saturated: True when at least one torque was clipped.
+    saturated: True when a torque limit binds (the answer is then the saturated one).
     u_task_error: realised minus commanded u_task on the model under the saturated torque; zeros
         when not saturated (the command is then realised exactly).
     """
@@ -171,13 +171,13 @@ class FeedbackLinearization:
         tau = pin.rnea(self.model, self.data, q, v, q_ddot) + damping
 
         if self._limited and (np.abs(tau) > self.torque_limit).any():
-            return self.saturated_answer(q, v, u_task, x_task, A, a, p)
+            return self.saturated_answer(q, v, u_task, x_task, A, a, p, damping)
         return FeedbackLinearizationResult(tau, q_ddot, x_task, False, self._zero_error)
 
-    def saturated_answer(self, q, v, u_task, x_task, A, a, p) -> FeedbackLinearizationResult:
-        """The torque within the limits whose momentum rate is closest to u_task (docstring of
-        the module)."""
-        bias = pin.rnea(self.model, self.data, q, v, self._no_acceleration) + self.joint_damping * v
+    def saturated_answer(self, q, v, u_task, x_task, A, a, p, damping) -> FeedbackLinearizationResult:
+        """The torque within the limits that best meets the momentum-rate task u_task and the
+        posture task p together (bounded least squares, module docstring)."""
+        bias = pin.rnea(self.model, self.data, q, v, self._no_acceleration) + damping
         m_inv = pin.computeMinverse(self.model, self.data, q)
         m_inv = np.triu(m_inv) + np.triu(m_inv, 1).T    # pinocchio fills the upper triangle
         gain = A @ m_inv
