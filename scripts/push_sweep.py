@@ -159,77 +159,35 @@ class Trials:
             [s.fallen for s in window], push_end, contact.sole_centre)
 
 
-def node_parameters(node: str, sets: list[str]) -> dict:
-    """The ROS parameters `node` gets from scripts/run.sh: the shared robot limits, the shared
-    design (mpc and interface), its own YAML, then NODE.PARAM=VALUE overrides."""
-    import yaml
-    files = [('asim_sim', 'sim')]
-    if node in ('mpc', 'interface'):
-        files.append(('asim_interface', 'interface'))
-    files.append({'sim': ('asim_sim', 'sim'), 'mpc': ('asim_mpc', 'mpc'),
-                  'interface': ('asim_interface', 'interface'), 'wbc': ('asim_wbc', 'wbc')}[node])
-    params = {}
-    for pkg, name in files:
-        content = yaml.safe_load((ROOT / 'src' / pkg / 'config' / f'{name}.yaml').read_text())
-        for key in ('/**', node):
-            params.update((content.get(key) or {}).get('ros__parameters', {}))
-    for item in sets:
-        target, _, value = item.partition('=')
-        who, _, name = target.partition('.')
-        if who in (node, 'all'):
-            params[name] = yaml.safe_load(value)
-    return params
-
-
 class InProcessTrials:
     """The trials of `Trials` without ROS: the graph's modules stepped in lockstep order in this
     process, rebuilt for every trial (so no trial depends on the one before)."""
 
     def __init__(self, framework: str, log_dir: Path, settle: float, sets: list[str]):
         self.framework, self.settle = framework, settle
-        self.params = {node: node_parameters(node, sets) for node in ('sim', 'mpc', 'interface', 'wbc')}
+        from asim_sim.params import yaml_parameters
+        self.params = {node: yaml_parameters(node, sets, ROOT) for node in ('sim', 'mpc', 'interface', 'wbc')}
 
     def close(self):
         pass
 
     def build(self):
-        import math
-        from asim_interface.design import design_interface, verify_design
+        from asim_interface.design import design_from_parameters
         from asim_interface.robot_models import template_and_contact
-        from asim_mpc.template_mpc import make_mpc
-        from asim_sim.balance import FallThresholds
+        from asim_mpc.template_mpc import MpcConfig, TemplateMpc
         from asim_sim.simulation import BalancerSim, SimConfig
         from asim_wbc.feedback_linearization import FeedbackLinearization
         from asim_wbc.qp_tracker import QpTracker
 
         sim_p, mpc_p, if_p, wbc_p = (self.params[n] for n in ('sim', 'mpc', 'interface', 'wbc'))
-        sim = BalancerSim(SimConfig(
-            physics_dt=sim_p['physics_dt'], control_period=sim_p['control_period'],
-            friction=sim_p['friction'], torque_limit=sim_p['torque_limit'],
-            initial_posture=tuple(sim_p['initial_posture']),
-            thresholds=FallThresholds(math.radians(sim_p['fall_max_foot_tilt_deg']),
-                                      sim_p['fall_min_com_height_ratio'])))
+        sim = BalancerSim(SimConfig.from_parameters(sim_p))
         template, contact = template_and_contact(mu=mpc_p['friction'])
-        design = None
-        if self.framework == 'proposed':
-            design = design_interface(template, if_p['design_decay_rate'], if_p['design_state_weights'],
-                                      if_p['design_input_weights'], if_p['design_moment_weight'])
-            verify_design(design)
-        mpc = make_mpc(template, design, contact, framework=self.framework,
-                       horizon_steps=mpc_p['horizon_steps'], dt=mpc_p['knot_dt'],
-                       cwc_method=mpc_p['cwc_method'], weight_com_x=mpc_p['weight_com_x'],
-                       weight_l_x=mpc_p['weight_l_x'], weight_u_lip=mpc_p['weight_u_lip'],
-                       slack_weight_linear=mpc_p['slack_weight_linear'],
-                       slack_weight_quadratic=mpc_p['slack_weight_quadratic'], eps_abs=mpc_p['eps_abs'],
-                       eps_rel=mpc_p['eps_rel'], max_iter=mpc_p['max_iter'], time_limit=0.0)
-        posture = dict(kp_posture=wbc_p['posture_kp'], kd_posture=wbc_p['posture_kd'],
-                       torque_limit=wbc_p['torque_limit'])
-        if self.framework == 'proposed':
-            controller = FeedbackLinearization(
-                **posture, saturation_posture_weight=wbc_p['saturation_posture_weight'])
-        else:
-            controller = QpTracker(contact=contact, **posture, kp_com=wbc_p['qp_kp_com'],
-                                   kd_com=wbc_p['qp_kd_com'], kd_angular=wbc_p['qp_kd_angular'])
+        proposed = self.framework == 'proposed'
+        design = design_from_parameters(template, if_p) if proposed else None
+        mpc = TemplateMpc(template, design, contact,
+                          MpcConfig.from_parameters({**mpc_p, 'framework': self.framework}, realtime=False))
+        controller = (FeedbackLinearization.from_parameters(wbc_p) if proposed
+                      else QpTracker.from_parameters(wbc_p, contact))
         return sim, template, contact, design, mpc, controller
 
     def trial(self, case: dict, impulse: float) -> tuple[bool, str]:

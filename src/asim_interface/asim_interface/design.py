@@ -225,6 +225,15 @@ def design_interface(template: LipTemplate, lam: float | None = None, state_weig
                            A1=a1, B1=b1, A2=a2, B2=b2)
 
 
+def design_from_parameters(template: LipTemplate, params) -> InterfaceDesign:
+    """The verified design from the `design_*` parameters (names as in config/interface.yaml);
+    DesignCheckError if a condition fails."""
+    design = design_interface(template, params['design_decay_rate'], params['design_state_weights'],
+                              params['design_input_weights'], params['design_moment_weight'])
+    verify_design(design)
+    return design
+
+
 def verify_design(d: InterfaceDesign, tol: float = 1e-8) -> None:
     """Check every condition of the design; raise DesignCheckError naming the first failure.
 

@@ -151,3 +151,17 @@ def test_cross_term_lqr_matches_the_completed_square(template):
 def test_negative_moment_weight_rejected(template):
     with pytest.raises(ValueError):
         design_interface(template, moment_weight=-1.0)
+
+
+def test_design_from_the_yaml_parameters(template):
+    from asim_interface.design import design_from_parameters
+    from asim_sim.params import yaml_parameters
+    params = yaml_parameters('interface')
+    d = design_from_parameters(template, params)
+    same = design_interface(template, params['design_decay_rate'], params['design_state_weights'],
+                            params['design_input_weights'], params['design_moment_weight'])
+    assert d.lam == params['design_decay_rate']
+    np.testing.assert_array_equal(d.K, same.K)
+    np.testing.assert_array_equal(d.M, same.M)
+    with pytest.raises(DesignCheckError):   # beyond the closed loop's decay rate: not certifiable
+        design_from_parameters(template, {**params, 'design_decay_rate': 10.0})

@@ -28,7 +28,7 @@ from asim_sim.node_main import run_node
 from asim_sim.robot import ACTUATED_JOINTS
 from asim_sim.params import ParameterError, declare
 
-from .template_mpc import FRAMEWORKS, MpcPlan, make_mpc, template_start
+from .template_mpc import FRAMEWORKS, MpcConfig, MpcPlan, TemplateMpc, template_start
 
 
 
@@ -43,10 +43,10 @@ class MpcNode(Node):
         self.offset = declare(self, 'template_offset_x', float, 'm', lambda v: abs(v) < 0.5)
         self.template, contact = template_and_contact(mu=mu)
         self.design = declare_design(self, self.template) if self.framework == 'proposed' else None
-        config = dict(
+        params = dict(
             framework=self.framework,
             horizon_steps=declare(self, 'horizon_steps', int, '', lambda v: 1 <= v <= 500, '1..500 knots'),
-            dt=declare(self, 'knot_dt', float, 's', lambda v: 0 < v <= 1),
+            knot_dt=declare(self, 'knot_dt', float, 's', lambda v: 0 < v <= 1),
             cwc_method=declare(self, 'cwc_method', str, '', lambda v: v in ('tight', 'vertex')),
             weight_com_x=declare(self, 'weight_com_x', float, '', lambda v: v > 0),
             weight_l_x=declare(self, 'weight_l_x', float, '', lambda v: v >= 0),
@@ -56,12 +56,12 @@ class MpcNode(Node):
             eps_abs=declare(self, 'eps_abs', float, '', lambda v: v > 0),
             eps_rel=declare(self, 'eps_rel', float, '', lambda v: v >= 0),
             max_iter=declare(self, 'max_iter', int, '', lambda v: v > 0),
-            # A wall-clock limit makes results depend on load: off in lockstep.
-            time_limit=declare(self, 'time_limit', float, 's', lambda v: v >= 0) if self.mode == 'realtime' else 0.0,
+            time_limit=declare(self, 'time_limit', float, 's', lambda v: v >= 0),
         )
-        if config['horizon_steps'] * config['dt'] < 0.2:
+        config = MpcConfig.from_parameters(params, realtime=self.mode == 'realtime')
+        if config.horizon < 0.2:
             raise ParameterError('parameters mpc.horizon_steps * mpc.knot_dt must give a horizon of at least 0.2 s')
-        self.mpc = make_mpc(self.template, self.design, contact, **config)
+        self.mpc = TemplateMpc(self.template, self.design, contact, config)
         self.support_centre = contact.sole_centre
         self.centroidal = CentroidalModel()
         self.drops = DropCounter(self.get_logger())
@@ -79,8 +79,8 @@ class MpcNode(Node):
         self.create_subscription(RobotState, '/asim/robot_state', self.on_robot_state, control_qos(self.mode), raw=True)
         self.get_logger().info(
             f'mpc ready: framework={self.framework}, horizon {self.mpc.config.horizon:.2f} s '
-            f'({config["horizon_steps"]} knots), replan every {self.replan_ns / 1e6:.0f} ms, '
-            f'CWC {config["cwc_method"]}, m={self.template.mass:.2f} kg, h={self.template.com_height:.4f} m')
+            f'({config.horizon_steps} knots), replan every {self.replan_ns / 1e6:.0f} ms, '
+            f'CWC {config.cwc_method}, m={self.template.mass:.2f} kg, h={self.template.com_height:.4f} m')
 
     # --- input: one robot state per replanning period ----------------------------------
     def on_robot_state(self, raw: bytes):

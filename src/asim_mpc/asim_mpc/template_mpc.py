@@ -31,7 +31,7 @@ Variables are scaled (momentum as velocity, slack as a weighted fraction of the 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import osqp
@@ -52,6 +52,10 @@ MATCHING_TOL = 1e-9
 # is not used (the fallback plan is).
 SLACK_VARIABLE_SCALE = 200.0
 SOLE_TOLERANCE = 1.0e-3
+# MpcConfig fields that are mpc node parameters of the same name (plus knot_dt -> dt and time_limit).
+MPC_PARAMETER_FIELDS = ('framework', 'horizon_steps', 'cwc_method', 'weight_com_x', 'weight_l_x',
+                        'weight_u_lip', 'slack_weight_linear', 'slack_weight_quadratic', 'eps_abs',
+                        'eps_rel', 'max_iter')
 
 
 @dataclass(frozen=True)
@@ -104,6 +108,13 @@ class MpcConfig:
     @property
     def horizon(self) -> float:
         return self.horizon_steps * self.dt
+
+    @classmethod
+    def from_parameters(cls, params, realtime: bool) -> 'MpcConfig':
+        """The config from the mpc node's parameters (names as in config/mpc.yaml). A wall-clock
+        limit would make results depend on load: it only applies in realtime."""
+        fields = {name: params[name] for name in MPC_PARAMETER_FIELDS}
+        return cls(dt=params['knot_dt'], time_limit=params['time_limit'] if realtime else 0.0, **fields)
 
 
 @dataclass
@@ -547,8 +558,3 @@ def template_start(framework: str, template: LipTemplate, x_task: np.ndarray,
         return lip_state(x_task[IX], x_task[ILX], template.com_height)
     return previous.template_at(template, elapsed)[0]
 
-
-def make_mpc(template: LipTemplate, design: InterfaceDesign | None, contact: cwc.ContactParams,
-             **config) -> TemplateMpc:
-    """TemplateMpc with MpcConfig fields given as keywords."""
-    return TemplateMpc(template, design, contact, replace(MpcConfig(), **config))

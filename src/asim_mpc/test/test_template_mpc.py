@@ -223,3 +223,16 @@ def test_plan_after_a_hard_push_keeps_the_template_cop_on_the_sole(template, des
     plan = mpc.solve(x_lip0, x_task0, contact.sole_centre)
     assert np.all(plan.u_lip >= contact.x_heel - 1e-3) and np.all(plan.u_lip <= contact.x_toe + 1e-3)
     assert plan.converged
+
+
+def test_config_from_the_yaml_parameters():
+    from asim_mpc.template_mpc import MpcConfig
+    from asim_sim.params import yaml_parameters
+    params = yaml_parameters('mpc')
+    lockstep = MpcConfig.from_parameters(params, realtime=False)
+    assert lockstep.dt == params['knot_dt'] and lockstep.horizon_steps == params['horizon_steps']
+    assert lockstep.weight_com_x == params['weight_com_x'] and lockstep.cwc_method == params['cwc_method']
+    assert lockstep.time_limit == 0.0                      # deterministic: no wall-clock limit
+    assert MpcConfig.from_parameters(params, realtime=True).time_limit == params['time_limit'] > 0
+    with pytest.raises(ValueError, match='framework'):
+        MpcConfig.from_parameters({**params, 'framework': 'other'}, realtime=False)

@@ -68,8 +68,11 @@ def declare(node, name: str, kind, description: str = '', check=None, why: str =
     return value
 
 
-def config_file(package: str, node: str) -> Path:
-    """Path of `config/<node>.yaml` of an asim package, installed or in the source tree."""
+def config_file(package: str, node: str, source_root: Path | None = None) -> Path:
+    """Path of `config/<node>.yaml` of an asim package: in the checkout at `source_root` (the
+    files scripts/run.sh passes), else installed, else in the source tree of this module."""
+    if source_root is not None:
+        return Path(source_root) / 'src' / package / 'config' / f'{node}.yaml'
     try:
         from ament_index_python.packages import get_package_share_directory
         path = Path(get_package_share_directory(package)) / 'config' / f'{node}.yaml'
@@ -80,13 +83,28 @@ def config_file(package: str, node: str) -> Path:
     return Path(__file__).resolve().parents[2] / package / 'config' / f'{node}.yaml'
 
 
-def read_yaml_params(package: str, node: str, file: str | None = None) -> dict:
-    """The parameters `node` gets from a package YAML (its own section over the `/**` one),
-    for ROS-free code and tests."""
+# The package of each node's YAML, and the other files scripts/run.sh passes before it: every
+# node gets the shared robot limits (sim.yaml's /** section), the mpc also the shared design.
+NODE_PACKAGES = {'sim': 'asim_sim', 'mpc': 'asim_mpc', 'interface': 'asim_interface', 'wbc': 'asim_wbc',
+                 'markers': 'asim_sim'}
+SHARED_FILES = {'mpc': [('asim_interface', 'interface')]}
+
+
+def yaml_parameters(node: str, overrides=(), source_root: Path | None = None) -> dict:
+    """The parameters `node` gets from scripts/run.sh's YAML files, then NODE.PARAM=VALUE
+    overrides (`all.PARAM` for every node): for ROS-free code (scripts/push_sweep.py
+    --single-process) and tests. `source_root`: read the YAML of that checkout (config_file)."""
     import yaml
 
-    with open(config_file(package, file or node)) as f:
-        sections = yaml.safe_load(f)
-    params = dict(sections.get('/**', {}).get('ros__parameters', {}))
-    params.update(sections.get(node, {}).get('ros__parameters', {}))
+    files = dict.fromkeys([('asim_sim', 'sim'), *SHARED_FILES.get(node, []), (NODE_PACKAGES[node], node)])
+    params = {}
+    for package, name in files:
+        sections = yaml.safe_load(config_file(package, name, source_root).read_text())
+        for key in ('/**', node):
+            params.update((sections.get(key) or {}).get('ros__parameters', {}))
+    for item in overrides:
+        target, _, value = item.partition('=')
+        who, _, name = target.partition('.')
+        if who in (node, 'all'):
+            params[name] = yaml.safe_load(value)
     return params

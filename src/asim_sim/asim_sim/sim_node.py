@@ -8,7 +8,6 @@ held), so a run is deterministic and as fast as the graph can go.
 """
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
 
@@ -23,7 +22,6 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from . import robot
-from .balance import FallThresholds
 from .diagnostics import ERROR, OK, WARN, Diagnostics
 from .node_main import run_node
 from .messages import control_qos, PUBLISH_QOS, Throttle, ns_from_stamp, stamp_from_ns
@@ -81,22 +79,20 @@ class SimNode(Node):
         self.lockstep_timeout = declare(self, 'lockstep_timeout', float, 's', lambda v: v > 0)
         self.lockstep_nodes = declare(self, 'lockstep_nodes', 'strings',
                                       'nodes that must subscribe /joint_states before the first step')
-        thresholds = FallThresholds(
-            max_foot_tilt=math.radians(declare(self, 'fall_max_foot_tilt_deg', float, 'deg',
-                                               lambda v: 0 < v < 90)),
-            min_com_height_ratio=declare(self, 'fall_min_com_height_ratio', float, '',
-                                         lambda v: 0 < v < 1))
+        params = {
+            'fall_max_foot_tilt_deg': declare(self, 'fall_max_foot_tilt_deg', float, 'deg', lambda v: 0 < v < 90),
+            'fall_min_com_height_ratio': declare(self, 'fall_min_com_height_ratio', float, '', lambda v: 0 < v < 1),
+            'physics_dt': declare(self, 'physics_dt', float, 's', lambda v: 0 < v <= 0.01),
+            'control_period': declare(self, 'control_period', float, 's', lambda v: 0 < v <= 0.1),
+            'friction': declare(self, 'friction', float, '', lambda v: 0 < v <= 5),
+            'torque_limit': declare(self, 'torque_limit', float, 'N*m', lambda v: v > 0),
+            'initial_posture': declare(self, 'initial_posture', 'floats', 'rad',
+                                       lambda v: len(v) == len(robot.ACTUATED_JOINTS)),
+            'max_push_force': declare(self, 'max_push_force', float, 'N', lambda v: v > 0),
+            'max_push_duration': declare(self, 'max_push_duration', float, 's', lambda v: v > 0),
+        }
         try:
-            config = SimConfig(
-                physics_dt=declare(self, 'physics_dt', float, 's', lambda v: 0 < v <= 0.01),
-                control_period=declare(self, 'control_period', float, 's', lambda v: 0 < v <= 0.1),
-                friction=declare(self, 'friction', float, '', lambda v: 0 < v <= 5),
-                torque_limit=declare(self, 'torque_limit', float, 'N*m', lambda v: v > 0),
-                initial_posture=tuple(declare(self, 'initial_posture', 'floats', 'rad',
-                                              lambda v: len(v) == len(robot.ACTUATED_JOINTS))),
-                max_push_force=declare(self, 'max_push_force', float, 'N', lambda v: v > 0),
-                max_push_duration=declare(self, 'max_push_duration', float, 's', lambda v: v > 0),
-                thresholds=thresholds)
+            config = SimConfig.from_parameters(params)
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
         self.sim = BalancerSim(config)

@@ -53,6 +53,16 @@ class SimConfig:
     def substeps(self) -> int:
         return int(round(self.control_period / self.physics_dt))
 
+    @classmethod
+    def from_parameters(cls, params) -> 'SimConfig':
+        """The config from the sim node's parameters (names as in config/sim.yaml)."""
+        return cls(physics_dt=params['physics_dt'], control_period=params['control_period'],
+                   friction=params['friction'], torque_limit=params['torque_limit'],
+                   initial_posture=tuple(params['initial_posture']),
+                   max_push_force=params['max_push_force'], max_push_duration=params['max_push_duration'],
+                   thresholds=FallThresholds(math.radians(params['fall_max_foot_tilt_deg']),
+                                             params['fall_min_com_height_ratio']))
+
 
 @dataclass
 class Push:

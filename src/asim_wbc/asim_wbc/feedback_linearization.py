@@ -136,6 +136,13 @@ class FeedbackLinearization:
         self._zero_error = np.zeros(3)
         self._zero_error.setflags(write=False)
 
+    @classmethod
+    def from_parameters(cls, params) -> 'FeedbackLinearization':
+        """The controller from the wbc node's parameters (names as in config/wbc.yaml)."""
+        return cls(kp_posture=params['posture_kp'], kd_posture=params['posture_kd'],
+                   torque_limit=params['torque_limit'],
+                   saturation_posture_weight=params['saturation_posture_weight'])
+
     def _vector(self, value, name: str, allow_inf: bool = False) -> np.ndarray:
         arr = np.broadcast_to(np.asarray(value, dtype=float), (self.nv,)).copy()
         ok = ~np.isnan(arr) if allow_inf else np.isfinite(arr)

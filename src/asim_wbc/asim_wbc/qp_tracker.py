@@ -220,6 +220,13 @@ class QpTracker:
         self._torque_bound = np.maximum(self.torque_limit - BOUND_BACKOFF, 0.5 * self.torque_limit)
         self._build(eps_abs, eps_rel, max_iter, time_limit, check_termination)
 
+
+    @classmethod
+    def from_parameters(cls, params, contact: ContactParams) -> 'QpTracker':
+        """The tracker from the wbc node's parameters (names as in config/wbc.yaml)."""
+        return cls(contact=contact, torque_limit=params['torque_limit'], kp_com=params['qp_kp_com'],
+                   kd_com=params['qp_kd_com'], kd_angular=params['qp_kd_angular'],
+                   kp_posture=params['posture_kp'], kd_posture=params['posture_kd'])
     def _pair(self, value, name: str) -> np.ndarray:
         arr = np.broadcast_to(np.asarray(value, dtype=float), (2,)).copy()
         if np.any(~np.isfinite(arr)) or np.any(arr < 0.0):

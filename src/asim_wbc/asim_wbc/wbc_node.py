@@ -47,21 +47,23 @@ class WbcNode(Node):
         torque_limit = declare(self, 'torque_limit', float, 'N*m', lambda v: v > 0)
         self.command_timeout_ns = int(declare(self, 'command_timeout', float, 's', lambda v: v > 0) * 1e9)
         self.watchdog_damping = declare(self, 'watchdog_damping', float, 'N*m*s/rad', lambda v: v >= 0)
-        posture = dict(kp_posture=declare(self, 'posture_kp', float, '1/s^2', lambda v: v >= 0),
-                       kd_posture=declare(self, 'posture_kd', float, '1/s', lambda v: v >= 0),
-                       torque_limit=torque_limit)
+        params = {
+            'torque_limit': torque_limit,
+            'posture_kp': declare(self, 'posture_kp', float, '1/s^2', lambda v: v >= 0),
+            'posture_kd': declare(self, 'posture_kd', float, '1/s', lambda v: v >= 0),
+        }
         if self.framework == 'proposed':
-            self.controller = FeedbackLinearization(
-                **posture, saturation_posture_weight=declare(
-                    self, 'saturation_posture_weight', float, '(N*s^2/rad)^2', lambda v: v > 0))
+            params['saturation_posture_weight'] = declare(
+                self, 'saturation_posture_weight', float, '(N*s^2/rad)^2', lambda v: v > 0)
+            self.controller = FeedbackLinearization.from_parameters(params)
         else:
             self.template, contact = template_and_contact(
                 mu=declare(self, 'friction', float, '', lambda v: 0 < v <= 5))
-            self.tracker = QpTracker(
-                contact=contact, **posture,
-                kp_com=declare(self, 'qp_kp_com', 'floats', '1/s^2 (x, z)', lambda v: len(v) == 2 and min(v) >= 0),
-                kd_com=declare(self, 'qp_kd_com', 'floats', '1/s (x, z)', lambda v: len(v) == 2 and min(v) >= 0),
-                kd_angular=declare(self, 'qp_kd_angular', float, '1/s', lambda v: v >= 0))
+            params.update(
+                qp_kp_com=declare(self, 'qp_kp_com', 'floats', '1/s^2 (x, z)', lambda v: len(v) == 2 and min(v) >= 0),
+                qp_kd_com=declare(self, 'qp_kd_com', 'floats', '1/s (x, z)', lambda v: len(v) == 2 and min(v) >= 0),
+                qp_kd_angular=declare(self, 'qp_kd_angular', float, '1/s', lambda v: v >= 0))
+            self.tracker = QpTracker.from_parameters(params, contact)
             self.plans = PlanBook()
             self.lockstep_plan_wait = declare(self, 'lockstep_plan_wait', float, 's', lambda v: v > 0)
             self.plan_timeout_ns = int(declare(self, 'plan_timeout', float, 's', lambda v: v > 0) * 1e9)

@@ -285,3 +285,15 @@ def test_friction_binds_first_in_a_larger_push(tracker):
     assert final < MAX_FINAL_COM_ERROR
     assert active and active[0] == 'friction_back'
     assert np.all(margin >= -CWC_TOL)
+
+
+def test_controllers_from_the_yaml_parameters():
+    from asim_sim.params import yaml_parameters
+    params = yaml_parameters('wbc')
+    fl = FeedbackLinearization.from_parameters(params)
+    np.testing.assert_array_equal(fl.torque_limit, params['torque_limit'])
+    np.testing.assert_array_equal(fl.kd_posture, params['posture_kd'])
+    contact = template_and_contact(mu=params['friction'])[1]
+    qp = QpTracker.from_parameters(params, contact)
+    np.testing.assert_array_equal(qp.kp_com, params['qp_kp_com'])
+    assert qp.kd_angular == params['qp_kd_angular'] and qp.contact.mu == params['friction']
