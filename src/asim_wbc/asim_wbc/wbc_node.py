@@ -7,11 +7,7 @@ under the rigid-body dynamics, the contact wrench cone and the torque limits.
 When the latest command (momentum rate or plan) is older than `command_timeout` of sim time, the
 watchdog answers with joint damping instead.
 
-In lockstep a state is answered with the command of its own stamp only (deterministic). In
-realtime a command whose state was pushed out of the one-deep queue answers the newest state
-instead (u_task a step or two old, through the current dynamics), so that no command of a busy
-interface is wasted; every command is still answered once, so a slow interface never makes the
-wbc compute more.
+Which state each torque answers (and when the watchdog does) is decided by asim_wbc.pairing.
 """
 from __future__ import annotations
 
@@ -32,11 +28,8 @@ from asim_interface.plan import Plan, PlanBook, plan_ready_for
 from asim_interface.robot_models import template_and_contact
 
 from .feedback_linearization import FeedbackLinearization, damping_torque
+from .pairing import ANSWER, DROP, REPEAT, WATCHDOG, Decision, Pairing
 from .qp_tracker import QpTracker
-
-# States and commands waiting for their partner, kept for this long (ns of sim time).
-PAIRING_WINDOW_NS = 50_000_000
-
 
 class WbcNode(Node):
     def __init__(self):
@@ -45,7 +38,7 @@ class WbcNode(Node):
                                  lambda v: v in ('proposed', 'standard'), 'expected proposed or standard')
         self.mode = declare(self, 'mode', str, '', lambda v: v in ('realtime', 'lockstep'))
         torque_limit = declare(self, 'torque_limit', float, 'N*m', lambda v: v > 0)
-        self.command_timeout_ns = int(declare(self, 'command_timeout', float, 's', lambda v: v > 0) * 1e9)
+        command_timeout = declare(self, 'command_timeout', float, 's', lambda v: v > 0)
         self.watchdog_damping = declare(self, 'watchdog_damping', float, 'N*m*s/rad', lambda v: v >= 0)
         params = {
             'torque_limit': torque_limit,
@@ -66,13 +59,10 @@ class WbcNode(Node):
             self.tracker = QpTracker.from_parameters(params, contact)
             self.plans = PlanBook()
             self.lockstep_plan_wait = declare(self, 'lockstep_plan_wait', float, 's', lambda v: v > 0)
-            self.plan_timeout_ns = int(declare(self, 'plan_timeout', float, 's', lambda v: v > 0) * 1e9)
+            # The standard framework's command is the plan.
+            command_timeout = declare(self, 'plan_timeout', float, 's', lambda v: v > 0)
         self.drops = DropCounter(self.get_logger())
-        self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self.commands: dict[int, np.ndarray] = {}
-        self.latest_command_ns = -1
-        self.first_state_ns: int | None = None
-        self.answered_ns = -1
+        self.pairing = Pairing(self.mode == 'realtime', int(command_timeout * 1e9))
         self.counts = {'answered': 0, 'watchdog': 0, 'saturated': 0, 'qp_not_converged': 0}
         self.watchdog_active = False
         self.last_answer: JointTorque | None = None
@@ -92,58 +82,29 @@ class WbcNode(Node):
         except MalformedMessage as exc:
             self.drops.drop('/joint_states', str(exc))
             return
-        t = stamp_ns(msg)
-        if t == self.answered_ns and self.last_answer is not None:
-            # The sim repeats its first state until it is answered: answer it again.
-            self.torque_pub.publish(self.last_answer)
-            return
-        if t <= self.answered_ns:
-            self.drops.drop('/joint_states', 'stamp not newer than the last answered state')
-            return
-        if self.first_state_ns is None:
-            self.first_state_ns = t
-        self.states[t] = (q, v, time.monotonic())
+        self.act(self.pairing.on_state(stamp_ns(msg), q, v, time.monotonic()), '/joint_states')
         if self.framework == 'standard':
             self.track_pending()
-        elif t in self.commands:
-            self.answer(t, self.commands.pop(t))
-        if t in self.states and self.command_is_stale(t):
-            # No fresh momentum-rate command: hold still with damping rather than guess.
-            del self.states[t]
-            self.publish(t, damping_torque(v, self.watchdog_damping))
-            self.counts['watchdog'] += 1
-            self.watchdog_active = True
-        self.prune(t)
-
-    def command_is_stale(self, t: int) -> bool:
-        if self.framework == 'standard':
-            latest = self.plans.latest
-            return t - (latest.stamp_ns if latest is not None else 0) > self.plan_timeout_ns
-        # Before the first command, staleness counts from the first state this node saw, so that
-        # a wbc joining a running graph gives the interface `command_timeout` to answer.
-        reference = self.latest_command_ns if self.latest_command_ns >= 0 else self.first_state_ns
-        return t - reference > self.command_timeout_ns
 
     def on_command(self, msg: MomentumRate):
         u = (msg.k_dot, msg.l_x_dot, msg.l_z_dot)
         if not finite(*u):
             self.drops.drop('/asim/momentum_rate', 'non-finite momentum rate')
             return
-        t = stamp_ns(msg)
-        command = np.array(u)
-        # Even a command too late to use shows that the interface is alive.
-        self.latest_command_ns = max(self.latest_command_ns, t)
-        if t <= self.answered_ns:
-            if self.mode == 'lockstep':
-                self.drops.drop('/asim/momentum_rate', 'stamp not newer than the last answered state')
-            return     # realtime: a newer state was answered by an earlier command
-        if t in self.states:
-            self.answer(t, command)
-        elif self.mode == 'realtime' and self.states and max(self.states) > t:
-            # Its own state was dropped unread: the command answers the state the robot is in now.
-            self.answer(max(self.states), command)
-        else:
-            self.commands[t] = command
+        self.act(self.pairing.on_command(stamp_ns(msg), np.array(u)), '/asim/momentum_rate')
+
+    def act(self, decision: Decision, topic: str):
+        if decision.kind == REPEAT and self.last_answer is not None:
+            self.torque_pub.publish(self.last_answer)
+        elif decision.kind == DROP:
+            self.drops.drop(topic, decision.reason)
+        elif decision.kind == ANSWER:
+            self.answer(decision.stamp, decision.q, decision.v, decision.command)
+        elif decision.kind == WATCHDOG:
+            # No fresh command: hold still with damping rather than guess.
+            self.publish(decision.stamp, damping_torque(decision.v, self.watchdog_damping))
+            self.counts['watchdog'] += 1
+            self.watchdog_active = True
 
     def on_plan(self, msg: LipTrajectory):
         try:
@@ -155,18 +116,19 @@ class WbcNode(Node):
         if reason:
             self.drops.drop('/asim/lip_trajectory', reason)
             return
+        self.pairing.command_seen(plan.stamp_ns)
         self.track_pending()
 
     def track_pending(self):
         """Standard framework: answer the states whose plan is there, oldest first."""
-        for t in sorted(self.states):
-            q, v, since = self.states[t]
+        for t in sorted(self.pairing.states):
+            since = self.pairing.states[t][2]
             if not plan_ready_for(self.plans.latest, t, self.mode, since, self.lockstep_plan_wait):
                 break
             plan = self.plans.for_state(t)
-            if t - plan.stamp_ns > self.plan_timeout_ns:
-                break   # a stale plan: the watchdog answers
-            del self.states[t]
+            if t - plan.stamp_ns > self.pairing.command_timeout_ns:
+                break   # a stale plan: the watchdog answers the next state
+            q, v, _ = self.pairing.take(t)
             self.step_timer.start()
             x_lip, _, x_ddot = plan.lip_acceleration_at(self.template, t)
             result = self.tracker.compute(q, v, float(x_lip[0]), float(x_lip[3]), x_ddot)
@@ -177,9 +139,8 @@ class WbcNode(Node):
             self.publish(t, result.tau)
             self.step_timer.stop()
 
-    def answer(self, t: int, u_task: np.ndarray):
+    def answer(self, t: int, q: np.ndarray, v: np.ndarray, u_task: np.ndarray):
         self.step_timer.start()
-        q, v, _ = self.states.pop(t)
         result = self.controller.compute(q, v, u_task)
         self.watchdog_active = False
         self.counts['answered'] += 1
@@ -194,13 +155,7 @@ class WbcNode(Node):
         msg.effort = [float(x) for x in tau]
         self.torque_pub.publish(msg)
         self.last_answer = msg
-        self.answered_ns = t
         self.diagnostics.maybe_publish(msg.header.stamp)
-
-    def prune(self, now: int):
-        for buffer in (self.states, self.commands):
-            for t in [t for t in buffer if t < now - PAIRING_WINDOW_NS or t <= self.answered_ns]:
-                del buffer[t]
 
     def report(self):
         values = dict(self.counts, dropped=self.drops.total, **timer_values('step', self.step_timer))
