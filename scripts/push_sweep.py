@@ -21,7 +21,9 @@ explore parameters before measuring them in the graph (the results are not the g
 
 Writes a markdown table, a PNG (recovered and failed trials against impulse, J_LIP marked) and,
 with --json, {"cases": [{"body", "point", "direction", "duration", "proposed_max_impulse",
-"standard_max_impulse", "j_lip", "resolution"}]} (impulses in N*s).
+"standard_max_impulse", "j_lip", "j_lip_at_point", "resolution"}]} (impulses in N*s;
+j_lip_at_point = J_LIP h / H, the impulse at the push point's height H that gives the robot as
+much angular momentum about the ground as J_LIP at the CoM height h).
 """
 from __future__ import annotations
 
@@ -281,12 +283,13 @@ def sweep_framework(framework: str, cases: list[dict], args_dict: dict, queue) -
             trials.close()
 
 
-def write_outputs(cases, results, args, j_lip):
+def write_outputs(cases, results, args, j_lip, j_lip_at_points):
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     for i, case in enumerate(cases):
         row = dict(body=case['body'], point=case['point'], direction=case['direction'],
-                   duration=case['duration'], j_lip=round(j_lip, 3), resolution=args.resolution)
+                   duration=case['duration'], j_lip=round(j_lip, 3),
+                   j_lip_at_point=round(j_lip_at_points[i], 3), resolution=args.resolution)
         for fw in ('proposed', 'standard'):
             row[f'{fw}_max_impulse'] = results[fw][i]['best'] if fw in results else None
             row[f'{fw}_trials'] = results[fw][i]['history'] if fw in results else []
@@ -295,16 +298,19 @@ def write_outputs(cases, results, args, j_lip):
     json_path.write_text(json.dumps({'cases': rows}, indent=2) + '\n')
 
     lines = ['| body | point (m, body frame) | direction | duration (s) | proposed (N·s) | standard (N·s) '
-             '| proposed / standard | J_LIP (N·s) |', '|---|---|---|---|---|---|---|---|']
+             '| proposed / standard | J_LIP (N·s) | J_LIP at the push height (N·s) |',
+             '|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         p, s = r['proposed_max_impulse'], r['standard_max_impulse']
         ratio = f'{p / s:.2f}' if p is not None and s else 'n/a'
         fmt = lambda v: 'n/a' if v is None else f'{v:.2f}'  # noqa: E731
         lines.append(f'| {r["body"]} | {tuple(r["point"])} | {r["direction"]} | {r["duration"]} | '
-                     f'{fmt(p)} | {fmt(s)} | {ratio} | {r["j_lip"]:.2f} |')
+                     f'{fmt(p)} | {fmt(s)} | {ratio} | {r["j_lip"]:.2f} | {r["j_lip_at_point"]:.2f} |')
     lines.append('')
     lines.append(f'Resolution {args.resolution} N·s; recovered = not fallen and back at rest '
-                 f'{args.settle} s after the push.')
+                 f'{args.settle} s after the push. J_LIP at the push height = J_LIP h / H: the impulse at '
+                 f'the push point (height H at the nominal posture) that brings the robot as much '
+                 f'angular momentum about the ground as J_LIP at the CoM height h.')
     (args.out / 'push_sweep.md').write_text('\n'.join(lines) + '\n')
 
     import matplotlib
@@ -319,6 +325,7 @@ def write_outputs(cases, results, args, j_lip):
             if best is not None:
                 ax.plot([best], [k], '|', color=colour, ms=22, mew=3)
         ax.axvline(r['j_lip'], color='k', ls='--', lw=1, label='J_LIP')
+        ax.axvline(r['j_lip_at_point'], color='k', ls=':', lw=1, label='J_LIP at the push height')
         ax.set_yticks([0, 1], ['proposed', 'standard'])
         ax.set_ylim(-0.6, 1.6)
         ax.set_title(f'{r["body"]} at {tuple(r["point"])}, {r["direction"]}, {r["duration"]} s', fontsize=9)
@@ -343,7 +350,8 @@ def main():
     args = parse()
     _bootstrap.ensure_environment(__file__)
     from asim_interface.robot_models import template_and_contact
-    from asim_interface.template import capture_impulse_limit
+    from asim_interface.template import capture_impulse_at_height, capture_impulse_limit
+    from asim_sim.simulation import BalancerSim
     from asim_sim.balance import RecoveryCriteria
 
     if args.settle is None:
@@ -352,6 +360,15 @@ def main():
     template, contact = template_and_contact()
     j_lip = capture_impulse_limit(template, contact.half_length)
     cases = cases_from(args)
+    nominal = BalancerSim()
+    for c in cases:
+        reason = nominal.validate_push(c['body'], [1.0, 0.0, 0.0], c['point'], c['duration'])
+        if reason:
+            print(f'push_sweep.py: error: {reason}', file=sys.stderr)
+            return 2
+    j_lip_at_points = [capture_impulse_at_height(template, contact.half_length,
+                                                 float(nominal.point_position(c['body'], c['point'])[2]))
+                       for c in cases]
     print(f'{len(cases)} case(s) x {len(args.frameworks)} framework(s); J_LIP = {j_lip:.2f} N*s', flush=True)
     started = time.monotonic()
     ctx = multiprocessing.get_context('spawn')
@@ -373,7 +390,7 @@ def main():
                 time.sleep(0.2)
             while not queue.empty():
                 print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
-    rows, json_path = write_outputs(cases, results, args, j_lip)
+    rows, json_path = write_outputs(cases, results, args, j_lip, j_lip_at_points)
     print((args.out / 'push_sweep.md').read_text())
     print(f'wrote {json_path}, {args.out / "push_sweep.md"}, {args.out / "push_sweep.png"} '
           f'in {time.monotonic() - started:.0f} s')

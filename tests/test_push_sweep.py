@@ -11,7 +11,7 @@ from pathlib import Path
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 SWEEP = ROOT / 'scripts' / 'push_sweep.py'
 FIELDS = {'body', 'point', 'direction', 'duration', 'proposed_max_impulse', 'standard_max_impulse',
-          'j_lip', 'resolution'}
+          'j_lip', 'j_lip_at_point', 'resolution'}
 
 
 def sweep(tmp_path: Path, *args: str, timeout: float) -> dict:
@@ -24,7 +24,10 @@ def sweep(tmp_path: Path, *args: str, timeout: float) -> dict:
     assert (out / 'push_sweep.png').stat().st_size > 10_000
     result = json.loads((out / 'push_sweep.json').read_text())
     assert len(result['cases']) == 1 and FIELDS <= set(result['cases'][0])
-    return result['cases'][0]
+    case = result['cases'][0]
+    # The top of link3 (2.25 m at the nominal posture) is above the CoM (1.93 m).
+    assert 0.8 * case['j_lip'] < case['j_lip_at_point'] < case['j_lip']
+    return case
 
 
 def test_graph_sweep_of_one_trial(tmp_path):
@@ -33,6 +36,13 @@ def test_graph_sweep_of_one_trial(tmp_path):
     assert case['standard_max_impulse'] == 2.0
     assert case['standard_trials'] == [[2.0, True]]
     assert case['proposed_max_impulse'] is None
+
+
+def test_an_unknown_body_is_refused_before_any_trial(tmp_path):
+    run = subprocess.run([sys.executable, str(SWEEP), '--body', 'tail', '--single-process',
+                          '--out', str(tmp_path / 'out')], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2 and 'tail' in run.stderr, run.stdout + run.stderr
+    assert not (tmp_path / 'out').exists()
 
 
 def test_single_process_sweep_brackets_the_limit(tmp_path):

@@ -52,7 +52,14 @@ def test_a_30_s_realtime_run_is_recorded_completely(graph_factory, tmp_path):
         assert seq, f'{topic} missing from the bag'
         assert seq == list(range(1, len(seq) + 1)), f'{topic}: gaps or a late start in {seq[:5]}...'
 
-    decoded = decode_with_rosbags(path, {'/joint_states', '/asim/robot_state'})
+    decoded = decode_with_rosbags(path, {'/joint_states', '/asim/robot_state', '/diagnostics'})
+    # Every node of the graph reported its status, the recorder and the markers node included.
+    statuses = {s.name: s for m in decoded['/diagnostics'] for s in m.status}
+    assert {'sim', 'mpc', 'interface', 'wbc', 'markers', 'recorder'} <= statuses.keys(), statuses.keys()
+    recorder = {kv.key: kv.value for kv in statuses['recorder'].values}
+    assert int(recorder['messages']) > 10_000 and int(recorder['missing']) == 0
+    assert path.name in statuses['recorder'].message
+    assert int({kv.key: kv.value for kv in statuses['markers'].values}['published']) > 100
     stamps = [stamp_ns(m) for m in decoded['/joint_states']]
     # One state per control period from the first to the last step, the last one included.
     assert stamps == list(range(0, 30_000 * PERIOD_NS + 1, PERIOD_NS))

@@ -137,3 +137,19 @@ def capture_impulse_limit(template: LipTemplate, half_length: float, com_offset:
     """J_LIP = m * omega * (half sole length - |CoM offset from the support centre|), N*s: the
     largest impulse after which the LIP alone can still bring its capture point inside the sole."""
     return template.mass * template.omega * max(half_length - abs(com_offset), 0.0)
+
+
+def capture_impulse_at_height(template: LipTemplate, half_length: float, push_height: float,
+                              com_offset: float = 0.0) -> float:
+    """J_LIP moved to a push at `push_height` (m above the ground): J_LIP * h / push_height, N*s.
+
+    A horizontal impulse J at height H gives the robot J*H of angular momentum about every point
+    of the ground, whatever the robot's posture, and only gravity takes it out again (with the
+    CoP at the sole's edge, friction and the ground force have no moment about that edge). The
+    LIP, pushed at its CoM height h, captures at most h*J_LIP of it; the impulse at H that
+    brings as much is J_LIP * h / H (above the CoM, less than J_LIP). A robot that stores
+    angular momentum in its limbs for a while can do better than either: neither is a bound
+    for the anchor, both say what the template alone could do."""
+    if push_height <= 0.0:
+        raise ValueError(f'push_height must be above the ground, got {push_height}')
+    return capture_impulse_limit(template, half_length, com_offset) * template.com_height / push_height

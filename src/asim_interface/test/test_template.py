@@ -73,3 +73,14 @@ def test_rest_is_an_equilibrium(template):
 def test_bad_template_rejected():
     with pytest.raises(ValueError):
         LipTemplate(0.0, 1.0)
+
+
+def test_capture_impulse_at_height_keeps_the_angular_momentum_about_the_ground(template):
+    from asim_interface.template import capture_impulse_at_height, capture_impulse_limit
+    j_lip = capture_impulse_limit(template, 0.5)
+    h = template.com_height
+    assert capture_impulse_at_height(template, 0.5, h) == pytest.approx(j_lip)
+    above = capture_impulse_at_height(template, 0.5, 1.5 * h)
+    assert above == pytest.approx(j_lip / 1.5) and above * 1.5 * h == pytest.approx(j_lip * h)
+    with pytest.raises(ValueError):
+        capture_impulse_at_height(template, 0.5, 0.0)

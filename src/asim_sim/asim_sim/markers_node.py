@@ -28,6 +28,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from . import markers as mk
+from .diagnostics import OK, Diagnostics
 from .messages import PLAN_QOS, control_qos, history_qos, DropCounter, MalformedMessage, peek_stamp_ns, stamp_from_ns
 from .params import ParameterError, declare
 
@@ -99,6 +100,7 @@ class MarkersNode:
         self.plan_raw = None
         self.pushes: list[mk.PushView] = []
         self.published = 0
+        self.diagnostics = Diagnostics(node, self.report)
         node.get_logger().info(f'markers: /asim/markers every {self.period:g} s of simulation time')
 
     @staticmethod
@@ -114,6 +116,7 @@ class MarkersNode:
 
     def poll(self) -> bool:
         """One look at the queues; True when a marker array went out."""
+        self.diagnostics.maybe_publish()
         # States first: a push event or plan published before a state taken here is already in
         # its queue by the time that queue is read (taken the other way round, a push that began
         # between the two reads was missing from the state that shows it).
@@ -165,6 +168,9 @@ class MarkersNode:
         while self.next_due <= stamp:
             self.next_due += self.period_ns
         return True
+
+    def report(self):
+        return OK, 'running', {'published': self.published, 'dropped': self.drops.total}
 
     def summary(self) -> str:
         return f'{self.published} marker arrays published; dropped: {self.drops.counts or 0}'

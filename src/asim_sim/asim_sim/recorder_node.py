@@ -71,6 +71,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from asim_sim import bag
+from asim_sim.diagnostics import OK, WARN, Diagnostics
 
 DEFAULT_TOPICS = [
     '/clock:rosgraph_msgs/msg/Clock',
@@ -282,6 +283,14 @@ class Recorder:
     def gaps(self) -> Dict[str, int]:
         return {e.topic: e.gaps for e in self.topics if e.gaps}
 
+    def report(self):
+        """Status for /diagnostics: the bag, the messages written, and any publisher gaps."""
+        counts, gaps = self.counts(), self.gaps()
+        values = {'messages': sum(counts.values()), 'topics': len(counts), 'missing': sum(gaps.values())}
+        if gaps:
+            return WARN, f'writing {self.writer.bag_path}; messages lost on {", ".join(sorted(gaps))}', values
+        return OK, f'writing {self.writer.bag_path}', values
+
 
 def _first(item):
     return item[0]
@@ -339,6 +348,7 @@ def main(args=None) -> int:
                                custom_data={'framework': framework,
                                             'recorded_by': 'asim_sim recorder'})
         recorder = Recorder(node, writer, topics, queue_depth=queue_depth)
+        diagnostics = Diagnostics(node, recorder.report)
         log.info(f'writing {writer.bag_path} ({len(recorder.topics)} topics)')
         print(f'recorder: writing {writer.bag_path}', flush=True)
 
@@ -348,6 +358,7 @@ def main(args=None) -> int:
         next_graph = now + 0.2
         while not signals:
             recorder.drain()
+            diagnostics.maybe_publish()
             now = time.monotonic()
             if now >= next_graph:
                 recorder.check_graph()

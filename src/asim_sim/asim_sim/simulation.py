@@ -191,8 +191,7 @@ class BalancerSim:
         if p is None or not self._push_active_at(self.data.time):
             return
         # xfrc_applied acts at the body's CoM: move the force from its point of application.
-        world_point = self.data.xpos[p.body_id] + self.data.xmat[p.body_id].reshape(3, 3) @ p.point
-        lever = world_point - self.data.xipos[p.body_id]
+        lever = self.point_position(p.body, p.point) - self.data.xipos[p.body_id]
         self.data.xfrc_applied[p.body_id, :3] = p.force
         self.data.xfrc_applied[p.body_id, 3:] = np.cross(lever, p.force)
 
@@ -249,6 +248,11 @@ class BalancerSim:
             return (f'start_time {start_time} s is more than {MAX_PUSH_LEAD:g} s ahead of the '
                     f'simulation time ({now:.3f} s)')
         return ''
+
+    def point_position(self, body: str, point) -> np.ndarray:
+        """World position (m) of `point`, given in the frame of `body`, at the current state."""
+        i = self.body_ids[body]
+        return self.data.xpos[i] + self.data.xmat[i].reshape(3, 3) @ np.asarray(point, dtype=float)
 
     def start_push(self, body: str, force, point, duration: float) -> Push:
         """Schedule a validated push to start with the next physics step."""
