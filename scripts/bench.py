@@ -7,6 +7,10 @@
                                     times and rate, per-node step times, state-to-torque latency,
                                     real-time factor and late steps in realtime mode, real-time
                                     factor in lockstep mode, peak memory per node
+  scripts/bench.py --mpc            the controllers alone, in one process without ROS
+                                    (scripts/_closed_loop.py): MPC solve and torque times over
+                                    12 s of balance with three pushes, free of the graph's
+                                    scheduling (the --graph figures include it)
   scripts/bench.py ... --json FILE  also write the figures as JSON
 
 Each graph runs in its own ROS domain through scripts/run.sh and is torn down at the end.
@@ -177,10 +181,43 @@ def bench_graph(seconds: float, lockstep_seconds: float, framework: str, log_dir
     return results
 
 
+# (time s, body, point in the body frame, impulse N*s along x) of bench --mpc: pushes the
+# recovery of which makes the MPC work hardest, below both frameworks' limits.
+MPC_BENCH_PUSHES = ((1.0, 'link3', (0.0, 0.0, 1.0), 4.0), (5.0, 'link3', (0.0, 0.0, 1.0), -4.0),
+                    (9.0, 'link4', (0.0, 0.0, 1.05), 2.5))
+MPC_BENCH_SECONDS = 12.0
+
+
+def bench_mpc(framework: str) -> dict:
+    import numpy as np
+    from _closed_loop import ClosedLoop
+
+    loop = ClosedLoop(framework)
+    pushes = {int(round(t / loop.period)): (body, point, j) for t, body, point, j in MPC_BENCH_PUSHES}
+    fell = False
+    for i in range(int(round(MPC_BENCH_SECONDS / loop.period))):
+        if i in pushes:
+            body, point, impulse = pushes[i]
+            loop.push(body, [impulse / 0.1, 0.0, 0.0], point, 0.1)
+        if loop.step().fallen:
+            fell = True
+            break
+    solve, control = np.array(loop.solve_ms), np.array(loop.control_ms)
+    results = {f'alone_mpc_solve_ms_{q}': round(float(np.percentile(solve, p)), 3)
+               for q, p in (('p50', 50), ('p99', 99))}
+    results['alone_mpc_solve_ms_max'] = round(float(solve.max()), 3)
+    results['alone_mpc_solves'] = int(solve.size)
+    results.update({f'alone_control_ms_{q}': round(float(np.percentile(control, p)), 3)
+                    for q, p in (('p50', 50), ('p99', 99))})
+    results['alone_fallen'] = str(fell)
+    return results
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--sim', action='store_true', help='benchmark the simulator alone')
     parser.add_argument('--graph', action='store_true', help='benchmark the whole graph')
+    parser.add_argument('--mpc', action='store_true', help='benchmark the controllers alone, without ROS')
     parser.add_argument('--framework', choices=('proposed', 'standard'), default='proposed')
     parser.add_argument('--seconds', type=float, default=None,
                         help='measurement window (s; default 10 for --sim, 30 for --graph realtime)')
@@ -188,13 +225,15 @@ def main():
                         help='simulated seconds of the --graph lockstep run (default 10)')
     parser.add_argument('--json', type=Path, help='write the figures to this JSON file')
     args = parser.parse_args()
-    if not (args.sim or args.graph):
-        parser.error('choose what to benchmark: --sim and/or --graph')
+    if not (args.sim or args.graph or args.mpc):
+        parser.error('choose what to benchmark: --sim, --graph and/or --mpc')
     ensure_environment()
     results = {}
     with tempfile.TemporaryDirectory(prefix='asim-bench-') as tmp:
         if args.sim:
             results.update(bench_sim(args.seconds or 10.0, Path(tmp)))
+        if args.mpc:
+            results.update(bench_mpc(args.framework))
         if args.graph:
             results.update(bench_graph(args.seconds or 30.0, args.lockstep_seconds, args.framework, Path(tmp)))
     width = max(len(k) for k in results)

@@ -162,77 +162,37 @@ class Trials:
 
 
 class InProcessTrials:
-    """The trials of `Trials` without ROS: the graph's modules stepped in lockstep order in this
-    process, rebuilt for every trial (so no trial depends on the one before)."""
+    """The trials of `Trials` without ROS (scripts/_closed_loop.py), on a closed loop built
+    afresh for every trial (so no trial depends on the one before)."""
 
     def __init__(self, framework: str, log_dir: Path, settle: float, sets: list[str]):
-        self.framework, self.settle = framework, settle
-        from asim_sim.params import yaml_parameters
-        self.params = {node: yaml_parameters(node, sets, ROOT) for node in ('sim', 'mpc', 'interface', 'wbc')}
+        self.framework, self.settle, self.sets = framework, settle, sets
 
     def close(self):
         pass
 
-    def build(self):
-        from asim_interface.design import design_from_parameters
-        from asim_interface.robot_models import template_and_contact
-        from asim_mpc.template_mpc import MpcConfig, TemplateMpc
-        from asim_sim.simulation import BalancerSim, SimConfig
-        from asim_wbc.feedback_linearization import FeedbackLinearization
-        from asim_wbc.qp_tracker import QpTracker
-
-        sim_p, mpc_p, if_p, wbc_p = (self.params[n] for n in ('sim', 'mpc', 'interface', 'wbc'))
-        sim = BalancerSim(SimConfig.from_parameters(sim_p))
-        template, contact = template_and_contact(mu=mpc_p['friction'])
-        proposed = self.framework == 'proposed'
-        design = design_from_parameters(template, if_p) if proposed else None
-        mpc = TemplateMpc(template, design, contact,
-                          MpcConfig.from_parameters({**mpc_p, 'framework': self.framework}, realtime=False))
-        controller = (FeedbackLinearization.from_parameters(wbc_p) if proposed
-                      else QpTracker.from_parameters(wbc_p, contact))
-        return sim, template, contact, design, mpc, controller
-
     def trial(self, case: dict, impulse: float) -> tuple[bool, str]:
-        from asim_interface.centroidal import CentroidalModel
-        from asim_interface.template import ILX, IX
-        from asim_mpc.template_mpc import template_start
+        from _closed_loop import ClosedLoop
         from asim_sim.balance import RecoveryCriteria
 
-        sim, template, contact, design, mpc, controller = self.build()
-        centroidal = CentroidalModel()
-        period = sim.config.control_period
-        replan = max(1, int(round(self.params['mpc']['replan_period'] / period)))
-        offset = self.params['mpc']['template_offset_x']
-        push_step = int(round(PUSH_DELAY / period))
-        steps = push_step + int(round((case['duration'] + self.settle + 0.01) / period))
+        loop = ClosedLoop(self.framework, self.sets)
+        push_step = int(round(PUSH_DELAY / loop.period))
+        steps = push_step + int(round((case['duration'] + self.settle + 0.01) / loop.period))
         force = (1.0 if case['direction'] == '+x' else -1.0) * impulse / case['duration']
-        plan, plan_step = None, 0
-        push_end = sim.time + push_step * period + case['duration']
+        push_end = loop.sim.time + push_step * loop.period + case['duration']
         t, com_x, speed, fallen = [], [], [], []
         for i in range(steps):
-            q, v = sim.joint_positions(), sim.joint_velocities()
-            x_task = centroidal.task_state(q, v)
-            if i % replan == 0:
-                x_lip0 = template_start(self.framework, template, x_task, plan, (i - plan_step) * period, offset)
-                plan, plan_step = mpc.solve(x_lip0, x_task, contact.sole_centre), i
-            x_lip, u_lip = plan.template_at(template, (i - plan_step) * period)
-            if self.framework == 'proposed':
-                tau = controller.compute(q, v, design.u_task(x_task, x_lip, u_lip)).tau
-            else:
-                tau = controller.compute(q, v, float(x_lip[IX]), float(x_lip[ILX]),
-                                         template.omega ** 2 * (float(x_lip[IX]) - u_lip)).tau
             if i == push_step:
-                sim.start_push(case['body'], [force, 0.0, 0.0], case['point'], case['duration'])
-            sim.step(tau)
-            truth = sim.ground_truth()
-            t.append(sim.time)
+                loop.push(case['body'], [force, 0.0, 0.0], case['point'], case['duration'])
+            truth = loop.step()
+            t.append(truth.time)
             com_x.append(truth.com[0] - truth.foot[0])
-            speed.append(truth.l[0] / template.mass)
+            speed.append(truth.l[0] / loop.template.mass)
             fallen.append(truth.fallen)
             if truth.fallen:
                 break
         return RecoveryCriteria(settle_time=self.settle).assess(
-            t, com_x, speed, fallen, push_end, contact.sole_centre)
+            t, com_x, speed, fallen, push_end, loop.contact.sole_centre)
 
 
 def bisect(trials: Trials, case: dict, resolution: float, upper: float, log) -> tuple[float, list]:

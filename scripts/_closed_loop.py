@@ -1,0 +1,77 @@
+"""The graph's controllers and the simulator stepped in one process, in lockstep order, without ROS.
+
+The same modules as the nodes (template MPC, interface design, feedback linearization or QP
+tracker, MuJoCo), built from the packages' YAML parameters (asim_sim.params.yaml_parameters, the
+files scripts/run.sh passes) plus NODE.PARAM=VALUE overrides. Each control period: measure the
+task state from the joints, re-plan on the replanning instants (from the template on the last
+plan, as the mpc node does), compute the torque, step the physics. Used by
+`push_sweep.py --single-process` and `bench.py --mpc`; the results are not the graph's.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class ClosedLoop:
+    def __init__(self, framework: str, sets=()):
+        from asim_interface.centroidal import CentroidalModel
+        from asim_interface.design import design_from_parameters
+        from asim_interface.robot_models import template_and_contact
+        from asim_mpc.template_mpc import MpcConfig, TemplateMpc
+        from asim_sim.params import yaml_parameters
+        from asim_sim.simulation import BalancerSim, SimConfig
+        from asim_wbc.feedback_linearization import FeedbackLinearization
+        from asim_wbc.qp_tracker import QpTracker
+
+        params = {node: yaml_parameters(node, sets, ROOT) for node in ('sim', 'mpc', 'interface', 'wbc')}
+        mpc_p, wbc_p = params['mpc'], params['wbc']
+        self.framework = framework
+        self.sim = BalancerSim(SimConfig.from_parameters(params['sim']))
+        self.template, self.contact = template_and_contact(mu=mpc_p['friction'])
+        proposed = framework == 'proposed'
+        self.design = design_from_parameters(self.template, params['interface']) if proposed else None
+        self.mpc = TemplateMpc(self.template, self.design, self.contact,
+                               MpcConfig.from_parameters({**mpc_p, 'framework': framework}, realtime=False))
+        self.controller = (FeedbackLinearization.from_parameters(wbc_p) if proposed
+                           else QpTracker.from_parameters(wbc_p, self.contact))
+        self.centroidal = CentroidalModel()
+        self.period = self.sim.config.control_period
+        self.replan_steps = max(1, int(round(mpc_p['replan_period'] / self.period)))
+        self.offset = mpc_p['template_offset_x']
+        self.steps = 0
+        self.plan, self.plan_step = None, 0
+        self.solve_ms: list[float] = []      # wall time of each MPC solve
+        self.control_ms: list[float] = []    # wall time of each torque (interface + wbc)
+
+    def push(self, body: str, force, point, duration: float):
+        """A push starting with the next step."""
+        self.sim.start_push(body, force, point, duration)
+
+    def step(self):
+        """One control period; the ground truth after it."""
+        from asim_interface.template import ILX, IX
+        from asim_mpc.template_mpc import template_start
+
+        q, v = self.sim.joint_positions(), self.sim.joint_velocities()
+        x_task = self.centroidal.task_state(q, v)
+        elapsed = (self.steps - self.plan_step) * self.period
+        if self.steps % self.replan_steps == 0:
+            x_lip0 = template_start(self.framework, self.template, x_task, self.plan, elapsed, self.offset)
+            start = time.perf_counter()
+            self.plan = self.mpc.solve(x_lip0, x_task, self.contact.sole_centre)
+            self.solve_ms.append(1e3 * (time.perf_counter() - start))
+            self.plan_step, elapsed = self.steps, 0.0
+        x_lip, u_lip = self.plan.template_at(self.template, elapsed)
+        start = time.perf_counter()
+        if self.framework == 'proposed':
+            tau = self.controller.compute(q, v, self.design.u_task(x_task, x_lip, u_lip)).tau
+        else:
+            tau = self.controller.compute(q, v, float(x_lip[IX]), float(x_lip[ILX]),
+                                          self.template.omega ** 2 * (float(x_lip[IX]) - u_lip)).tau
+        self.control_ms.append(1e3 * (time.perf_counter() - start))
+        self.sim.step(tau)
+        self.steps += 1
+        return self.sim.ground_truth()
