@@ -229,8 +229,7 @@ class TemplateMpc:
         if self.proposed:
             self._task_model()
         self._previous: MpcPlan | None = None
-        self._centre = 0.0          # support centre the cost vector q was built for
-        self._build_qp()
+        self._build_qp()            # also sets _centre, the support centre q was built for
 
     # ---- layout of z = [s_0..s_N, u_0..u_{N-1}, slack_0..slack_{N-1}] -------------------
 
@@ -319,7 +318,7 @@ class TemplateMpc:
     # ---- QP -----------------------------------------------------------------------------
 
     def _build_qp(self):
-        cfg, n = self.config, self.n
+        n = self.n
         rows = _RowBuilder(self.n_variables)
         eye2 = np.eye(LIP_DIM)
         self._rows_s0 = rows.add({self._s_col(0): eye2}, np.zeros(2), np.zeros(2))
@@ -331,9 +330,16 @@ class TemplateMpc:
         if self.proposed:
             self._add_contact_rows(rows)
         self._a = rows.matrix()
-        self._l = np.array(rows.lower, dtype=float)
-        self._u = np.array(rows.upper, dtype=float)
         self._p = self._hessian()
+        self._initial_bounds = (np.array(rows.lower, dtype=float), np.array(rows.upper, dtype=float))
+        self._setup_solver()
+
+    def _setup_solver(self):
+        """A new OSQP workspace on the QP as built. Its adapted step size rho and its iterates
+        are state: kept across a reset, they made one episode depend on the one before."""
+        cfg = self.config
+        self._l, self._u = (b.copy() for b in self._initial_bounds)
+        self._centre = 0.0
         self._q = self._gradient(self._centre)
         self._solver = osqp.OSQP()
         self._solver.setup(self._p, self._q, self._a, self._l, self._u, verbose=False,
@@ -427,9 +433,10 @@ class TemplateMpc:
         return plan
 
     def reset(self):
-        """Forget the previous plan and the warm start (e.g. after a simulation reset)."""
+        """Forget the previous plan and every solver state (e.g. after a simulation reset): the
+        next solve is that of a freshly built MPC."""
         self._previous = None
-        self._solver.warm_start(x=np.zeros(self.n_variables), y=np.zeros(self._a.shape[0]))
+        self._setup_solver()
 
     def _lip_start(self, x_lip0) -> np.ndarray:
         x = np.asarray(x_lip0, dtype=float).reshape(-1)

@@ -236,3 +236,20 @@ def test_config_from_the_yaml_parameters():
     assert MpcConfig.from_parameters(params, realtime=True).time_limit == params['time_limit'] > 0
     with pytest.raises(ValueError, match='framework'):
         MpcConfig.from_parameters({**params, 'framework': 'other'}, realtime=False)
+
+
+def test_reset_leaves_no_solver_state_behind(template, design, contact):
+    """After a reset the MPC plans exactly as a freshly built one: OSQP's adapted step size
+    and iterates from a hard episode must not carry into the next (graph trials depended on
+    the trials before them)."""
+    h = template.com_height
+    used = make(template, design, contact)
+    for l_x in (6.0, 5.0, 3.0):          # after a large push: contact rows active, rho adapts
+        used.solve(lip_state(0.0, 0.0, h), lip_state(0.1, l_x, h), 0.0)
+    used.reset()
+    start = (lip_state(0.0, 0.0, h), lip_state(0.02, 1.5, h), 0.0)
+    after_reset = used.solve(*start)
+    fresh = make(template, design, contact).solve(*start)
+    assert after_reset.iterations == fresh.iterations
+    np.testing.assert_array_equal(after_reset.u_lip, fresh.u_lip)
+    np.testing.assert_array_equal(after_reset.lip_x, fresh.lip_x)
