@@ -218,7 +218,8 @@ class QpTracker:
         self._n_cwc = a_u.shape[0]
         self._lower = np.tril_indices(self.nv, -1)
         self._torque_bound = np.maximum(self.torque_limit - BOUND_BACKOFF, 0.5 * self.torque_limit)
-        self._build(eps_abs, eps_rel, max_iter, time_limit, check_termination)
+        self._solver_settings = (eps_abs, eps_rel, max_iter, time_limit, check_termination)
+        self._build(*self._solver_settings)
 
 
     @classmethod
@@ -409,7 +410,6 @@ class QpTracker:
         return clipped, q_ddot, A @ q_ddot + a
 
     def reset(self):
-        """Forget the warm starts (e.g. after a simulation reset)."""
-        n, nc = self.nv, self._n_cwc
-        self._solver.warm_start(x=np.zeros(n), y=np.zeros(nc + n))
-        self._relaxed.warm_start(x=np.zeros(n + nc), y=np.zeros(2 * nc + n))
+        """New OSQP workspaces (e.g. after a simulation reset): their warm starts and adapted
+        step sizes are state, and the next episode answers as a freshly built tracker."""
+        self._build(*self._solver_settings)

@@ -58,6 +58,7 @@ class WbcNode(Node):
                 qp_kd_angular=declare(self, 'qp_kd_angular', float, '1/s', lambda v: v >= 0))
             self.tracker = QpTracker.from_parameters(params, contact)
             self.plans = PlanBook()
+            self.tracker_reset_for = -1
             self.lockstep_plan_wait = declare(self, 'lockstep_plan_wait', float, 's', lambda v: v > 0)
             # The standard framework's command is the plan.
             command_timeout = declare(self, 'plan_timeout', float, 's', lambda v: v > 0)
@@ -130,6 +131,10 @@ class WbcNode(Node):
                 break   # a stale plan: the watchdog answers the next state
             q, v, _ = self.pairing.take(t)
             self.step_timer.start()
+            if plan.template_reset and plan.stamp_ns != self.tracker_reset_for:
+                # A new episode (start-up, /asim/reset): no solver state from the last one.
+                self.tracker.reset()
+                self.tracker_reset_for = plan.stamp_ns
             x_lip, _, x_ddot = plan.lip_acceleration_at(self.template, t)
             result = self.tracker.compute(q, v, float(x_lip[0]), float(x_lip[3]), x_ddot)
             self.counts['answered'] += 1

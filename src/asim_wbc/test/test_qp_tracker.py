@@ -297,3 +297,17 @@ def test_controllers_from_the_yaml_parameters():
     qp = QpTracker.from_parameters(params, contact)
     np.testing.assert_array_equal(qp.kp_com, params['qp_kp_com'])
     assert qp.kd_angular == params['qp_kd_angular'] and qp.contact.mu == params['friction']
+
+
+def test_reset_answers_as_a_fresh_tracker(model, contact):
+    used = QpTracker(model, contact=contact, torque_limit=TORQUE_LIMIT)
+    rng = np.random.default_rng(RNG_SEED + 2)
+    for _ in range(30):                  # hard states: constraints bind, OSQP adapts its rho
+        used.compute(NOMINAL + rng.uniform(-0.3, 0.3, 4), rng.uniform(-1.0, 1.0, 4),
+                     rng.uniform(-0.3, 0.3), rng.uniform(-3.0, 3.0), rng.uniform(-10.0, 10.0))
+    used.reset()
+    state = (NOMINAL + 0.05, np.full(4, 0.2), 0.05, 0.5, 1.0)
+    fresh = QpTracker(model, contact=contact, torque_limit=TORQUE_LIMIT).compute(*state)
+    after = used.compute(*state)
+    assert after.iterations == fresh.iterations
+    np.testing.assert_array_equal(after.tau, fresh.tau)
