@@ -48,6 +48,7 @@ class MpcNode(Node):
             horizon_steps=declare(self, 'horizon_steps', int, '', lambda v: 1 <= v <= 500, '1..500 knots'),
             knot_dt=declare(self, 'knot_dt', float, 's', lambda v: 0 < v <= 1),
             cwc_method=declare(self, 'cwc_method', str, '', lambda v: v in ('tight', 'vertex')),
+            cwc_sole_margin=declare(self, 'cwc_sole_margin', float, 'm', lambda v: 0 <= v < 0.5, '0 to 0.5 m'),
             weight_com_x=declare(self, 'weight_com_x', float, '', lambda v: v > 0),
             weight_l_x=declare(self, 'weight_l_x', float, '', lambda v: v >= 0),
             weight_u_lip=declare(self, 'weight_u_lip', float, '', lambda v: v > 0),

@@ -31,7 +31,7 @@ Variables are scaled (momentum as velocity, slack as a weighted fraction of the 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import osqp
@@ -53,7 +53,7 @@ MATCHING_TOL = 1e-9
 SLACK_VARIABLE_SCALE = 200.0
 SOLE_TOLERANCE = 1.0e-3
 # MpcConfig fields that are mpc node parameters of the same name (plus knot_dt -> dt and time_limit).
-MPC_PARAMETER_FIELDS = ('framework', 'horizon_steps', 'cwc_method', 'weight_com_x', 'weight_l_x',
+MPC_PARAMETER_FIELDS = ('framework', 'horizon_steps', 'cwc_method', 'cwc_sole_margin', 'weight_com_x', 'weight_l_x',
                         'weight_u_lip', 'slack_weight_linear', 'slack_weight_quadratic', 'eps_abs',
                         'eps_rel', 'max_iter')
 
@@ -66,6 +66,11 @@ class MpcConfig:
     dt: float = 0.075
     framework: str = 'proposed'
     cwc_method: str = 'tight'
+    # m kept free at the heel and the toe by the CoP rows of the task's CWC (the template's CoP
+    # keeps the whole sole). A smaller cone is still an inner approximation: it leaves the
+    # anchor room for what it does not realise exactly, and a CoP planned onto the sole's edge
+    # rolled the foot (README, results).
+    cwc_sole_margin: float = 0.1
     # Stage cost q_x (x - c)^2 + q_l l_x^2 + r_u (u_lip - c)^2, c the support centre; in
     # 1/m^2, 1/(N s)^2 and 1/m^2. These put the unconstrained LIP loop at about -2.5/s and
     # -6.7/s: back over the centre within ~2 s without CoP jumps; near capture limits the
@@ -102,6 +107,8 @@ class MpcConfig:
         if self.cwc_method not in cwc.CWC_METHODS:
             raise ValueError(f'cwc_method must be one of {cwc.CWC_METHODS}, '
                              f'got {self.cwc_method!r}')
+        if not 0.0 <= self.cwc_sole_margin < 0.5:
+            raise ValueError(f'cwc_sole_margin must be in [0, 0.5) m, got {self.cwc_sole_margin}')
         if self.horizon_steps < 1 or self.dt <= 0.0:
             raise ValueError('horizon_steps >= 1 and dt > 0 are required')
 
@@ -296,8 +303,10 @@ class TemplateMpc:
         z_u = np.vstack([np.zeros((STATE_DIM, 1)), d.R])
         z_0 = np.concatenate([offset, d.Q @ offset])
         z_e = np.vstack([np.eye(STATE_DIM), d.K])
-        g_mat, h_vec = cwc.linear_cwc(self.contact, self.config.cwc_method,
-                                      self.template.com_height)
+        margin = self.config.cwc_sole_margin
+        planned = replace(self.contact, x_heel=self.contact.x_heel + margin,
+                          x_toe=self.contact.x_toe - margin)
+        g_mat, h_vec = cwc.linear_cwc(planned, self.config.cwc_method, self.template.com_height)
         # Scale rows to a fraction of the weight (CoP rows first per half sole length).
         row_div = cwc.row_scales(self.contact, g_mat) * self.contact.total_weight
         g_mat, h_vec = g_mat / row_div[:, None], h_vec / row_div

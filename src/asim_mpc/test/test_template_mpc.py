@@ -181,8 +181,9 @@ def test_vertex_method_builds_and_solves(template, design, contact):
 def test_tight_keeps_contact_where_vertex_cannot(template, design, contact):
     """After a 4 N s push the poster's vertex version must violate contact; the tight one not."""
     x_lip0, x_task0 = pushed_task(template, j=4.0, dk=-3.3)
-    tight = make(template, design, contact).solve(x_lip0, x_task0, 0.0)
-    vertex = make(template, design, contact, cwc_method='vertex').solve(x_lip0, x_task0, 0.0)
+    # The two approximations of the same cone: on the whole sole (no margin).
+    tight = make(template, design, contact, cwc_sole_margin=0.0).solve(x_lip0, x_task0, 0.0)
+    vertex = make(template, design, contact, cwc_method='vertex', cwc_sole_margin=0.0).solve(x_lip0, x_task0, 0.0)
     assert not tight.slack_active
     assert vertex.slack_active
 
@@ -217,7 +218,9 @@ def test_plan_after_a_hard_push_keeps_the_template_cop_on_the_sole(template, des
     # Measured state 0.1 s after a 5 N*s push on the top of the trunk (foot already rocking),
     # template still at rest: the contact rows need slack. With the slack variable scaled by
     # the linear penalty, OSQP called "solved" a plan with the template CoP at 3.8 m.
-    mpc = make(template, design, contact, time_limit=0.0)   # no wall-clock limit: load-proof
+    # No wall-clock limit (load-proof) and no sole margin: with the default 0.1 m this state
+    # needs more than max_iter iterations and the plan is the fallback one.
+    mpc = make(template, design, contact, time_limit=0.0, cwc_sole_margin=0.0)
     x_lip0 = lip_state(0.0, -0.0015, template.com_height)
     x_task0 = np.array([0.0517, 1.9248, 1.9283, 4.916, -0.297])
     plan = mpc.solve(x_lip0, x_task0, contact.sole_centre)
