@@ -256,3 +256,19 @@ def test_reset_leaves_no_solver_state_behind(template, design, contact):
     assert after_reset.iterations == fresh.iterations
     np.testing.assert_array_equal(after_reset.u_lip, fresh.u_lip)
     np.testing.assert_array_equal(after_reset.lip_x, fresh.lip_x)
+
+
+@pytest.mark.parametrize('margin', [0.0, 0.1, 0.2])
+def test_the_task_cop_keeps_the_sole_margin_and_the_template_the_whole_sole(template, design, contact, margin):
+    x_lip0, x_task0 = pushed_task(template, j=2.5, dk=-1.0)
+    plan = make(template, design, contact, cwc_sole_margin=margin).solve(x_lip0, x_task0, 0.0)
+    assert plan.converged and not plan.slack_active
+    for x, u in zip(plan.task_states[:-1], plan.task_inputs):
+        f_x, f_z, n_o = cwc.contact_wrench(x[[0, 1]], u[[1, 2]], u[0], contact)
+        assert contact.x_heel + margin - 1e-3 <= -n_o / f_z <= contact.x_toe - margin + 1e-3
+    assert make(template, design, contact, cwc_sole_margin=margin).sole_bounds == (contact.x_heel, contact.x_toe)
+
+
+def test_sole_margin_is_checked():
+    with pytest.raises(ValueError, match='cwc_sole_margin'):
+        MpcConfig(cwc_sole_margin=0.5)
