@@ -218,8 +218,8 @@ def test_plan_after_a_hard_push_keeps_the_template_cop_on_the_sole(template, des
     # Measured state 0.1 s after a 5 N*s push on the top of the trunk (foot already rocking),
     # template still at rest: the contact rows need slack. With the slack variable scaled by
     # the linear penalty, OSQP called "solved" a plan with the template CoP at 3.8 m.
-    # No wall-clock limit (load-proof) and no sole margin: with the default 0.1 m this state
-    # needs more than max_iter iterations and the plan is the fallback one.
+    # No wall-clock limit (load-proof) and no sole margin (with 0.1 m this state needs more
+    # than max_iter iterations and the plan is the fallback one).
     mpc = make(template, design, contact, time_limit=0.0, cwc_sole_margin=0.0)
     x_lip0 = lip_state(0.0, -0.0015, template.com_height)
     x_task0 = np.array([0.0517, 1.9248, 1.9283, 4.916, -0.297])
