@@ -58,12 +58,13 @@ class Pairing:
             return Decision(DROP, t, reason='stamp not newer than the last answered state')
         if self.first_state_ns is None:
             self.first_state_ns = t
-        self._prune(t)
         if t in self.commands:
             return self._answer(t, q, v, self.commands.pop(t))
         if self.command_is_stale(t):
-            return self._answered(Decision(WATCHDOG, t, q, v))
+            self._answered(t)
+            return Decision(WATCHDOG, t, q, v)
         self.states[t] = (q, v, arrival)
+        self._prune(t)
         return Decision(WAIT, t)
 
     def on_command(self, t: int, command: np.ndarray) -> Decision:
@@ -75,8 +76,8 @@ class Pairing:
             return Decision(DROP, t, reason='stamp not newer than the last answered state')
         if t in self.states:
             return self._answer(t, *self.states.pop(t)[:2], command)
-        if self.realtime and self.states and max(self.states) > t:
-            newest = max(self.states)
+        newest = max(self.states, default=-1)
+        if self.realtime and newest > t:
             return self._answer(newest, *self.states.pop(newest)[:2], command)
         self.commands[t] = command
         return Decision(WAIT, t)
@@ -88,7 +89,7 @@ class Pairing:
     def take(self, t: int) -> tuple[np.ndarray, np.ndarray, float]:
         """The waiting state t, now answered by the caller (older waiting states are dropped)."""
         state = self.states.pop(t)
-        self._answered(Decision(ANSWER, t))
+        self._answered(t)
         return state
 
     def command_is_stale(self, t: int) -> bool:
@@ -96,12 +97,13 @@ class Pairing:
         return t - reference > self.command_timeout_ns
 
     def _answer(self, t, q, v, command) -> Decision:
-        return self._answered(Decision(ANSWER, t, q, v, command))
+        self._answered(t)
+        return Decision(ANSWER, t, q, v, command)
 
-    def _answered(self, decision: Decision) -> Decision:
-        self.answered_ns = decision.stamp
-        self._prune(decision.stamp)
-        return decision
+    def _answered(self, t: int):
+        """State t is answered: it and everything waiting from before it can go."""
+        self.answered_ns = t
+        self._prune(t)
 
     def _prune(self, now: int):
         for buffer in (self.states, self.commands):
