@@ -75,3 +75,17 @@ class ClosedLoop:
         self.sim.step(tau)
         self.steps += 1
         return self.sim.ground_truth()
+
+    def run(self, steps: int, pushes=None) -> list:
+        """`steps` control periods, or fewer: it stops after the step on which the robot fell.
+        pushes: {step index: (body, force, point, duration)}, each started before that step.
+        Returns the ground truth after every step taken."""
+        pushes = pushes or {}
+        truths = []
+        for i in range(steps):
+            if i in pushes:
+                self.push(*pushes[i])
+            truths.append(self.step())
+            if truths[-1].fallen:
+                break
+        return truths

@@ -193,15 +193,9 @@ def bench_mpc(framework: str) -> dict:
     from _closed_loop import ClosedLoop
 
     loop = ClosedLoop(framework)
-    pushes = {int(round(t / loop.period)): (body, point, j) for t, body, point, j in MPC_BENCH_PUSHES}
-    fell = False
-    for i in range(int(round(MPC_BENCH_SECONDS / loop.period))):
-        if i in pushes:
-            body, point, impulse = pushes[i]
-            loop.push(body, [impulse / 0.1, 0.0, 0.0], point, 0.1)
-        if loop.step().fallen:
-            fell = True
-            break
+    pushes = {int(round(t / loop.period)): (body, [j / 0.1, 0.0, 0.0], point, 0.1)
+              for t, body, point, j in MPC_BENCH_PUSHES}
+    fell = loop.run(int(round(MPC_BENCH_SECONDS / loop.period)), pushes)[-1].fallen
     solve, control = np.array(loop.solve_ms), np.array(loop.control_ms)
     results = {f'alone_mpc_solve_ms_{q}': round(float(np.percentile(solve, p)), 3)
                for q, p in (('p50', 50), ('p99', 99))}

@@ -180,17 +180,12 @@ class InProcessTrials:
         steps = push_step + int(round((case['duration'] + self.settle + 0.01) / loop.period))
         force = (1.0 if case['direction'] == '+x' else -1.0) * impulse / case['duration']
         push_end = loop.sim.time + push_step * loop.period + case['duration']
-        t, com_x, speed, fallen = [], [], [], []
-        for i in range(steps):
-            if i == push_step:
-                loop.push(case['body'], [force, 0.0, 0.0], case['point'], case['duration'])
-            truth = loop.step()
-            t.append(truth.time)
-            com_x.append(truth.com[0] - truth.foot[0])
-            speed.append(truth.l[0] / loop.template.mass)
-            fallen.append(truth.fallen)
-            if truth.fallen:
-                break
+        push = (case['body'], [force, 0.0, 0.0], case['point'], case['duration'])
+        truths = loop.run(steps, {push_step: push})
+        t = [truth.time for truth in truths]
+        com_x = [truth.com[0] - truth.foot[0] for truth in truths]
+        speed = [truth.l[0] / loop.template.mass for truth in truths]
+        fallen = [truth.fallen for truth in truths]
         return RecoveryCriteria(settle_time=self.settle).assess(
             t, com_x, speed, fallen, push_end, loop.contact.sole_centre)
 

@@ -64,6 +64,13 @@ def singular_damping(sigma_min: float) -> float:
     return SINGULAR_DAMPING_MAX ** 2 * (1.0 - (sigma_min / SINGULAR_THRESHOLD) ** 2)
 
 
+def shared_parameters(params) -> dict:
+    """The wbc parameters both whole-body controllers take (names as in config/wbc.yaml): the
+    posture task and the robot's torque limit, as constructor keywords."""
+    return dict(kp_posture=params['posture_kp'], kd_posture=params['posture_kd'],
+                torque_limit=params['torque_limit'])
+
+
 @dataclass(frozen=True)
 class FeedbackLinearizationResult:
     """One controller answer.
@@ -139,9 +146,8 @@ class FeedbackLinearization:
     @classmethod
     def from_parameters(cls, params) -> 'FeedbackLinearization':
         """The controller from the wbc node's parameters (names as in config/wbc.yaml)."""
-        return cls(kp_posture=params['posture_kp'], kd_posture=params['posture_kd'],
-                   torque_limit=params['torque_limit'],
-                   saturation_posture_weight=params['saturation_posture_weight'])
+        return cls(saturation_posture_weight=params['saturation_posture_weight'],
+                   **shared_parameters(params))
 
     def _vector(self, value, name: str, allow_inf: bool = False) -> np.ndarray:
         arr = np.broadcast_to(np.asarray(value, dtype=float), (self.nv,)).copy()

@@ -56,6 +56,7 @@ from .feedback_linearization import (
     DEFAULT_KD_POSTURE,
     DEFAULT_KP_POSTURE,
     FeedbackLinearization,
+    shared_parameters,
 )
 
 # CoM PD per axis (x, z) in 1/s^2 and 1/s, per unit moving mass. x: critically damped at
@@ -225,9 +226,9 @@ class QpTracker:
     @classmethod
     def from_parameters(cls, params, contact: ContactParams) -> 'QpTracker':
         """The tracker from the wbc node's parameters (names as in config/wbc.yaml)."""
-        return cls(contact=contact, torque_limit=params['torque_limit'], kp_com=params['qp_kp_com'],
-                   kd_com=params['qp_kd_com'], kd_angular=params['qp_kd_angular'],
-                   kp_posture=params['posture_kp'], kd_posture=params['posture_kd'])
+        return cls(contact=contact, kp_com=params['qp_kp_com'], kd_com=params['qp_kd_com'],
+                   kd_angular=params['qp_kd_angular'], **shared_parameters(params))
+
     def _pair(self, value, name: str) -> np.ndarray:
         arr = np.broadcast_to(np.asarray(value, dtype=float), (2,)).copy()
         if np.any(~np.isfinite(arr)) or np.any(arr < 0.0):
