@@ -343,6 +343,10 @@ def main():
                     results.update(job.get())
                     pending.remove(job)
                 time.sleep(0.2)
+            # Let the idle workers exit on their own: leaving the block terminates the pool
+            # (SIGTERM), which in a worker still shutting down printed a KeyboardInterrupt.
+            pool.close()
+            pool.join()
             while not queue.empty():
                 print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
     rows, json_path = write_outputs(cases, results, args, j_lip, j_lip_at_points)

@@ -20,9 +20,15 @@ posture, projected so that it cannot change the realised momentum rate:
 The torque is then tau = rnea(q, v, q_ddot) + D v. Friction and centre of pressure are not
 checked here: the upstream MPC keeps u_task inside the contact constraints.
 
-When that torque exceeds a limit, u_task cannot be realised exactly. Clipping each joint on its
-own solves neither task: after a push on an arm tip the clipped torque spins the fast arm up
-further, both arm joints stay at their limit and the sole unloads within 0.1 s. Instead the
+When that torque exceeds a limit, the null space is spent on the limits first: the torques
+that realise u_task exactly form the line tau + n s (n spanning the null space of A M^-1), and
+the posture cost grows with s^2 along it, so the s nearest 0 that brings every joint within
+its limit keeps u_task exact and changes the answer continuously as a limit starts to bind.
+(Switching straight to the compromise below made the torque jump by up to 50 N*m in one period
+when a limit was first reached after an arm-tip push, and the light foot lifted its heel.)
+Only when no point of the line is within the limits is u_task given up. Clipping each joint on
+its own solves neither task: after a push on an arm tip the clipped torque spins the fast arm
+up further, both arm joints stay at their limit and the sole unloads within 0.1 s. Instead the
 torque within the limits that best meets both tasks is used (bounded least squares):
 
     min |A M^-1 (tau - b) + a - u_task|^2 + w |M^-1 (tau - b) - p|^2,  |tau| <= limit,
@@ -64,6 +70,10 @@ def singular_damping(sigma_min: float) -> float:
     return SINGULAR_DAMPING_MAX ** 2 * (1.0 - (sigma_min / SINGULAR_THRESHOLD) ** 2)
 
 
+# Relative size under which a singular value or a null-space component counts as zero.
+NULL_SPACE_RANK_TOL = 1e-9
+
+
 def shared_parameters(params) -> dict:
     """The wbc parameters both whole-body controllers take (names as in config/wbc.yaml): the
     posture task and the robot's torque limit, as constructor keywords."""
@@ -79,9 +89,10 @@ class FeedbackLinearizationResult:
     q_ddot: joint accelerations the fixed-foot model has under `tau` (equal to the designed ones
         unless saturated).
     x_task: [x, z, k, l_x, l_z] of the moving bodies at the given state.
-    saturated: True when a torque limit binds (the answer is then the saturated one).
-    u_task_error: realised minus commanded u_task on the model under the saturated torque; zeros
-        when not saturated (the command is then realised exactly).
+    saturated: True when a torque limit binds (the null space was moved to meet it, or, if that
+        was not enough, the answer is the bounded least-squares one).
+    u_task_error: realised minus commanded u_task on the model under the bounded least-squares
+        torque; zeros otherwise (the command is then realised exactly).
     """
 
     tau: np.ndarray
@@ -184,8 +195,35 @@ class FeedbackLinearization:
         tau = pin.rnea(self.model, self.data, q, v, q_ddot) + damping
 
         if self._limited and (np.abs(tau) > self.torque_limit).any():
+            within = self.null_space_answer(q, tau, A, x_task, a, q_ddot, damping)
+            if within is not None:
+                return within
             return self.saturated_answer(q, v, u_task, x_task, A, a, p, damping)
         return FeedbackLinearizationResult(tau, q_ddot, x_task, False, self._zero_error)
+
+    def null_space_answer(self, q, tau, A, x_task, a, q_ddot, damping):
+        """The torque tau + n s with the smallest |s| within the limits (n: the null space of
+        A M^-1, along which the realised u_task does not change), or None if there is none."""
+        m_inv = pin.computeMinverse(self.model, self.data, q)
+        m_inv = np.triu(m_inv) + np.triu(m_inv, 1).T    # pinocchio fills the upper triangle
+        _, sigma, vt = np.linalg.svd(A @ m_inv)
+        n = vt[-1]
+        if sigma[-1] < NULL_SPACE_RANK_TOL * sigma[0]:
+            return None                  # singular: the line is not the only freedom left
+        limit = self.torque_limit
+        with np.errstate(divide='ignore', invalid='ignore'):
+            ends = np.stack([(-limit - tau) / n, (limit - tau) / n])
+        moving = np.abs(n) > NULL_SPACE_RANK_TOL
+        if np.any(~moving & (np.abs(tau) > limit)):
+            return None
+        lo = float(np.max(np.min(ends[:, moving], axis=0), initial=-np.inf))
+        hi = float(np.min(np.max(ends[:, moving], axis=0), initial=np.inf))
+        if lo > hi:
+            return None
+        s = min(max(0.0, lo), hi)
+        tau = np.clip(tau + n * s, -limit, limit)
+        q_ddot = q_ddot + m_inv @ (n * s)
+        return FeedbackLinearizationResult(tau, q_ddot, x_task, True, self._zero_error)
 
     def saturated_answer(self, q, v, u_task, x_task, A, a, p, damping) -> FeedbackLinearizationResult:
         """The torque within the limits that best meets the momentum-rate task u_task and the

@@ -123,6 +123,34 @@ def test_saturated_torque_realises_the_closest_momentum_rate(fl):
         FeedbackLinearization(fl.model, torque_limit=0.0)
 
 
+def test_a_limit_the_null_space_can_meet_keeps_u_task_exact_and_the_torque_continuous(fl):
+    """Just past a limit, the torques that realise u_task exactly still include some within the
+    limits: the answer is the nearest of them, so it realises u_task and moves from the
+    unlimited torque by an amount that vanishes with the excess (no jump as a limit is reached)."""
+    met = tried = 0
+    for q, v, u in _random_states(40):
+        free = fl.compute(q, v, u)
+        if np.argmax(np.abs(free.tau)) == 0:
+            continue    # the ankle's torque is the moment of the whole momentum rate: fixed by u_task
+        tried += 1
+        peak = float(np.max(np.abs(free.tau)))
+        shifts = []
+        for excess in (1e-2, 1e-3):
+            limited = FeedbackLinearization(fl.model, torque_limit=peak - excess)
+            res = limited.compute(q, v, u)
+            assert res.saturated and np.all(np.abs(res.tau) <= peak - excess + 1e-12)
+            realised, qdd = _realised_u(fl, q, v, res.tau)
+            np.testing.assert_allclose(res.q_ddot, qdd, atol=1e-8)
+            if np.any(res.u_task_error):
+                break                     # the null space could not meet this limit
+            np.testing.assert_allclose(realised, u, atol=1e-8)
+            shifts.append(float(np.linalg.norm(res.tau - free.tau)))
+        else:
+            met += 1
+            assert shifts[1] < 0.2 * shifts[0] and shifts[1] < 0.05
+    assert tried >= 5 and met == tried
+
+
 def test_saturated_answer_brakes_arms_that_clipping_would_speed_up(fl):
     """Arms flung by a push (arm joints at 12 and -8 rad/s): the command needs far more than the
     limit on the arm joints. Clipped joint by joint, the torque accelerates the fast arm further
