@@ -86,6 +86,10 @@ class Pairing:
         """A command stamped t exists: even one too late to use shows that its sender is alive."""
         self.latest_command_ns = max(self.latest_command_ns, t)
 
+    def waiting(self) -> list[tuple[int, float]]:
+        """(stamp, arrival) of the states waiting for an answer, oldest first."""
+        return sorted((t, state[2]) for t, state in self.states.items())
+
     def take(self, t: int) -> tuple[np.ndarray, np.ndarray, float]:
         """The waiting state t, now answered by the caller (older waiting states are dropped)."""
         state = self.states.pop(t)

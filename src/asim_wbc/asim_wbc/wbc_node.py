@@ -122,8 +122,7 @@ class WbcNode(Node):
 
     def track_pending(self):
         """Standard framework: answer the states whose plan is there, oldest first."""
-        for t in sorted(self.pairing.states):
-            since = self.pairing.states[t][2]
+        for t, since in self.pairing.waiting():
             if not plan_ready_for(self.plans.latest, t, self.mode, since, self.lockstep_plan_wait):
                 break
             plan = self.plans.for_state(t)

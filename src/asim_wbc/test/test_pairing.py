@@ -88,6 +88,7 @@ def test_take_answers_a_waiting_state_for_the_caller():
     p = Pairing(False, command_timeout_ns=50 * MS)
     p.on_state(1 * MS, Q, V, arrival=7.0)
     p.on_state(2 * MS, Q, V, arrival=8.0)
+    assert p.waiting() == [(1 * MS, 7.0), (2 * MS, 8.0)]  # oldest first, with their arrival
     q, v, arrival = p.take(2 * MS)
-    assert arrival == 8.0 and not p.states             # the older one can no longer be answered
+    assert arrival == 8.0 and p.waiting() == []        # the older one can no longer be answered
     assert p.on_state(2 * MS, Q, V).kind == REPEAT
