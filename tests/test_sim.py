@@ -170,20 +170,20 @@ def test_a_push_scheduled_ahead_starts_at_its_time(standing):
         end = stamp_ns(last) + int(last.duration * 1e9) + 2 * PERIOD_NS
         probe.spin_until(lambda: stamp_ns(topics['state'][-1]) > end, 10, 'the last push to end')
     before = len(topics['push'])
-    for _ in range(3):
-        # The newest state the probe has may lag the sim, which may also pass `at` before the
-        # call is served on a busy machine: the push is then rejected (changing nothing) and
-        # asked for again from a newer state.
+    for lead in (0.5, 2.0, 8.0):
+        # The newest state the probe has may lag the sim (by over a second on a busy machine,
+        # its queue of 1 kHz states behind), and the sim may pass `at` before the call is
+        # served: the push is then rejected (changing nothing) and asked for again, further ahead.
         seen = len(topics['state'])
         probe.spin_until(lambda: len(topics['state']) > seen, 10, 'a newer state')
-        at = stamp_ns(topics['state'][-1]) / 1e9 + 0.5004      # rounded up to the next step
+        at = stamp_ns(topics['state'][-1]) / 1e9 + lead + 0.0004      # rounded up to the next step
         first = probe.call(Push, '/asim/push', push_request(fx=1.0, duration=0.05, start_time=at))
         if first.accepted or 'has passed' not in first.message:
             break
     assert first.accepted and 'scheduled' in first.message, first.message
     second = probe.call(Push, '/asim/push', push_request(fx=1.0, duration=0.05))
     assert not second.accepted and 'scheduled' in second.message, second.message
-    probe.spin_until(lambda: len(topics['push']) > before, 10, 'the scheduled push')
+    probe.spin_until(lambda: len(topics['push']) > before, lead + 10, 'the scheduled push')
     event = topics['push'][-1]
     assert stamp_ns(event) == -(-round(at * 1e9) // PERIOD_NS) * PERIOD_NS
     start = stamp_ns(event)
