@@ -195,17 +195,20 @@ class FeedbackLinearization:
         tau = pin.rnea(self.model, self.data, q, v, q_ddot) + damping
 
         if self._limited and (np.abs(tau) > self.torque_limit).any():
-            within = self.null_space_answer(q, tau, A, x_task, a, q_ddot, damping)
+            m_inv = self.inverse_inertia(q)
+            within = self.null_space_answer(tau, q_ddot, A, m_inv, x_task)
             if within is not None:
                 return within
-            return self.saturated_answer(q, v, u_task, x_task, A, a, p, damping)
+            return self.saturated_answer(q, v, u_task, x_task, A, a, p, damping, m_inv)
         return FeedbackLinearizationResult(tau, q_ddot, x_task, False, self._zero_error)
 
-    def null_space_answer(self, q, tau, A, x_task, a, q_ddot, damping):
+    def inverse_inertia(self, q) -> np.ndarray:
+        m_inv = pin.computeMinverse(self.model, self.data, q)
+        return np.triu(m_inv) + np.triu(m_inv, 1).T    # pinocchio fills the upper triangle
+
+    def null_space_answer(self, tau, q_ddot, A, m_inv, x_task):
         """The torque tau + n s with the smallest |s| within the limits (n: the null space of
         A M^-1, along which the realised u_task does not change), or None if there is none."""
-        m_inv = pin.computeMinverse(self.model, self.data, q)
-        m_inv = np.triu(m_inv) + np.triu(m_inv, 1).T    # pinocchio fills the upper triangle
         _, sigma, vt = np.linalg.svd(A @ m_inv)
         n = vt[-1]
         if sigma[-1] < NULL_SPACE_RANK_TOL * sigma[0]:
@@ -225,12 +228,10 @@ class FeedbackLinearization:
         q_ddot = q_ddot + m_inv @ (n * s)
         return FeedbackLinearizationResult(tau, q_ddot, x_task, True, self._zero_error)
 
-    def saturated_answer(self, q, v, u_task, x_task, A, a, p, damping) -> FeedbackLinearizationResult:
+    def saturated_answer(self, q, v, u_task, x_task, A, a, p, damping, m_inv) -> FeedbackLinearizationResult:
         """The torque within the limits that best meets the momentum-rate task u_task and the
         posture task p together (bounded least squares, module docstring)."""
         bias = pin.rnea(self.model, self.data, q, v, self._no_acceleration) + damping
-        m_inv = pin.computeMinverse(self.model, self.data, q)
-        m_inv = np.triu(m_inv) + np.triu(m_inv, 1).T    # pinocchio fills the upper triangle
         gain = A @ m_inv
         w = self._posture_pull
         lhs = np.vstack([gain, w * m_inv])
