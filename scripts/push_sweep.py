@@ -18,12 +18,17 @@ explore parameters before measuring them in the graph (the results are not the g
   scripts/push_sweep.py                       default cases, both frameworks, results/ outputs
   scripts/push_sweep.py --body link3 --point 0 0 1.0 --directions +x --frameworks proposed
   scripts/push_sweep.py --single-process --set mpc.horizon_steps=25 --out /tmp/sweep
+  scripts/push_sweep.py --single-process --max-tilt 0.5 --out results/flat_sole
+
+--max-tilt DEG adds a stricter criterion: the sole must stay flat, never tilting more than DEG
+(both controllers assume a flat foot, while the fall threshold lets a robot rock on its toe).
 
 Writes a markdown table, a PNG (recovered and failed trials against impulse, J_LIP marked) and,
 with --json, {"cases": [{"body", "point", "direction", "duration", "proposed_max_impulse",
-"standard_max_impulse", "j_lip", "j_lip_at_point", "resolution"}]} (impulses in N*s;
-j_lip_at_point = J_LIP h / H, the impulse at the push point's height H that gives the robot as
-much angular momentum about the ground as J_LIP at the CoM height h).
+"standard_max_impulse", "j_lip", "j_lip_at_point", "resolution", "max_foot_tilt_deg"}]}
+(impulses in N*s; j_lip_at_point = J_LIP h / H, the impulse at the push point's height H that
+gives the robot as much angular momentum about the ground as J_LIP at the CoM height h;
+max_foot_tilt_deg is --max-tilt, null without it).
 """
 from __future__ import annotations
 
@@ -62,6 +67,9 @@ def parse():
     p.add_argument('--max-impulse', type=float, default=16.0, help='upper end of the search, N*s (default 16)')
     p.add_argument('--settle', type=float, default=None,
                    help='s after the push to be back at rest (default: RecoveryCriteria, 4 s)')
+    p.add_argument('--max-tilt', type=float, default=None, metavar='DEG',
+                   help='stricter criterion: the sole must also stay flat, its tilt never above DEG '
+                        '(default: only the fall threshold)')
     p.add_argument('--out', type=Path, default=ROOT / 'results', help='output folder (default results/)')
     p.add_argument('--json', type=Path, help='also write the JSON here (default: OUT/push_sweep.json)')
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
@@ -87,20 +95,25 @@ def cases_from(args) -> list[dict]:
 class Trials:
     """One running graph of one framework; each trial resets, pushes and watches the robot."""
 
-    def __init__(self, framework: str, log_dir: Path, settle: float, sets: list[str]):
+    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str]):
         from asim_msgs.msg import RobotState
 
         from asim_sim.graph import Graph, Probe
 
         self.framework = framework
-        self.settle = settle
+        self.criteria = criteria
         extra = [x for s in sets for x in ('--set', s)]
         # Nothing is recorded or watched: no markers either (they would only cost CPU).
         self.graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--no-record',
                            '--no-markers', '--wait-for', f'test_probe_{os.getpid()}', *extra)
         self.probe = Probe(self.graph.domain_id)
         self.states = self.probe.record(RobotState, '/asim/robot_state', depth=2000)
-        self.probe.spin_until(lambda: len(self.states) > 10, 180, f'the {framework} graph to start')
+        try:
+            self.probe.spin_until(lambda: len(self.states) > 10, 180, f'the {framework} graph to start')
+        except AssertionError as exc:
+            tail = '\n'.join(self.graph.log().splitlines()[-40:])
+            self.close()
+            raise RuntimeError(f'{exc} (domain {self.graph.domain_id}); the end of its log:\n{tail}') from None
 
     def close(self):
         self.probe.close()
@@ -120,7 +133,6 @@ class Trials:
         from std_srvs.srv import Trigger
 
         from asim_interface.robot_models import template_and_contact
-        from asim_sim.balance import RecoveryCriteria
 
         request = Push.Request()
         request.body = case['body']
@@ -150,34 +162,33 @@ class Trials:
         else:
             raise RuntimeError(f'push refused {MAX_PUSH_ATTEMPTS} times: {answer.message}')
         push_end = push_at + case['duration']
-        self.run_until(push_end + self.settle + 0.01, stop=lambda s: s.fallen)
+        self.run_until(push_end + self.criteria.settle_time + 0.01, stop=lambda s: s.fallen)
         window = [s for s in self.states[start:] if s.episode == self.states[-1].episode]
         if not window:
             return False, 'no robot state received after the push'
         t = np.array([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in window])
         template, contact = template_and_contact()
-        return RecoveryCriteria(settle_time=self.settle).assess(
+        return self.criteria.assess(
             t, [s.com_x - s.foot_x for s in window], [s.l_x / template.mass for s in window],
-            [s.fallen for s in window], push_end, contact.sole_centre)
+            [s.fallen for s in window], push_end, contact.sole_centre, [s.foot_pitch for s in window])
 
 
 class InProcessTrials:
     """The trials of `Trials` without ROS (scripts/_closed_loop.py), on a closed loop built
     afresh for every trial (so no trial depends on the one before)."""
 
-    def __init__(self, framework: str, log_dir: Path, settle: float, sets: list[str]):
-        self.framework, self.settle, self.sets = framework, settle, sets
+    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str]):
+        self.framework, self.criteria, self.sets = framework, criteria, sets
 
     def close(self):
         pass
 
     def trial(self, case: dict, impulse: float) -> tuple[bool, str]:
         from _closed_loop import ClosedLoop
-        from asim_sim.balance import RecoveryCriteria
 
         loop = ClosedLoop(self.framework, self.sets)
         push_step = int(round(PUSH_DELAY / loop.period))
-        steps = push_step + int(round((case['duration'] + self.settle + 0.01) / loop.period))
+        steps = push_step + int(round((case['duration'] + self.criteria.settle_time + 0.01) / loop.period))
         force = (1.0 if case['direction'] == '+x' else -1.0) * impulse / case['duration']
         push_end = loop.sim.time + push_step * loop.period + case['duration']
         push = (case['body'], [force, 0.0, 0.0], case['point'], case['duration'])
@@ -186,8 +197,8 @@ class InProcessTrials:
         com_x = [truth.com[0] - truth.foot[0] for truth in truths]
         speed = [truth.l[0] / loop.template.mass for truth in truths]
         fallen = [truth.fallen for truth in truths]
-        return RecoveryCriteria(settle_time=self.settle).assess(
-            t, com_x, speed, fallen, push_end, loop.contact.sole_centre)
+        tilt = [truth.foot[2] for truth in truths]
+        return self.criteria.assess(t, com_x, speed, fallen, push_end, loop.contact.sole_centre, tilt)
 
 
 def bisect(trials: Trials, case: dict, resolution: float, upper: float, log) -> tuple[float, list]:
@@ -226,7 +237,10 @@ def sweep_framework(framework: str, cases: list[dict], args_dict: dict, queue) -
     stop_on_sigterm()
     with tempfile.TemporaryDirectory(prefix=f'asim-sweep-{framework}-') as tmp:
         make = InProcessTrials if args_dict['single_process'] else Trials
-        trials = make(framework, Path(tmp), args_dict['settle'], args_dict['sets'])
+        from asim_sim.balance import RecoveryCriteria
+
+        criteria = RecoveryCriteria(settle_time=args_dict['settle'], max_foot_tilt_deg=args_dict['max_tilt'])
+        trials = make(framework, Path(tmp), criteria, args_dict['sets'])
         try:
             out = []
             for case in cases:
@@ -244,7 +258,8 @@ def write_outputs(cases, results, args, j_lip, j_lip_at_points):
     for i, case in enumerate(cases):
         row = dict(body=case['body'], point=case['point'], direction=case['direction'],
                    duration=case['duration'], j_lip=round(j_lip, 3),
-                   j_lip_at_point=round(j_lip_at_points[i], 3), resolution=args.resolution)
+                   j_lip_at_point=round(j_lip_at_points[i], 3), resolution=args.resolution,
+                   max_foot_tilt_deg=args.max_tilt)
         for fw in ('proposed', 'standard'):
             row[f'{fw}_max_impulse'] = results[fw][i]['best'] if fw in results else None
             row[f'{fw}_trials'] = results[fw][i]['history'] if fw in results else []
@@ -262,7 +277,8 @@ def write_outputs(cases, results, args, j_lip, j_lip_at_points):
         lines.append(f'| {r["body"]} | {tuple(r["point"])} | {r["direction"]} | {r["duration"]} | '
                      f'{fmt(p)} | {fmt(s)} | {ratio} | {r["j_lip"]:.2f} | {r["j_lip_at_point"]:.2f} |')
     lines.append('')
-    lines.append(f'Resolution {args.resolution} N·s; recovered = not fallen and back at rest '
+    flat = '' if args.max_tilt is None else f', the sole never tilted more than {args.max_tilt}°'
+    lines.append(f'Resolution {args.resolution} N·s; recovered = not fallen{flat} and back at rest '
                  f'{args.settle} s after the push. J_LIP at the push height = J_LIP h / H: the impulse at '
                  f'the push point (height H at the nominal posture) that brings the robot as much '
                  f'angular momentum about the ground as J_LIP at the CoM height h.')
@@ -331,7 +347,8 @@ def main():
     # manager's server process are stopped too.
     with ctx.Manager() as manager:
         queue = manager.Queue()
-        settings = dict(settle=args.settle, resolution=args.resolution, max_impulse=args.max_impulse, sets=args.set,
+        settings = dict(settle=args.settle, max_tilt=args.max_tilt, resolution=args.resolution,
+                        max_impulse=args.max_impulse, sets=args.set,
                         single_process=args.single_process)
         results = {}
         with ctx.Pool(len(args.frameworks)) as pool:

@@ -11,7 +11,7 @@ from pathlib import Path
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 SWEEP = ROOT / 'scripts' / 'push_sweep.py'
 FIELDS = {'body', 'point', 'direction', 'duration', 'proposed_max_impulse', 'standard_max_impulse',
-          'j_lip', 'j_lip_at_point', 'resolution'}
+          'j_lip', 'j_lip_at_point', 'resolution', 'max_foot_tilt_deg'}
 
 
 def sweep(tmp_path: Path, *args: str, timeout: float) -> dict:
@@ -54,3 +54,14 @@ def test_single_process_sweep_brackets_the_limit(tmp_path):
         assert [best, True] in trials, trials
         assert any(not ok and best < j <= best + 0.5 for j, ok in trials), trials
         assert 2.0 <= best < 8.0
+
+
+def test_a_flat_sole_criterion_counts_rocking_on_the_toe_as_a_failure(tmp_path):
+    # The proposed framework recovers 5 N*s on link3 only by rocking on its toe (2-4 deg);
+    # with the sole held to 0.5 deg its limit lies below 4 N*s (3.69 at 0.1 N*s resolution).
+    case = sweep(tmp_path, '--single-process', '--frameworks', 'proposed', '--resolution', '0.5',
+                 '--max-tilt', '0.5', timeout=600)
+    assert case['max_foot_tilt_deg'] == 0.5
+    assert 2.0 <= case['proposed_max_impulse'] < 4.0
+    assert [4.0, False] in case['proposed_trials']
+

@@ -41,20 +41,33 @@ class FallThresholds:
 class RecoveryCriteria:
     """A push is recovered when the robot never falls and, within `settle_time` s after the
     push ends, is back near rest: CoM speed below `max_com_speed` and the CoM within
-    `max_com_offset` of where the controller holds it."""
+    `max_com_offset` of where the controller holds it.
+
+    `max_foot_tilt_deg` (None: not checked) is a stricter option: the sole must also stay flat,
+    its tilt never above that many degrees. Both controllers assume a flat foot; the fall
+    threshold (5 deg) still counts a recovery that rocked on the toe."""
 
     settle_time: float = 4.0
     max_com_speed: float = 0.05
     max_com_offset: float = 0.05
+    max_foot_tilt_deg: float | None = None
 
-    def assess(self, t, com_x, com_speed, fallen, push_end: float, centre: float = 0.0) -> tuple[bool, str]:
-        """(recovered, why) from a run's samples: time t (s), CoM x (m) and speed (m/s), and
-        the fallen flag, for a push that ended at `push_end` (s)."""
+    def assess(self, t, com_x, com_speed, fallen, push_end: float, centre: float = 0.0,
+               foot_tilt=None) -> tuple[bool, str]:
+        """(recovered, why) from a run's samples: time t (s), CoM x (m) and speed (m/s), the
+        fallen flag and, when max_foot_tilt_deg is set, the foot's tilt (rad), for a push that
+        ended at `push_end` (s)."""
         t = np.asarray(t, dtype=float)
         if t.size == 0:
             return False, 'no samples'
         if np.any(np.asarray(fallen, dtype=bool)):
             return False, 'fell'
+        if self.max_foot_tilt_deg is not None:
+            if foot_tilt is None:
+                raise ValueError('max_foot_tilt_deg needs the foot tilt samples')
+            worst = float(np.degrees(np.max(np.abs(np.asarray(foot_tilt, dtype=float)))))
+            if worst > self.max_foot_tilt_deg:
+                return False, f'sole tilted {worst:.2f} deg (limit {self.max_foot_tilt_deg} deg)'
         deadline = push_end + self.settle_time
         if t[-1] < deadline:
             return False, f'run ended at {t[-1]:.2f} s, before the settle deadline {deadline:.2f} s'

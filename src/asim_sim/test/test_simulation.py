@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from asim_sim import robot
-from asim_sim.balance import FallThresholds
+from asim_sim.balance import FallThresholds, RecoveryCriteria
 from asim_sim.simulation import BalancerSim, SimConfig
 
 
@@ -62,6 +62,22 @@ def test_fall_thresholds():
     assert 'dropped' in th.fall_reason(0.0, 1.0, 1.9, None)
     with pytest.raises(ValueError):
         FallThresholds(max_foot_tilt=-1.0)
+
+
+def test_recovery_criteria_with_and_without_a_flat_sole():
+    t = np.arange(0.0, 5.0, 0.01)
+    com_x, speed, fallen = np.zeros_like(t), np.zeros_like(t), np.zeros(t.size, bool)
+    rocked = np.where((t > 0.5) & (t < 1.5), np.radians(2.0), 0.0)    # 2 deg on the toe, then flat
+    assert RecoveryCriteria().assess(t, com_x, speed, fallen, 0.6)[0]
+    assert RecoveryCriteria().assess(t, com_x, speed, fallen, 0.6, foot_tilt=rocked)[0]
+    flat = RecoveryCriteria(max_foot_tilt_deg=0.5)
+    ok, why = flat.assess(t, com_x, speed, fallen, 0.6, foot_tilt=rocked)
+    assert not ok and 'sole tilted 2.00 deg' in why
+    assert flat.assess(t, com_x, speed, fallen, 0.6, foot_tilt=rocked * 0.2)[0]
+    with pytest.raises(ValueError, match='foot tilt'):
+        flat.assess(t, com_x, speed, fallen, 0.6)
+    ok, why = RecoveryCriteria().assess(t, com_x + 0.2, speed, fallen, 0.6)
+    assert not ok and 'not back at rest' in why
 
 
 def test_uncontrolled_robot_falls_and_reset_restores(sim):
