@@ -127,7 +127,7 @@ def test_a_limit_the_null_space_can_meet_keeps_u_task_exact_and_the_torque_conti
     """Just past a limit, the torques that realise u_task exactly still include some within the
     limits: the answer is the nearest of them, so it realises u_task and moves from the
     unlimited torque by an amount that vanishes with the excess (no jump as a limit is reached)."""
-    met = tried = 0
+    tried = 0
     for q, v, u in _random_states(40):
         free = fl.compute(q, v, u)
         if np.argmax(np.abs(free.tau)) == 0:
@@ -139,16 +139,13 @@ def test_a_limit_the_null_space_can_meet_keeps_u_task_exact_and_the_torque_conti
             limited = FeedbackLinearization(fl.model, torque_limit=peak - excess)
             res = limited.compute(q, v, u)
             assert res.saturated and np.all(np.abs(res.tau) <= peak - excess + 1e-12)
+            np.testing.assert_array_equal(res.u_task_error, np.zeros(3))
             realised, qdd = _realised_u(fl, q, v, res.tau)
             np.testing.assert_allclose(res.q_ddot, qdd, atol=1e-8)
-            if np.any(res.u_task_error):
-                break                     # the null space could not meet this limit
             np.testing.assert_allclose(realised, u, atol=1e-8)
             shifts.append(float(np.linalg.norm(res.tau - free.tau)))
-        else:
-            met += 1
-            assert shifts[1] < 0.2 * shifts[0] and shifts[1] < 0.05
-    assert tried >= 5 and met == tried
+        assert shifts[1] < 0.2 * shifts[0] and shifts[1] < 0.05
+    assert tried >= 5
 
 
 def test_saturated_answer_brakes_arms_that_clipping_would_speed_up(fl):
