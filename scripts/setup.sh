@@ -19,6 +19,15 @@ esac
 say() { echo "[asim setup] $*" >&2; }
 die() { echo "[asim setup] ERROR: $*" >&2; exit 1; }
 
+# One setup at a time: push_sweep.py starts a graph per framework, and each run.sh calls this
+# script; two colcon builds in the same workspace fail ("Error copying directory"), and the
+# graph whose build failed never starts. The second one waits here, then finds nothing to do.
+mkdir -p "$ASIM_ROOT/log"
+if command -v flock >/dev/null; then
+  exec 9>"$ASIM_ROOT/log/.asim-setup.lock"
+  flock 9
+fi
+
 PYTHON="${ASIM_PYTHON:-python3}"
 command -v "$PYTHON" >/dev/null || die "python3 not found; install Python 3.10-3.13 (Debian: apt-get install python3 python3-venv)"
 "$PYTHON" -c 'import sys; sys.exit(0 if (3, 10) <= sys.version_info[:2] <= (3, 13) else 1)' \
