@@ -109,10 +109,11 @@ def default_contact_params(moving_mass: float, fixed_mass: float, x_heel: float,
                          fixed_com_x=fixed_com_x, g=g)
 
 
-def contact_wrench(p, ldot, kdot: float, params: ContactParams) -> tuple[float, float, float]:
-    """(f_x, f_z, n_O): the ground's wrench on the foot at O, exact Newton-Euler (see module)."""
-    px, pz = float(p[0]), float(p[1])
-    lxd, lzd = float(ldot[0]), float(ldot[1])
+def contact_wrench(p, ldot, kdot, params: ContactParams) -> tuple:
+    """(f_x, f_z, n_O): the ground's wrench on the foot at O, exact Newton-Euler (see module).
+    Plain arithmetic, so that symbolic arguments work too (scripts/_recovery_bound.py)."""
+    px, pz = p[0], p[1]
+    lxd, lzd = ldot[0], ldot[1]
     f_x = lxd
     f_z = lzd + params.total_weight
     n_o = (kdot + pz * lxd - px * (lzd + params.moving_mass * params.g)

@@ -122,7 +122,8 @@ class MpcNode(Node):
         """Template state at t, and whether the template was (re)started from the measurement."""
         restart = self.plan is None or episode != self.episode
         if restart:
-            self.mpc.reset()
+            if self.plan is not None:   # the MPC built at start-up has not solved anything yet
+                self.mpc.reset()
             self.episode = episode
         previous = None if restart else self.plan
         return template_start(self.framework, self.template, x_task, previous,

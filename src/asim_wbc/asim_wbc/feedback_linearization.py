@@ -169,7 +169,7 @@ class FeedbackLinearization:
 
     def posture_acceleration(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Joint acceleration the posture PD asks for, before null-space projection."""
-        return self.kp_posture * (self.nominal_posture - q) - self.kd_posture * v
+        return self.kp_posture * posture_error(self.nominal_posture, q) - self.kd_posture * v
 
     def compute(self, q, v, u_task) -> FeedbackLinearizationResult:
         """Torques for joint positions q, velocities v (4 each) and u_task = [k_dot, l_x_dot,
@@ -240,6 +240,12 @@ class FeedbackLinearization:
         tau = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
         q_ddot = m_inv @ (tau - bias)
         return FeedbackLinearizationResult(tau, q_ddot, x_task, True, A @ q_ddot + a - u_task)
+
+
+def posture_error(nominal, q) -> np.ndarray:
+    """nominal - q wrapped to [-pi, pi): the joints are continuous (no range in the robot
+    description), so an arm that swung a full turn is back at its nominal angle."""
+    return np.remainder(np.asarray(nominal) - q + np.pi, 2.0 * np.pi) - np.pi
 
 
 def damping_torque(v, damping) -> np.ndarray:

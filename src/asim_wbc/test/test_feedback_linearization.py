@@ -13,6 +13,7 @@ from asim_wbc.feedback_linearization import (
     DEFAULT_SATURATION_POSTURE_WEIGHT,
     FeedbackLinearizationResult,
     damping_torque,
+    posture_error,
 )
 
 NOMINAL = np.array(robot.NOMINAL_POSTURE)
@@ -172,6 +173,15 @@ def test_input_shapes_are_checked(fl):
         fl.compute(NOMINAL, np.zeros(4), np.zeros(5))
     with pytest.raises(ValueError):
         fl.compute(NOMINAL[:3], np.zeros(4), np.zeros(3))
+
+
+def test_posture_error_of_an_arm_that_swung_a_full_turn_is_small(fl):
+    turned = NOMINAL + np.array([0.0, 0.0, 2 * np.pi + 0.1, -2 * np.pi])
+    np.testing.assert_allclose(posture_error(NOMINAL, turned), [0.0, 0.0, -0.1, 0.0], atol=1e-12)
+    np.testing.assert_allclose(posture_error(NOMINAL, NOMINAL + [0.3, -0.2, 3.0, -3.0]), [-0.3, 0.2, -3.0, 3.0])
+    # The posture task pulls the arm the short way back, not a turn backwards.
+    np.testing.assert_allclose(fl.posture_acceleration(turned, np.zeros(4)), fl.kp_posture * [0.0, 0.0, -0.1, 0.0],
+                               atol=1e-9)
 
 
 def test_damping_torque():

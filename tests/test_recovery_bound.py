@@ -1,0 +1,115 @@
+"""scripts/recovery_bound.py: the symbolic anchor agrees with pinocchio and the contact model, a
+planned recovery keeps its constraints and recovers on the MuJoCo robot, bad options are refused."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(ROOT / 'scripts'))
+
+from _recovery_bound import (AnchorModel, Push, RecoveryPlan, plan_recovery, planning_contact, replay,  # noqa: E402
+                             standing_torque)
+from asim_interface import cwc  # noqa: E402
+from asim_interface.robot_models import template_and_contact  # noqa: E402
+from asim_sim import robot  # noqa: E402
+from asim_sim.balance import RecoveryCriteria  # noqa: E402
+from asim_sim.simulation import BalancerSim, SimConfig  # noqa: E402
+
+SCRIPT = ROOT / 'scripts' / 'recovery_bound.py'
+TRUNK = ('link3', (0.0, 0.0, 1.0))
+
+
+@pytest.fixture(scope='module')
+def contact():
+    return template_and_contact()[1]
+
+
+def test_symbolic_anchor_matches_pinocchio(contact):
+    AnchorModel(Push(*TRUNK, 10.0, 0.1), contact).check(samples=10)
+
+
+def test_ground_wrench_at_rest_carries_the_weight_and_the_push(contact):
+    anchor = AnchorModel(Push(*TRUNK, 10.0, 0.1), contact)
+    q = np.array(robot.NOMINAL_POSTURE)
+    zero = np.zeros(4)
+    _, still, com = (np.array(x).ravel() for x in anchor.inverse_dynamics(q, zero, zero, 0.0))
+    assert still == pytest.approx(cwc.contact_wrench(com, (0.0, 0.0), 0.0, contact))
+    assert still[1] == pytest.approx(contact.total_weight)
+    # Held still against a 10 N push at the top of link3 (2.25 m): the ground supplies -10 N
+    # and the moment of the push about O.
+    _, pushed, _ = (np.array(x).ravel() for x in anchor.inverse_dynamics(q, zero, zero, 10.0))
+    assert pushed[0] == pytest.approx(-10.0)
+    assert pushed[1] == pytest.approx(still[1])
+    assert pushed[2] - still[2] == pytest.approx(-10.0 * 2.25, rel=1e-6)
+
+
+def test_an_unknown_body_is_refused(contact):
+    with pytest.raises(ValueError, match='tail'):
+        AnchorModel(Push('tail', (0.0, 0.0, 0.0), 1.0, 0.1), contact)
+
+
+def test_reference_interpolates_and_holds_after_the_horizon():
+    q = np.array([[0.0, 1.0, 2.0]])
+    plan = RecoveryPlan(0.1, q, q * 10, np.ones((1, 2)), np.array([[3.0, 4.0]]))
+    q_ref, v_ref, tau = plan.reference(0.15)
+    assert q_ref == pytest.approx([1.5]) and v_ref == pytest.approx([15.0]) and tau == pytest.approx([4.0])
+    q_ref, v_ref, tau = plan.reference(0.25)
+    assert q_ref == pytest.approx([2.0]) and v_ref == pytest.approx([0.0]) and tau is None
+
+
+def test_a_planned_recovery_keeps_its_constraints_and_recovers_on_the_robot(contact):
+    config = SimConfig()
+    sim = BalancerSim(config)
+    push = Push(*TRUNK, 20.0, 0.1)          # 2 N*s, well inside what both controllers recover
+    anchor = AnchorModel(push, contact)
+    plan = plan_recovery(anchor, push, contact, config.initial_posture, torque_limit=config.torque_limit,
+                         min_com_height=0.75 * sim.nominal_com_z, rest_offset=0.05, dt=0.02, horizon=2.0,
+                         reaction_delay=0.04)
+    assert plan is not None
+    # Not known for the first 40 ms: the standing torque, then the plan's own.
+    standing = standing_torque(anchor, config.initial_posture)
+    assert plan.tau[:, :2] == pytest.approx(np.tile(standing[:, None], (1, 2)), abs=1e-6)
+    assert not plan.tau[:, 2] == pytest.approx(standing, abs=1e-3)
+    assert plan.blind == pytest.approx(0.04)
+    assert np.all(np.abs(plan.tau) <= config.torque_limit + 1e-6)
+    assert plan.v[:, -1] == pytest.approx(np.zeros(4), abs=1e-6)
+    a_w, b_w = cwc.wrench_rows(planning_contact(contact))
+    for k in range(plan.tau.shape[1]):
+        force = push.force_x if k < 5 else 0.0
+        tau, wrench, _ = (np.array(x).ravel() for x in anchor.inverse_dynamics(plan.q[:, k], plan.v[:, k],
+                                                                                plan.a[:, k], force))
+        assert tau == pytest.approx(plan.tau[:, k], abs=1e-6)
+        assert np.all(a_w @ wrench <= b_w + 1e-5), (k, wrench)
+    ok, why, tilt = replay(plan, push, sim, RecoveryCriteria(), 100.0, 20.0, anchor, contact.sole_centre)
+    assert ok, why
+    assert tilt < 0.5
+
+
+@pytest.mark.parametrize('option', [['--impulses', '-1'], ['--impulses', 'nan'], ['--dt', '0'],
+                                    ['--horizon', '0.3'], ['--reaction-delay', '0.1'], ['--body', 'link3']])
+def test_bad_options_are_refused(tmp_path, option):
+    run = subprocess.run([sys.executable, str(SCRIPT), *option, '--out', str(tmp_path / 'out')],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2, run.stdout + run.stderr
+    assert option[0] in run.stderr
+    assert not (tmp_path / 'out').exists()
+
+
+def test_one_case_writes_its_table_and_json(tmp_path):
+    out = tmp_path / 'out'
+    run = subprocess.run([sys.executable, str(SCRIPT), '--body', 'link3', '--point', '0', '0', '1.0',
+                          '--directions', '+x', '--impulses', '1.5', '--dt', '0.02', '--horizon', '2',
+                          '--out', str(out)], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout + run.stderr
+    result = json.loads((out / 'recovery_bound.json').read_text())
+    (case,) = result['cases']
+    assert case['max_witnessed_impulse'] == 1.5
+    assert case['trials'][0]['planned'] and case['trials'][0]['recovered']
+    assert (out / 'recovery_bound.md').read_text().startswith('| body |')
