@@ -92,6 +92,15 @@ def cases_from(args) -> list[dict]:
             for b, p in bodies for d in args.directions]
 
 
+def case_error(sim, cases) -> str:
+    """Why `sim` would refuse the push of one of the cases ('' when it takes them all)."""
+    for c in cases:
+        reason = sim.validate_push(c['body'], [1.0, 0.0, 0.0], c['point'], c['duration'])
+        if reason:
+            return reason
+    return ''
+
+
 class Trials:
     """One running graph of one framework; each trial resets, pushes and watches the robot."""
 
@@ -332,11 +341,10 @@ def main():
     j_lip = capture_impulse_limit(template, contact.half_length)
     cases = cases_from(args)
     nominal = BalancerSim()
-    for c in cases:
-        reason = nominal.validate_push(c['body'], [1.0, 0.0, 0.0], c['point'], c['duration'])
-        if reason:
-            print(f'push_sweep.py: error: {reason}', file=sys.stderr)
-            return 2
+    reason = case_error(nominal, cases)
+    if reason:
+        print(f'push_sweep.py: error: {reason}', file=sys.stderr)
+        return 2
     j_lip_at_points = [capture_impulse_at_height(template, contact.half_length,
                                                  float(nominal.point_position(c['body'], c['point'])[2]))
                        for c in cases]

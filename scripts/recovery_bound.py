@@ -39,7 +39,7 @@ import time
 from pathlib import Path
 
 import _bootstrap
-from push_sweep import cases_from
+from push_sweep import case_error, cases_from
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_IMPULSES = (3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0)
@@ -73,13 +73,13 @@ def parse(argv=None):
         ('--duration', args.duration, 0.0 < args.duration <= 1.0),
         ('--dt', args.dt, 0.0 < args.dt <= 0.05),
         ('--horizon', args.horizon, args.duration + 0.5 <= args.horizon <= 10.0),
-        ('--reaction-delay', args.reaction_delay, 0.0 <= args.reaction_delay < args.duration),
+        ('--reaction-delay', args.reaction_delay, 0.0 <= args.reaction_delay <= args.duration),
         ('--max-tilt', args.max_tilt, args.max_tilt is None or 0.0 < args.max_tilt < 5.0),
     ) if not (ok and all(math.isfinite(x) for x in [value] if x is not None))]
     bad += [f'--impulses {j}' for j in args.impulses if not (math.isfinite(j) and 0.0 < j <= 50.0)]
     if bad:
         p.error('out of range: ' + ', '.join(bad) + ' (duration (0, 1] s, dt (0, 0.05] s, horizon at '
-                'least duration + 0.5 s and at most 10 s, reaction-delay [0, duration) s, max-tilt (0, 5) deg, impulses (0, 50] N*s)')
+                'least duration + 0.5 s and at most 10 s, reaction-delay [0, duration] s, max-tilt (0, 5) deg, impulses (0, 50] N*s)')
     if args.body and args.point is None:
         p.error('--body needs --point')
     return args
@@ -182,12 +182,10 @@ def main(argv=None) -> int:
     from asim_sim.simulation import BalancerSim
 
     cases = cases_from(args)
-    nominal = BalancerSim()
-    for c in cases:
-        reason = nominal.validate_push(c['body'], [1.0, 0.0, 0.0], c['point'], c['duration'])
-        if reason:
-            print(f'recovery_bound.py: error: {reason}', file=sys.stderr)
-            return 2
+    reason = case_error(BalancerSim(), cases)
+    if reason:
+        print(f'recovery_bound.py: error: {reason}', file=sys.stderr)
+        return 2
     started = time.monotonic()
     log = lambda msg: print(f'[{time.monotonic() - started:6.0f} s] {msg}', flush=True)
     rows = [run_case(c, args, log) for c in cases]

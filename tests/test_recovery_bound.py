@@ -93,7 +93,7 @@ def test_a_planned_recovery_keeps_its_constraints_and_recovers_on_the_robot(cont
 
 
 @pytest.mark.parametrize('option', [['--impulses', '-1'], ['--impulses', 'nan'], ['--dt', '0'],
-                                    ['--horizon', '0.3'], ['--reaction-delay', '0.1'], ['--body', 'link3']])
+                                    ['--horizon', '0.3'], ['--reaction-delay', '0.2'], ['--body', 'link3']])
 def test_bad_options_are_refused(tmp_path, option):
     run = subprocess.run([sys.executable, str(SCRIPT), *option, '--out', str(tmp_path / 'out')],
                          capture_output=True, text=True, timeout=120)
@@ -113,3 +113,10 @@ def test_one_case_writes_its_table_and_json(tmp_path):
     assert case['max_witnessed_impulse'] == 1.5
     assert case['trials'][0]['planned'] and case['trials'][0]['recovered']
     assert (out / 'recovery_bound.md').read_text().startswith('| body |')
+
+
+def test_an_unknown_body_is_refused_by_the_script(tmp_path):
+    run = subprocess.run([sys.executable, str(SCRIPT), '--body', 'tail', '--point', '0', '0', '0',
+                          '--out', str(tmp_path / 'out')], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "unknown body 'tail'" in run.stderr, run.stdout + run.stderr
+    assert not (tmp_path / 'out').exists()
