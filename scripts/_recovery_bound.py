@@ -44,14 +44,11 @@ IPOPT_MAX_ITER = 3000
 
 @dataclass(frozen=True)
 class Push:
+    """A horizontal push at a point of a body, lasting `duration` from the trajectory's start."""
     body: str
     point: tuple          # body frame, m
     force_x: float        # N, world x
     duration: float       # s
-
-    @property
-    def impulse(self) -> float:
-        return self.force_x * self.duration
 
 
 @dataclass
