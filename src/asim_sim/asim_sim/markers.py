@@ -186,13 +186,18 @@ class PushView:
         return self.start_ns <= t_ns < self.start_ns + int(round(self.duration * NS))
 
 
+def index_at_or_before(stamps: Sequence[int], t_ns: int) -> int:
+    """Index of the last of the ascending ``stamps`` that is at or before ``t_ns``; -1 if none."""
+    return int(np.searchsorted(stamps, t_ns, side='right')) - 1
+
+
 def latest_plan(plans: Sequence[PlanView], t_ns: int, episode: Optional[int] = None,
                 stamps: Optional[Sequence[int]] = None) -> Optional[PlanView]:
     """The newest plan made at or before ``t_ns`` (of ``episode`` when given); ``plans`` sorted
     by stamp, ``stamps`` their stamps (computed when not given)."""
     if stamps is None:
         stamps = [p.stamp_ns for p in plans]
-    i = int(np.searchsorted(stamps, t_ns, side='right')) - 1
+    i = index_at_or_before(stamps, t_ns)
     while i >= 0:
         if episode is None or plans[i].episode == episode:
             return plans[i]

@@ -9,8 +9,9 @@ without contact, a push that ended) disappear, also when a bag is played from th
 The node is not spun: like the recorder it takes messages from its subscriptions itself, every
 ``poll_period`` of wall time. /asim/robot_state (1 kHz) is read with a queue of one, so only the
 newest state is ever taken and deserialized (a callback per state would cost the shared CPU a
-thousand Python dispatches a second for thirty pictures); plans keep their newest, push events
-are all kept. Malformed messages are counted and dropped, never raised.
+thousand Python dispatches a second for thirty pictures); of the plans, the newest one stamped
+at or before the state drawn is parsed (a plan for a newer state can arrive between reading the
+state queue and the plan queue), push events are all kept. Malformed messages are counted and dropped, never raised.
 """
 from __future__ import annotations
 
@@ -31,6 +32,10 @@ from . import markers as mk
 from .diagnostics import OK, Diagnostics
 from .messages import PLAN_QOS, control_qos, history_qos, DropCounter, MalformedMessage, peek_stamp_ns, stamp_from_ns
 from .params import ParameterError, declare
+
+# Plans kept unparsed until a state at or after their stamp is drawn (the mpc sends 100 a
+# second, the node draws 30 pictures: a few suffice).
+PENDING_PLANS = 8
 
 _TYPES = {mk.CUBE: Marker.CUBE, mk.SPHERE: Marker.SPHERE, mk.CYLINDER: Marker.CYLINDER,
           mk.ARROW: Marker.ARROW, mk.LINE_STRIP: Marker.LINE_STRIP,
@@ -97,7 +102,7 @@ class MarkersNode:
         self.period_ns = int(round(self.period * 1e9))
         self.next_due = None
         self.plan = None
-        self.plan_raw = None
+        self.plan_raws: list[tuple[int, bytes]] = []    # (stamp, CDR) of plans not drawn yet, oldest first
         self.pushes: list[mk.PushView] = []
         self.published = 0
         self.diagnostics = Diagnostics(node, self.report)
@@ -127,9 +132,12 @@ class MarkersNode:
                 self.pushes = self.pushes[-20:]
             except Exception as exc:   # noqa: BLE001  (bad CDR raises plain runtime errors)
                 self.drops.drop('/asim/push_event', str(exc))
-        plans = self._take_all(self.plan_sub, LipTrajectory)
-        if plans:             # only the newest one is ever drawn: parsed when it is
-            self.plan_raw = plans[-1]
+        for raw_plan in self._take_all(self.plan_sub, LipTrajectory):
+            try:
+                self.plan_raws.append((peek_stamp_ns(raw_plan), raw_plan))
+            except MalformedMessage as exc:
+                self.drops.drop('/asim/lip_trajectory', str(exc))
+        self.plan_raws = self.plan_raws[-PENDING_PLANS:]
         if not states:
             return False
         raw = states[-1]
@@ -142,10 +150,14 @@ class MarkersNode:
             self.next_due = None          # time went backwards: a new run (or a replay) began
             self.pushes.clear()
             self.plan = None
+            # The old run's plans are stamped after this state; the new run's are kept.
+            self.plan_raws = [(t, r) for t, r in self.plan_raws if t <= stamp]
         if self.next_due is not None and stamp < self.next_due:
             return False
-        if self.plan_raw is not None:
-            raw_plan, self.plan_raw = self.plan_raw, None
+        newest = mk.index_at_or_before([t for t, _ in self.plan_raws], stamp)
+        if newest >= 0:
+            raw_plan = self.plan_raws[newest][1]
+            self.plan_raws = self.plan_raws[newest + 1:]
             try:
                 self.plan = mk.PlanView.from_msg(deserialize_message(raw_plan, LipTrajectory))
             except Exception as exc:   # noqa: BLE001

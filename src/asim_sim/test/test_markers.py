@@ -240,3 +240,11 @@ def test_ros_markers_from_descriptions(kin):
     assert abs(q.y) > 0.1                                          # tilted about y by joint1
     types = {m.type for m in rest}
     assert {Marker.CUBE, Marker.SPHERE, Marker.LINE_STRIP, Marker.ARROW, Marker.TEXT_VIEW_FACING} <= types
+
+
+def test_index_at_or_before():
+    assert mk.index_at_or_before([10, 20, 30], 25) == 1
+    assert mk.index_at_or_before([10, 20, 30], 20) == 1
+    assert mk.index_at_or_before([10, 20, 30], 40) == 2
+    assert mk.index_at_or_before([10, 20, 30], 5) == -1
+    assert mk.index_at_or_before([], 5) == -1
