@@ -116,11 +116,11 @@ def run_case(case: dict, args, log) -> dict:
     sim = BalancerSim(config)
     sign = 1.0 if case['direction'] == '+x' else -1.0
     trials, guess, best = [], None, None
+    # The symbols depend on the push point only (the force is an argument): built once per case.
+    anchor = AnchorModel(Push(case['body'], tuple(case['point']), 0.0, case['duration']), contact)
+    anchor.check()
     for impulse in sorted(args.impulses):
         push = Push(case['body'], tuple(case['point']), sign * impulse / case['duration'], case['duration'])
-        anchor = AnchorModel(push, contact)
-        if not trials:
-            anchor.check()
         limits = dict(torque_limit=config.torque_limit, rest_offset=criteria.max_com_offset,
                       min_com_height=config.thresholds.min_com_height_ratio * sim.nominal_com_z,
                       dt=args.dt, horizon=args.horizon, reaction_delay=args.reaction_delay)
