@@ -14,6 +14,9 @@ of one publisher gap-free from its first message, one joint state per control st
 Reported: memory per node over time and its growth after warm-up (the first quarter of the run,
 at least 60 s), the late-step fraction per sample and its first-half/second-half comparison,
 pushes and falls, the bag check. Numbers only: nothing is asserted.
+
+The run's log (and the bag, without --keep-bag) goes to a temporary folder. It is removed when
+the run ended normally with a complete bag, and kept, with its path printed, when it did not.
 """
 from __future__ import annotations
 
@@ -21,6 +24,7 @@ import argparse
 import json
 import os
 import random
+import shutil
 import sys
 import tempfile
 import time
@@ -90,6 +94,26 @@ def check_bag(path: Path) -> dict:
 
 
 def soak(args) -> dict:
+    """Run the soak in a temporary folder; remove the folder if the run passed, else keep it."""
+    work = Path(tempfile.mkdtemp(prefix='asim-soak-'))
+    try:
+        result = soak_in(args, work)
+    except BaseException:
+        print(f'[soak] stopped; the run log is kept in {work}', file=sys.stderr, flush=True)
+        raise
+    if passed(result):
+        shutil.rmtree(work, ignore_errors=True)
+    else:
+        print(f'[soak] the run failed; its log is kept in {work}', file=sys.stderr, flush=True)
+    return result
+
+
+def passed(result: dict) -> bool:
+    """The run ended normally and its bag is complete."""
+    return bool(result['bag'].get('complete')) and result['graph_exit_status'] == 0
+
+
+def soak_in(args, work: Path) -> dict:
     from asim_msgs.srv import Push
     from diagnostic_msgs.msg import DiagnosticArray
     from std_srvs.srv import Trigger
@@ -98,7 +122,6 @@ def soak(args) -> dict:
 
     rng = random.Random(args.seed)
     seconds = args.minutes * 60.0
-    work = Path(tempfile.mkdtemp(prefix='asim-soak-'))
     bag_dir = Path(args.keep_bag) if args.keep_bag else work / 'bags'
     graph = Graph(work, '--framework', args.framework, '--mode', 'realtime', '--bag-dir', str(bag_dir),
                   '--duration', str(seconds))
@@ -236,7 +259,7 @@ def main(argv=None) -> int:
         Path(args.json).write_text(json.dumps(result, indent=1) + '\n')
     if args.md:
         Path(args.md).write_text(text)
-    return 0 if result['bag'].get('complete') and result['graph_exit_status'] == 0 else 1
+    return 0 if passed(result) else 1
 
 
 if __name__ == '__main__':

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Soak run: the graph in realtime for MINUTES, recorded, pushed at random times; reports memory
 # per node and late steps over time and checks that the bag is complete.
-# Usage: scripts/soak.sh MINUTES [--framework F] [--seed N] [--sample S] [--json FILE] [--md FILE]
+# Usage: scripts/soak.sh MINUTES [--framework F] [--seed N] [--sample S] [--json FILE] [--md FILE] [--keep-bag DIR]
 #   e.g. scripts/soak.sh 10 --json results/soak.json --md results/soak.md
+# The log and the bag (without --keep-bag DIR) go to a temporary folder, kept only if the run fails.
 # Exit status 0 when the run ended normally and its bag is complete. The run uses a ROS domain
 # of its own.
 set -euo pipefail
