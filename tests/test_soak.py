@@ -1,5 +1,6 @@
 """scripts/soak.sh as a user runs it: a short realtime soak reports its figures and a complete bag,
-and leaves no temporary folder behind; a failed run keeps its folder and says where."""
+and leaves no temporary file behind (neither its own nor run.sh's); a failed run keeps its
+folder and says where."""
 from __future__ import annotations
 
 import json
@@ -28,6 +29,7 @@ def test_short_soak_reports_a_complete_bag_and_cleans_up(tmp_path):
     assert result['samples'] and all(s['rss_mb'] for s in result['samples'])
     assert 'Bag complete: True' in run.stdout
     assert not list(scratch.glob('asim-soak-*')), 'the passed run left its temporary folder'
+    assert not list(scratch.glob('asim-run-*')), "run.sh left its parameter file"
 
 
 def test_failed_soak_keeps_its_folder(tmp_path, monkeypatch, capsys):
