@@ -107,10 +107,12 @@ class Trials:
     def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str]):
         from asim_msgs.msg import RobotState
 
+        from asim_interface.robot_models import template_and_contact
         from asim_sim.graph import Graph, Probe
 
         self.framework = framework
         self.criteria = criteria
+        self.template, self.contact = template_and_contact()     # to judge the trials
         extra = [x for s in sets for x in ('--set', s)]
         # Nothing is recorded or watched: no markers either (they would only cost CPU).
         self.graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--no-record',
@@ -140,8 +142,6 @@ class Trials:
         import numpy as np
         from asim_msgs.srv import Push
         from std_srvs.srv import Trigger
-
-        from asim_interface.robot_models import template_and_contact
 
         request = Push.Request()
         request.body = case['body']
@@ -176,10 +176,9 @@ class Trials:
         if not window:
             return False, 'no robot state received after the push'
         t = np.array([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in window])
-        template, contact = template_and_contact()
         return self.criteria.assess(
-            t, [s.com_x - s.foot_x for s in window], [s.l_x / template.mass for s in window],
-            [s.fallen for s in window], push_end, contact.sole_centre, [s.foot_pitch for s in window])
+            t, [s.com_x - s.foot_x for s in window], [s.l_x / self.template.mass for s in window],
+            [s.fallen for s in window], push_end, self.contact.sole_centre, [s.foot_pitch for s in window])
 
 
 class InProcessTrials:
@@ -243,11 +242,11 @@ def bisect(trials: Trials, case: dict, resolution: float, upper: float, log) -> 
 
 def sweep_framework(framework: str, cases: list[dict], args_dict: dict, queue) -> dict:
     """Run in a child process: all cases for one framework on one graph."""
+    from asim_sim.balance import RecoveryCriteria
+
     stop_on_sigterm()
     with tempfile.TemporaryDirectory(prefix=f'asim-sweep-{framework}-') as tmp:
         make = InProcessTrials if args_dict['single_process'] else Trials
-        from asim_sim.balance import RecoveryCriteria
-
         criteria = RecoveryCriteria(settle_time=args_dict['settle'], max_foot_tilt_deg=args_dict['max_tilt'])
         trials = make(framework, Path(tmp), criteria, args_dict['sets'])
         try:
