@@ -25,7 +25,10 @@ die() { echo "[asim setup] ERROR: $*" >&2; exit 1; }
 mkdir -p "$ASIM_ROOT/log"
 if command -v flock >/dev/null; then
   exec 9>"$ASIM_ROOT/log/.asim-setup.lock"
-  flock 9
+  if ! flock -n 9; then
+    say "another setup is running in this workspace; waiting for it to finish"
+    flock 9
+  fi
 fi
 
 PYTHON="${ASIM_PYTHON:-python3}"

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import fcntl
 import os
+import select
 import subprocess
-import time
 from pathlib import Path
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
+WAITING = 'another setup is running'
 
 
 def test_a_second_setup_waits_for_the_first():
@@ -19,10 +20,13 @@ def test_a_second_setup_waits_for_the_first():
         waiting = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'setup.sh')],
                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
-            # Up to date, it would be done in well under a second; it must wait instead.
-            time.sleep(3.0)
-            assert waiting.poll() is None, waiting.communicate()[0]
+            # The script says it waits just before it blocks on the lock; an up-to-date setup
+            # that ignored the lock would run to its end without that line.
+            ready, _, _ = select.select([waiting.stdout], [], [], 60)
+            first = waiting.stdout.readline() if ready else ''
+            assert WAITING in first, f'no waiting message, first line: {first!r}'
+            assert waiting.poll() is None
         finally:
             fcntl.flock(held, fcntl.LOCK_UN)
-    output, _ = waiting.communicate(timeout=600)
-    assert waiting.returncode == 0, output
+    rest, _ = waiting.communicate(timeout=600)
+    assert waiting.returncode == 0, first + rest
