@@ -44,6 +44,8 @@ class ClosedLoop:
         self.steps = 0
         self.plan, self.plan_step = None, 0
         self.solve_ms: list[float] = []      # wall time of each MPC solve
+        self.unconverged = 0                 # solves whose plan was not used (the fallback was)
+        self.slack_active = 0                # solves whose plan needed contact slack
         self.control_ms: list[float] = []    # wall time of each torque (interface + wbc)
 
     def push(self, body: str, force, point, duration: float):
@@ -63,6 +65,8 @@ class ClosedLoop:
             start = time.perf_counter()
             self.plan = self.mpc.solve(x_lip0, x_task, self.contact.sole_centre)
             self.solve_ms.append(1e3 * (time.perf_counter() - start))
+            self.unconverged += not self.plan.converged
+            self.slack_active += self.plan.slack_active
             self.plan_step, elapsed = self.steps, 0.0
         x_lip, u_lip = self.plan.template_at(self.template, elapsed)
         start = time.perf_counter()

@@ -11,6 +11,8 @@
                                     (scripts/_closed_loop.py): MPC solve and torque times over
                                     12 s of balance with three pushes, free of the graph's
                                     scheduling (the --graph figures include it)
+  scripts/bench.py --mpc --set NODE.PARAM=VALUE
+                                    the same with a parameter of the packages' YAML changed
   scripts/bench.py ... --json FILE  also write the figures as JSON
 
 Each graph runs in its own ROS domain through scripts/run.sh and is torn down at the end.
@@ -188,11 +190,11 @@ MPC_BENCH_PUSHES = ((1.0, 'link3', (0.0, 0.0, 1.0), 4.0), (5.0, 'link3', (0.0, 0
 MPC_BENCH_SECONDS = 12.0
 
 
-def bench_mpc(framework: str) -> dict:
+def bench_mpc(framework: str, sets=()) -> dict:
     import numpy as np
     from _closed_loop import ClosedLoop
 
-    loop = ClosedLoop(framework)
+    loop = ClosedLoop(framework, sets)
     pushes = {int(round(t / loop.period)): (body, [j / 0.1, 0.0, 0.0], point, 0.1)
               for t, body, point, j in MPC_BENCH_PUSHES}
     fell = loop.run(int(round(MPC_BENCH_SECONDS / loop.period)), pushes)[-1].fallen
@@ -201,6 +203,8 @@ def bench_mpc(framework: str) -> dict:
                for q, p in (('p50', 50), ('p99', 99))}
     results['alone_mpc_solve_ms_max'] = round(float(solve.max()), 3)
     results['alone_mpc_solves'] = int(solve.size)
+    results['alone_mpc_unconverged'] = loop.unconverged
+    results['alone_mpc_slack_active'] = loop.slack_active
     results.update({f'alone_control_ms_{q}': round(float(np.percentile(control, p)), 3)
                     for q, p in (('p50', 50), ('p99', 99))})
     results['alone_fallen'] = str(fell)
@@ -218,16 +222,24 @@ def main():
     parser.add_argument('--lockstep-seconds', type=float, default=10.0,
                         help='simulated seconds of the --graph lockstep run (default 10)')
     parser.add_argument('--json', type=Path, help='write the figures to this JSON file')
+    parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                        help='--mpc only: override a parameter of the packages\' YAML (repeatable)')
     args = parser.parse_args()
     if not (args.sim or args.graph or args.mpc):
         parser.error('choose what to benchmark: --sim, --graph and/or --mpc')
+    if args.set and (args.sim or args.graph):
+        parser.error('--set applies to --mpc only')
     ensure_environment()
+    from asim_sim.params import override_error
+    for error in (override_error(item, ROOT) for item in args.set):
+        if error:
+            parser.error(f'--set {error}')
     results = {}
     with tempfile.TemporaryDirectory(prefix='asim-bench-') as tmp:
         if args.sim:
             results.update(bench_sim(args.seconds or 10.0, Path(tmp)))
         if args.mpc:
-            results.update(bench_mpc(args.framework))
+            results.update(bench_mpc(args.framework, args.set))
         if args.graph:
             results.update(bench_graph(args.seconds or 30.0, args.lockstep_seconds, args.framework, Path(tmp)))
     width = max(len(k) for k in results)

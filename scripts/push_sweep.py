@@ -332,7 +332,12 @@ def main():
     from asim_interface.template import capture_impulse_at_height, capture_impulse_limit
     from asim_sim.simulation import BalancerSim
     from asim_sim.balance import RecoveryCriteria
+    from asim_sim.params import override_error
 
+    errors = [e for e in (override_error(item, ROOT) for item in args.set) if e]
+    if errors:
+        print('\n'.join(f'push_sweep.py: error: --set {e}' for e in errors), file=sys.stderr)
+        return 2
     if args.settle is None:
         args.settle = RecoveryCriteria().settle_time
 

@@ -66,6 +66,11 @@ fi
 "$ASIM_ROOT/scripts/setup.sh"
 # shellcheck disable=SC1091
 source "$ASIM_ROOT/scripts/env.sh"
+# A node ignores a parameter it does not declare: a misspelt --set would leave the run at its
+# defaults without a word, so each is checked against the YAML files first.
+if [ "${#SETS[@]}" -gt 0 ]; then
+  python3 -m asim_sim.params --root "$ASIM_ROOT" "${SETS[@]}" || { echo "run.sh: see the --set errors above (try --help)" >&2; exit 2; }
+fi
 
 # The graph of each framework (the standard one has no approximate-simulation interface).
 if [ "$FRAMEWORK" = proposed ]; then NODES=(sim mpc interface wbc); else NODES=(sim mpc wbc); fi

@@ -27,3 +27,9 @@ def test_bench_needs_something_to_measure():
     run = subprocess.run([sys.executable, str(ROOT / 'scripts' / 'bench.py')], capture_output=True, text=True,
                          timeout=120)
     assert run.returncode == 2 and '--mpc' in run.stderr
+
+
+def test_a_misspelt_override_is_refused():
+    run = subprocess.run([sys.executable, str(ROOT / 'scripts' / 'bench.py'), '--mpc', '--set', 'mpc.max_iters=10'],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "no parameter 'max_iters'" in run.stderr, run.stdout + run.stderr

@@ -293,3 +293,11 @@ def test_a_parameter_out_of_range_stops_the_node_naming_it(graph_factory, node, 
     assert graph.wait(60) != 0
     log = graph.log()
     assert parameter in log and 'Traceback' not in log, log[-2000:]
+
+
+def test_a_misspelt_parameter_is_refused_before_any_node_starts(graph_factory):
+    # A node takes a parameter-file entry it does not declare without a word.
+    graph, _ = graph_factory('--duration', '2', '--set', 'mpc.horizon_step=10')
+    assert graph.wait(60) == 2
+    log = graph.log()
+    assert "mpc has no parameter 'horizon_step'" in log and 'framework=' not in log, log[-2000:]

@@ -45,6 +45,16 @@ def test_an_unknown_body_is_refused_before_any_trial(tmp_path):
     assert not (tmp_path / 'out').exists()
 
 
+def test_a_misspelt_override_is_refused_before_any_trial(tmp_path):
+    # Neither the nodes nor the single-process loop would notice it: the sweep would measure
+    # the defaults under the name of the change.
+    for mode in ([], ['--single-process']):
+        run = subprocess.run([sys.executable, str(SWEEP), *mode, '--set', 'mpc.cwc_margin=0.1',
+                              '--out', str(tmp_path / 'out')], capture_output=True, text=True, timeout=300)
+        assert run.returncode == 2 and "no parameter 'cwc_margin'" in run.stderr, run.stdout + run.stderr
+    assert not (tmp_path / 'out').exists()
+
+
 def test_single_process_sweep_brackets_the_limit(tmp_path):
     case = sweep(tmp_path, '--single-process', '--resolution', '0.5', timeout=600)
     for framework in ('proposed', 'standard'):

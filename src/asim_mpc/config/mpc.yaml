@@ -5,12 +5,12 @@ mpc:
     framework: proposed          # proposed: contact-aware with the task model; standard: LIP only
     replan_period: 0.01          # s of sim time between solves (100 Hz)
     horizon_steps: 40            # knots; with knot_dt the horizon is 3.0 s: a 1 s horizon ends before
-                                 # a large push is caught and lets the template drift (README, results)
+                                 # a large push is caught and lets the template drift (results/push_recovery.md)
     knot_dt: 0.075               # s
     cwc_method: tight            # tight (h*l_x_dot kept exact) or vertex (the poster's inner approximation)
     cwc_sole_margin: 0.0         # m; the task's CoP rows keep this far from heel and toe (the
                                  # template's CoP keeps the whole sole). 0.1 lifts the trunk's
-                                 # limits but leaves many plans unconverged (README, results)
+                                 # limits but leaves many plans unconverged (results/push_recovery.md)
     weight_com_x: 100.0          # 1/m^2, CoM over the support centre
     weight_l_x: 1.0              # 1/(N*s)^2, template at rest
     weight_u_lip: 10.0           # 1/m^2, CoP near the support centre

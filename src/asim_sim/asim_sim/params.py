@@ -90,6 +90,43 @@ NODE_PACKAGES = {'sim': 'asim_sim', 'mpc': 'asim_mpc', 'interface': 'asim_interf
 SHARED_FILES = {'mpc': [('asim_interface', 'interface')]}
 
 
+# Parameters that scripts/run.sh sets from its own options, and the recorder's (it has no YAML):
+# names an override may use besides the YAML's.
+RUN_PARAMETERS = {
+    'all': {'framework', 'mode', 'use_sim_time'},
+    'sim': {'duration', 'lockstep_nodes', 'viewer'},
+    'recorder': {'bag_path', 'bag_dir', 'layout', 'topics', 'queue_depth', 'compression', 'chunk_size'},
+}
+
+
+def override_error(item: str, source_root: Path | None = None) -> str:
+    """Why the override NODE.PARAM=VALUE would not set a parameter, or '' if it would.
+
+    The nodes take a parameter file entry they do not declare without a word, so a misspelt
+    override would leave a run at its defaults: it is checked against the YAML files."""
+    import yaml
+
+    target, equals, value = item.partition('=')
+    who, dot, name = target.partition('.')
+    if not (equals and dot and who and name):
+        return f'{item!r} is not NODE.PARAM=VALUE'
+    nodes = [*NODE_PACKAGES, 'recorder']
+    if who not in (*nodes, 'all'):
+        return f'{item!r}: unknown node {who!r} (one of {", ".join(nodes)}, or all)'
+    try:
+        yaml.safe_load(value)
+    except yaml.YAMLError as exc:
+        return f'{item!r}: the value is not YAML ({str(exc).splitlines()[0]})'
+    known = set(RUN_PARAMETERS['all'])
+    for node in (nodes if who == 'all' else [who]):
+        known |= RUN_PARAMETERS.get(node, set())
+        if node in NODE_PACKAGES:
+            known |= yaml_parameters(node, (), source_root).keys()
+    if name not in known:
+        return f'{item!r}: {who} has no parameter {name!r}'
+    return ''
+
+
 def yaml_parameters(node: str, overrides=(), source_root: Path | None = None) -> dict:
     """The parameters `node` gets from scripts/run.sh's YAML files, then NODE.PARAM=VALUE
     overrides (`all.PARAM` for every node): for ROS-free code (scripts/push_sweep.py
@@ -108,3 +145,23 @@ def yaml_parameters(node: str, overrides=(), source_root: Path | None = None) ->
         if who in (node, 'all'):
             params[name] = yaml.safe_load(value)
     return params
+
+
+def main(argv=None) -> int:
+    """python -m asim_sim.params [--root CHECKOUT] NODE.PARAM=VALUE ...: exit 2 with the reasons
+    if an override names no parameter (scripts/run.sh checks its --set options this way, against
+    the YAML files of its checkout)."""
+    import sys
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    root = None
+    if args[:1] == ['--root'] and len(args) >= 2:
+        root, args = Path(args[1]), args[2:]
+    errors = [e for e in (override_error(item, root) for item in args) if e]
+    for error in errors:
+        print(f'--set {error}', file=sys.stderr)
+    return 2 if errors else 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from asim_sim.params import yaml_parameters
+from asim_sim.params import main, override_error, yaml_parameters
 from asim_sim.simulation import SimConfig
 
 
@@ -33,3 +33,24 @@ def test_sim_config_from_the_yaml():
     assert config.initial_posture == tuple(params['initial_posture'])
     with pytest.raises(ValueError, match='physics_dt'):
         SimConfig.from_parameters({**params, 'physics_dt': -1.0})
+
+
+def test_an_override_must_name_a_parameter_of_the_yaml():
+    for good in ('mpc.max_iter=3000', 'all.torque_limit=80', 'all.friction=0.3', 'sim.duration=2',
+                 'sim.initial_posture=[0.1,0,-0.78,0.78]', 'recorder.bag_path=x.mcap', 'wbc.framework=standard'):
+        assert override_error(good) == '', good
+    for bad, why in (('mpc.max_iters=3000', "mpc has no parameter 'max_iters'"),
+                     ('wbc.horizon_steps=10', "wbc has no parameter 'horizon_steps'"),   # the mpc's
+                     ('all.nothing=1', "all has no parameter 'nothing'"),
+                     ('planner.max_iter=1', "unknown node 'planner'"),
+                     ('mpc.max_iter', 'is not NODE.PARAM=VALUE'),
+                     ('max_iter=3', 'is not NODE.PARAM=VALUE'),
+                     ('mpc.weight_l_x=[1', 'the value is not YAML')):
+        assert why in override_error(bad), bad
+
+
+def test_the_override_check_exits_2_naming_each_bad_one(capsys):
+    assert main(['mpc.max_iter=10']) == 0
+    assert main(['mpc.max_iter=10', 'mpc.bogus=1', 'wbc.kp=2']) == 2
+    err = capsys.readouterr().err
+    assert "'bogus'" in err and "'kp'" in err and 'max_iter' not in err
