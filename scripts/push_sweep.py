@@ -25,10 +25,12 @@ explore parameters before measuring them in the graph (the results are not the g
 
 Writes a markdown table, a PNG (recovered and failed trials against impulse, J_LIP marked) and,
 with --json, {"cases": [{"body", "point", "direction", "duration", "proposed_max_impulse",
-"standard_max_impulse", "j_lip", "j_lip_at_point", "resolution", "max_foot_tilt_deg"}]}
-(impulses in N*s; j_lip_at_point = J_LIP h / H, the impulse at the push point's height H that
-gives the robot as much angular momentum about the ground as J_LIP at the CoM height h;
-max_foot_tilt_deg is --max-tilt, null without it).
+"standard_max_impulse", "j_lip", "j_lip_at_point", "resolution", "max_foot_tilt_deg"}],
+"settings": {"single_process", "overrides"}} (impulses in N*s; j_lip_at_point = J_LIP h / H,
+the impulse at the push point's height H that gives the robot as much angular momentum about
+the ground as J_LIP at the CoM height h; max_foot_tilt_deg is --max-tilt, null without it;
+overrides: the --set options). The table says so too when the trials were single-process or
+parameters were changed.
 """
 from __future__ import annotations
 
@@ -273,7 +275,8 @@ def write_outputs(cases, results, args, j_lip, j_lip_at_points):
             row[f'{fw}_trials'] = results[fw][i]['history'] if fw in results else []
         rows.append(row)
     json_path = args.json or args.out / 'push_sweep.json'
-    json_path.write_text(json.dumps({'cases': rows}, indent=2) + '\n')
+    how = {'single_process': bool(args.single_process), 'overrides': list(args.set)}
+    json_path.write_text(json.dumps({'cases': rows, 'settings': how}, indent=2) + '\n')
 
     lines = ['| body | point (m, body frame) | direction | duration (s) | proposed (N·s) | standard (N·s) '
              '| proposed / standard | J_LIP (N·s) | J_LIP at the push height (N·s) |',
@@ -290,6 +293,13 @@ def write_outputs(cases, results, args, j_lip, j_lip_at_points):
                  f'{args.settle} s after the push. J_LIP at the push height = J_LIP h / H: the impulse at '
                  f'the push point (height H at the nominal posture) that brings the robot as much '
                  f'angular momentum about the ground as J_LIP at the CoM height h.')
+    if args.single_process:
+        lines.append('')
+        lines.append('Single-process trials (`--single-process`: the same controllers without ROS).')
+    if args.set:
+        lines.append('')
+        lines.append('Parameters changed from the packages\' YAML: '
+                     + ', '.join(f'`{item}`' for item in args.set) + '.')
     (args.out / 'push_sweep.md').write_text('\n'.join(lines) + '\n')
 
     import matplotlib

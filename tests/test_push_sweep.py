@@ -25,6 +25,8 @@ def sweep(tmp_path: Path, *args: str, timeout: float) -> dict:
     result = json.loads((out / 'push_sweep.json').read_text())
     assert len(result['cases']) == 1 and FIELDS <= set(result['cases'][0])
     case = result['cases'][0]
+    assert result['settings'] == {'single_process': '--single-process' in args,
+                                  'overrides': [args[i + 1] for i, a in enumerate(args) if a == '--set']}
     # The top of link3 (2.25 m at the nominal posture) is above the CoM (1.93 m).
     assert 0.8 * case['j_lip'] < case['j_lip_at_point'] < case['j_lip']
     return case
@@ -53,6 +55,13 @@ def test_a_misspelt_override_is_refused_before_any_trial(tmp_path):
                               '--out', str(tmp_path / 'out')], capture_output=True, text=True, timeout=300)
         assert run.returncode == 2 and "no parameter 'cwc_margin'" in run.stderr, run.stdout + run.stderr
     assert not (tmp_path / 'out').exists()
+
+
+def test_the_outputs_say_how_the_trials_ran(tmp_path):
+    sweep(tmp_path, '--single-process', '--frameworks', 'standard', '--max-impulse', '3',
+          '--set', 'wbc.posture_kp=50', timeout=300)
+    table = (tmp_path / 'out' / 'push_sweep.md').read_text()
+    assert 'Single-process trials' in table and '`wbc.posture_kp=50`' in table
 
 
 def test_single_process_sweep_brackets_the_limit(tmp_path):
