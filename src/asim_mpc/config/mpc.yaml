@@ -9,8 +9,9 @@ mpc:
     knot_dt: 0.075               # s
     cwc_method: tight            # tight (h*l_x_dot kept exact) or vertex (the poster's inner approximation)
     cwc_sole_margin: 0.0         # m; the task's CoP rows keep this far from heel and toe (the
-                                 # template's CoP keeps the whole sole). 0.1 lifts the trunk's
-                                 # limits but leaves many plans unconverged (results/push_recovery.md)
+                                 # template's CoP keeps the whole sole). 0.2 (with max_iter 20000)
+                                 # lifts the trunk's push limits by 0.75 N*s, but plans then need
+                                 # slack and the solve p99 grows to ~46 ms (results/push_recovery.md)
     weight_com_x: 100.0          # 1/m^2, CoM over the support centre
     weight_l_x: 1.0              # 1/(N*s)^2, template at rest
     weight_u_lip: 10.0           # 1/m^2, CoP near the support centre
