@@ -90,12 +90,11 @@ NODE_PACKAGES = {'sim': 'asim_sim', 'mpc': 'asim_mpc', 'interface': 'asim_interf
 SHARED_FILES = {'mpc': [('asim_interface', 'interface')]}
 
 
-# Parameters that scripts/run.sh sets from its own options, and the recorder's (it has no YAML):
-# names an override may use besides the YAML's.
+# Parameters that scripts/run.sh sets from its own options: names an override may use besides
+# the YAML's (and the recorder's, which has no YAML).
 RUN_PARAMETERS = {
     'all': {'framework', 'mode', 'use_sim_time'},
     'sim': {'duration', 'lockstep_nodes', 'viewer'},
-    'recorder': {'bag_path', 'bag_dir', 'layout', 'topics', 'queue_depth', 'compression', 'chunk_size'},
 }
 
 
@@ -117,11 +116,13 @@ def override_error(item: str, source_root: Path | None = None) -> str:
         yaml.safe_load(value)
     except yaml.YAMLError as exc:
         return f'{item!r}: the value is not YAML ({str(exc).splitlines()[0]})'
+    from asim_sim.recorder_node import RECORDER_DEFAULTS
+
     known = set(RUN_PARAMETERS['all'])
     for node in (nodes if who == 'all' else [who]):
         known |= RUN_PARAMETERS.get(node, set())
-        if node in NODE_PACKAGES:
-            known |= yaml_parameters(node, (), source_root).keys()
+        known |= (RECORDER_DEFAULTS.keys() if node == 'recorder'
+                  else yaml_parameters(node, (), source_root).keys())
     if name not in known:
         return f'{item!r}: {who} has no parameter {name!r}'
     return ''

@@ -305,8 +305,16 @@ def _hash(info) -> str:
     return '' if text == 'INVALID' else text
 
 
-def _declare(node, name, default):
-    return node.declare_parameter(name, default).value
+# The recorder's parameters and their defaults (it has no YAML file; run.sh sets bag_path).
+RECORDER_DEFAULTS = {
+    'framework': 'unknown', 'layout': 'file', 'bag_path': '', 'bag_dir': 'bags', 'topics': DEFAULT_TOPICS,
+    'queue_depth': 5000, 'compression': 'zstd', 'chunk_size': 1024 * 1024, 'flush_period': 0.5,
+    'poll_period': 0.005, 'graph_period': 1.0, 'linger_idle': 0.25, 'linger_max': 3.0,
+}
+
+
+def _declare(node, name):
+    return node.declare_parameter(name, RECORDER_DEFAULTS[name]).value
 
 
 def main(args=None) -> int:
@@ -326,19 +334,19 @@ def main(args=None) -> int:
     writer = None
     code = 0
     try:
-        framework = str(_declare(node, 'framework', 'unknown'))
-        layout = str(_declare(node, 'layout', 'file'))
-        bag_path = str(_declare(node, 'bag_path', ''))
-        bag_dir = str(_declare(node, 'bag_dir', 'bags'))
-        specs = list(_declare(node, 'topics', DEFAULT_TOPICS))
-        queue_depth = int(_declare(node, 'queue_depth', 5000))
-        compression = str(_declare(node, 'compression', 'zstd'))
-        chunk_size = int(_declare(node, 'chunk_size', 1024 * 1024))
-        flush_period = float(_declare(node, 'flush_period', 0.5))
-        poll_period = float(_declare(node, 'poll_period', 0.005))
-        graph_period = float(_declare(node, 'graph_period', 1.0))
-        linger_idle = float(_declare(node, 'linger_idle', 0.25))
-        linger_max = float(_declare(node, 'linger_max', 3.0))
+        framework = str(_declare(node, 'framework'))
+        layout = str(_declare(node, 'layout'))
+        bag_path = str(_declare(node, 'bag_path'))
+        bag_dir = str(_declare(node, 'bag_dir'))
+        specs = list(_declare(node, 'topics'))
+        queue_depth = int(_declare(node, 'queue_depth'))
+        compression = str(_declare(node, 'compression'))
+        chunk_size = int(_declare(node, 'chunk_size'))
+        flush_period = float(_declare(node, 'flush_period'))
+        poll_period = float(_declare(node, 'poll_period'))
+        graph_period = float(_declare(node, 'graph_period'))
+        linger_idle = float(_declare(node, 'linger_idle'))
+        linger_max = float(_declare(node, 'linger_max'))
 
         path = Path(bag_path) if bag_path else bag.default_bag_path(bag_dir, framework,
                                                                     layout=layout)

@@ -37,7 +37,8 @@ def test_sim_config_from_the_yaml():
 
 def test_an_override_must_name_a_parameter_of_the_yaml():
     for good in ('mpc.max_iter=3000', 'all.torque_limit=80', 'all.friction=0.3', 'sim.duration=2',
-                 'sim.initial_posture=[0.1,0,-0.78,0.78]', 'recorder.bag_path=x.mcap', 'wbc.framework=standard'):
+                 'sim.initial_posture=[0.1,0,-0.78,0.78]', 'recorder.bag_path=x.mcap', 'recorder.linger_max=5.0',
+                 'wbc.framework=standard'):
         assert override_error(good) == '', good
     for bad, why in (('mpc.max_iters=3000', "mpc has no parameter 'max_iters'"),
                      ('wbc.horizon_steps=10', "wbc has no parameter 'horizon_steps'"),   # the mpc's
