@@ -113,19 +113,29 @@ def override_error(item: str, source_root: Path | None = None) -> str:
     if who not in (*nodes, 'all'):
         return f'{item!r}: unknown node {who!r} (one of {", ".join(nodes)}, or all)'
     try:
-        yaml.safe_load(value)
+        parsed = yaml.safe_load(value)
     except yaml.YAMLError as exc:
         return f'{item!r}: the value is not YAML ({str(exc).splitlines()[0]})'
     from asim_sim.recorder_node import RECORDER_DEFAULTS
 
     known = set(RUN_PARAMETERS['all'])
+    current = {}
     for node in (nodes if who == 'all' else [who]):
         known |= RUN_PARAMETERS.get(node, set())
-        known |= (RECORDER_DEFAULTS.keys() if node == 'recorder'
-                  else yaml_parameters(node, (), source_root).keys())
+        values = RECORDER_DEFAULTS if node == 'recorder' else yaml_parameters(node, (), source_root)
+        known |= values.keys()
+        current.update(values)
     if name not in known:
         return f'{item!r}: {who} has no parameter {name!r}'
+    if _is_number(current.get(name)) and not _is_number(parsed):
+        # YAML reads 1e-4 as a string; the node would refuse it, the single-process loop crash.
+        return (f'{item!r}: {name} is a number, and YAML reads {value!r} as {type(parsed).__name__}'
+                + (' (write exponents with a decimal point, e.g. 1.0e-4)' if isinstance(parsed, str) else ''))
     return ''
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def yaml_parameters(node: str, overrides=(), source_root: Path | None = None) -> dict:

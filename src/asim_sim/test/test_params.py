@@ -46,7 +46,9 @@ def test_an_override_must_name_a_parameter_of_the_yaml():
                      ('planner.max_iter=1', "unknown node 'planner'"),
                      ('mpc.max_iter', 'is not NODE.PARAM=VALUE'),
                      ('max_iter=3', 'is not NODE.PARAM=VALUE'),
-                     ('mpc.weight_l_x=[1', 'the value is not YAML')):
+                     ('mpc.weight_l_x=[1', 'the value is not YAML'),
+                     ('mpc.eps_rel=1e-4', 'decimal point'),          # YAML: a string
+                     ('all.torque_limit=high', 'torque_limit is a number')):
         assert why in override_error(bad), bad
 
 
