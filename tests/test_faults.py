@@ -8,6 +8,7 @@ import os
 import random
 import signal
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +20,8 @@ from sensor_msgs.msg import JointState
 from asim_sim.graph import unique_domain_id
 from asim_sim.messages import ns_from_stamp, stamp_from_ns, stamp_ns
 from asim_sim.robot import ACTUATED_JOINTS
+
+ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 
 PROBE = f'test_probe_{os.getpid()}'
 NODES = ('sim', 'mpc', 'interface', 'wbc')
@@ -293,6 +296,17 @@ def test_a_parameter_out_of_range_stops_the_node_naming_it(graph_factory, node, 
     assert graph.wait(60) != 0
     log = graph.log()
     assert parameter in log and 'Traceback' not in log, log[-2000:]
+
+
+def test_the_parameters_run_sh_writes_pass_its_own_check():
+    # run.sh writes some parameters itself (framework, mode, the bag path...); a --set of one
+    # of them must not be refused, so the check has to know each.
+    import re
+    from asim_sim.params import known_parameters
+    written = set(re.findall(r'echo "    ([a-z_]+): ', (ROOT / 'scripts' / 'run.sh').read_text()))
+    assert {'framework', 'mode', 'duration', 'bag_path'} <= written
+    known = set().union(*(known_parameters(n, ROOT)[0] for n in ('sim', 'mpc', 'interface', 'wbc', 'markers', 'recorder')))
+    assert written <= known, written - known
 
 
 def test_a_misspelt_parameter_is_refused_before_any_node_starts(graph_factory):

@@ -90,12 +90,9 @@ NODE_PACKAGES = {'sim': 'asim_sim', 'mpc': 'asim_mpc', 'interface': 'asim_interf
 SHARED_FILES = {'mpc': [('asim_interface', 'interface')]}
 
 
-# Parameters that scripts/run.sh sets from its own options: names an override may use besides
-# the YAML's (and the recorder's, which has no YAML).
-RUN_PARAMETERS = {
-    'all': {'framework', 'mode', 'use_sim_time'},
-    'sim': {'duration', 'lockstep_nodes', 'viewer'},
-}
+# Parameters that scripts/run.sh gives every node from its own options, whether or not the
+# node's YAML has them: names an override may use besides the YAML's (and the recorder's).
+RUN_PARAMETERS = {'framework', 'mode', 'use_sim_time'}
 
 
 def override_error(item: str, source_root: Path | None = None) -> str:
@@ -116,14 +113,11 @@ def override_error(item: str, source_root: Path | None = None) -> str:
         parsed = yaml.safe_load(value)
     except yaml.YAMLError as exc:
         return f'{item!r}: the value is not YAML ({str(exc).splitlines()[0]})'
-    from asim_sim.recorder_node import RECORDER_DEFAULTS
-
-    known = set(RUN_PARAMETERS['all'])
+    known = set()
     current = {}
     for node in (nodes if who == 'all' else [who]):
-        known |= RUN_PARAMETERS.get(node, set())
-        values = RECORDER_DEFAULTS if node == 'recorder' else yaml_parameters(node, (), source_root)
-        known |= values.keys()
+        names, values = known_parameters(node, source_root)
+        known |= names
         current.update(values)
     if name not in known:
         return f'{item!r}: {who} has no parameter {name!r}'
@@ -132,6 +126,14 @@ def override_error(item: str, source_root: Path | None = None) -> str:
         return (f'{item!r}: {name} is a number, and YAML reads {value!r} as {type(parsed).__name__}'
                 + (' (write exponents with a decimal point, e.g. 1.0e-4)' if isinstance(parsed, str) else ''))
     return ''
+
+
+def known_parameters(node: str, source_root: Path | None = None) -> tuple[set, dict]:
+    """(every parameter name `node` takes, the values its files or defaults give them)."""
+    from asim_sim.recorder_node import RECORDER_DEFAULTS
+
+    values = RECORDER_DEFAULTS if node == 'recorder' else yaml_parameters(node, (), source_root)
+    return RUN_PARAMETERS | values.keys(), values
 
 
 def _is_number(value) -> bool:
