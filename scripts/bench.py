@@ -230,10 +230,10 @@ def main():
     if args.set and (args.sim or args.graph):
         parser.error('--set applies to --mpc only')
     ensure_environment()
-    from asim_sim.params import override_error
-    for error in (override_error(item, ROOT) for item in args.set):
-        if error:
-            parser.error(f'--set {error}')
+    from asim_sim.params import override_errors
+    errors = override_errors(args.set, ROOT)
+    if errors:
+        parser.error('; '.join(errors))
     results = {}
     with tempfile.TemporaryDirectory(prefix='asim-bench-') as tmp:
         if args.sim:

@@ -342,11 +342,11 @@ def main():
     from asim_interface.template import capture_impulse_at_height, capture_impulse_limit
     from asim_sim.simulation import BalancerSim
     from asim_sim.balance import RecoveryCriteria
-    from asim_sim.params import override_error
+    from asim_sim.params import override_errors
 
-    errors = [e for e in (override_error(item, ROOT) for item in args.set) if e]
+    errors = override_errors(args.set, ROOT)
     if errors:
-        print('\n'.join(f'push_sweep.py: error: --set {e}' for e in errors), file=sys.stderr)
+        print('\n'.join(f'push_sweep.py: error: {e}' for e in errors), file=sys.stderr)
         return 2
     if args.settle is None:
         args.settle = RecoveryCriteria().settle_time

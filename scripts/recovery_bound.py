@@ -119,11 +119,11 @@ def run_case(case: dict, args, log) -> dict:
     # The symbols depend on the push point only (the force is an argument): built once per case.
     anchor = AnchorModel(Push(case['body'], tuple(case['point']), 0.0, case['duration']), contact)
     anchor.check()
+    limits = dict(torque_limit=config.torque_limit, rest_offset=criteria.max_com_offset,
+                  min_com_height=config.thresholds.min_com_height_ratio * sim.nominal_com_z,
+                  dt=args.dt, horizon=args.horizon, reaction_delay=args.reaction_delay)
     for impulse in sorted(args.impulses):
         push = Push(case['body'], tuple(case['point']), sign * impulse / case['duration'], case['duration'])
-        limits = dict(torque_limit=config.torque_limit, rest_offset=criteria.max_com_offset,
-                      min_com_height=config.thresholds.min_com_height_ratio * sim.nominal_com_z,
-                      dt=args.dt, horizon=args.horizon, reaction_delay=args.reaction_delay)
         started = time.monotonic()
         plan = plan_recovery(anchor, push, contact, config.initial_posture, guess=guess, **limits)
         if plan is None and guess is not None:

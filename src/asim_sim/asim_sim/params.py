@@ -102,9 +102,8 @@ def override_error(item: str, source_root: Path | None = None) -> str:
     override would leave a run at its defaults: it is checked against the YAML files."""
     import yaml
 
-    target, equals, value = item.partition('=')
-    who, dot, name = target.partition('.')
-    if not (equals and dot and who and name):
+    who, name, value = _split_override(item)
+    if not (who and name and value is not None):
         return f'{item!r} is not NODE.PARAM=VALUE'
     nodes = [*NODE_PACKAGES, 'recorder']
     if who not in (*nodes, 'all'):
@@ -126,6 +125,18 @@ def override_error(item: str, source_root: Path | None = None) -> str:
         return (f'{item!r}: {name} is a number, and YAML reads {value!r} as {type(parsed).__name__}'
                 + (' (write exponents with a decimal point, e.g. 1.0e-4)' if isinstance(parsed, str) else ''))
     return ''
+
+
+def override_errors(items, source_root: Path | None = None) -> list[str]:
+    """One line per override of `items` that would not set a parameter (see override_error)."""
+    return [f'--set {e}' for e in (override_error(item, source_root) for item in items) if e]
+
+
+def _split_override(item: str) -> tuple[str, str, str | None]:
+    """NODE.PARAM=VALUE as (NODE, PARAM, VALUE); VALUE None without '='."""
+    target, equals, value = item.partition('=')
+    who, _, name = target.partition('.')
+    return who, name, value if equals else None
 
 
 def known_parameters(node: str, source_root: Path | None = None) -> tuple[set, dict]:
@@ -153,8 +164,7 @@ def yaml_parameters(node: str, overrides=(), source_root: Path | None = None) ->
         for key in ('/**', node):
             params.update((sections.get(key) or {}).get('ros__parameters', {}))
     for item in overrides:
-        target, _, value = item.partition('=')
-        who, _, name = target.partition('.')
+        who, name, value = _split_override(item)
         if who in (node, 'all'):
             params[name] = yaml.safe_load(value)
     return params
@@ -170,9 +180,9 @@ def main(argv=None) -> int:
     root = None
     if args[:1] == ['--root'] and len(args) >= 2:
         root, args = Path(args[1]), args[2:]
-    errors = [e for e in (override_error(item, root) for item in args) if e]
+    errors = override_errors(args, root)
     for error in errors:
-        print(f'--set {error}', file=sys.stderr)
+        print(error, file=sys.stderr)
     return 2 if errors else 0
 
 
