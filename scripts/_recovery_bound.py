@@ -251,7 +251,7 @@ def replay(plan: RecoveryPlan, push: Push, sim, criteria, kp, kd, anchor: Anchor
     start = sim.time
     sim.start_push(push.body, (push.force_x, 0.0, 0.0), push.point, push.duration)
     end = push.duration + criteria.settle_time + 0.1
-    t_log, com_x, com_speed, fallen, tilt = [], [], [], [], []
+    truths = []
     hold = None
     while sim.time - start < end:
         q_ref, v_ref, tau = plan.reference(sim.time - start)
@@ -266,13 +266,9 @@ def replay(plan: RecoveryPlan, push: Push, sim, criteria, kp, kd, anchor: Anchor
                 tau = tau + kp * (q_ref - sim.joint_positions()) + kd * (v_ref - sim.joint_velocities())
             sim.step(tau)
             truth = sim.ground_truth()
-        # As push_sweep's trials: the moving CoM relative to the foot, its speed, the tilt.
-        t_log.append(truth.time)
-        com_x.append(truth.com[0] - truth.foot[0])
-        com_speed.append(truth.l[0] / anchor.mass)
-        fallen.append(truth.fallen)
-        tilt.append(truth.foot[2])
+        truths.append(truth)
         if truth.fallen:
             break
-    ok, why = criteria.assess(t_log, com_x, com_speed, fallen, start + push.duration, centre, tilt)
-    return ok, why, float(np.degrees(np.max(np.abs(tilt))))
+    # Judged as push_sweep's trials are.
+    ok, why = criteria.assess_ground_truth(truths, start + push.duration, centre, anchor.mass)
+    return ok, why, float(np.degrees(max(abs(g.foot[2]) for g in truths)))

@@ -203,12 +203,7 @@ class InProcessTrials:
         push_end = loop.sim.time + push_step * loop.period + case['duration']
         push = (case['body'], [force, 0.0, 0.0], case['point'], case['duration'])
         truths = loop.run(steps, {push_step: push})
-        t = [truth.time for truth in truths]
-        com_x = [truth.com[0] - truth.foot[0] for truth in truths]
-        speed = [truth.l[0] / loop.template.mass for truth in truths]
-        fallen = [truth.fallen for truth in truths]
-        tilt = [truth.foot[2] for truth in truths]
-        return self.criteria.assess(t, com_x, speed, fallen, push_end, loop.contact.sole_centre, tilt)
+        return self.criteria.assess_ground_truth(truths, push_end, loop.contact.sole_centre, loop.template.mass)
 
 
 def bisect(trials: Trials, case: dict, resolution: float, upper: float, log) -> tuple[float, list]:

@@ -52,6 +52,13 @@ class RecoveryCriteria:
     max_com_offset: float = 0.05
     max_foot_tilt_deg: float | None = None
 
+    def assess_ground_truth(self, truths, push_end: float, centre: float, moving_mass: float) -> tuple[bool, str]:
+        """`assess` on the simulator's ground truth samples (BalancerSim.ground_truth()): the
+        moving CoM relative to the foot, its speed from the linear momentum, the foot's tilt."""
+        return self.assess([g.time for g in truths], [g.com[0] - g.foot[0] for g in truths],
+                           [g.l[0] / moving_mass for g in truths], [g.fallen for g in truths],
+                           push_end, centre, [g.foot[2] for g in truths])
+
     def assess(self, t, com_x, com_speed, fallen, push_end: float, centre: float = 0.0,
                foot_tilt=None) -> tuple[bool, str]:
         """(recovered, why) from a run's samples: time t (s), CoM x (m) and speed (m/s), the

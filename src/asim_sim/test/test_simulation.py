@@ -80,6 +80,22 @@ def test_recovery_criteria_with_and_without_a_flat_sole():
     assert not ok and 'not back at rest' in why
 
 
+def test_recovery_criteria_read_the_simulators_ground_truth():
+    sim = BalancerSim()
+    truths = []
+    for _ in range(50):
+        sim.step(np.zeros(4))        # no torque: the robot starts to fall, not yet fallen
+        truths.append(sim.ground_truth())
+    mass = 4.0
+    strict = RecoveryCriteria(settle_time=0.0, max_com_speed=1e-6, max_foot_tilt_deg=0.5)
+    expected = strict.assess([g.time for g in truths], [g.com[0] - g.foot[0] for g in truths],
+                             [g.l[0] / mass for g in truths], [g.fallen for g in truths], truths[0].time,
+                             0.0, [g.foot[2] for g in truths])
+    assert strict.assess_ground_truth(truths, truths[0].time, 0.0, mass) == expected
+    lenient = RecoveryCriteria(settle_time=0.0, max_com_speed=10.0, max_com_offset=1.0)
+    assert lenient.assess_ground_truth(truths, truths[0].time, 0.0, mass)[0]
+
+
 def test_uncontrolled_robot_falls_and_reset_restores(sim):
     sim.config.initial_posture = (0.02, 0.0, -math.pi / 4, math.pi / 4)
     sim.reset()
