@@ -47,6 +47,10 @@ class ClosedLoop:
         self.unconverged = 0                 # solves whose plan was not used (the fallback was)
         self.slack_active = 0                # solves whose plan needed contact slack
         self.control_ms: list[float] = []    # wall time of each torque (interface + wbc)
+        # Control periods whose commanded u_task leaves the exact CWC by more than the interface
+        # node's tolerance (proposed only: the standard QP imposes the CWC on what it realises).
+        self.outside_cwc = 0
+        self.contact_tolerance = params['interface']['contact_tolerance']
 
     def push(self, body: str, force, point, duration: float):
         """A push starting with the next step."""
@@ -54,7 +58,8 @@ class ClosedLoop:
 
     def step(self):
         """One control period; the ground truth after it."""
-        from asim_interface.template import ILX, IX
+        from asim_interface.cwc import satisfies_exact_cwc
+        from asim_interface.template import ILX, IX, IZ
         from asim_mpc.template_mpc import template_start
 
         q, v = self.sim.joint_positions(), self.sim.joint_velocities()
@@ -71,11 +76,15 @@ class ClosedLoop:
         x_lip, u_lip = self.plan.template_at(self.template, elapsed)
         start = time.perf_counter()
         if self.framework == 'proposed':
-            tau = self.controller.compute(q, v, self.design.u_task(x_task, x_lip, u_lip)).tau
+            u_task = self.design.u_task(x_task, x_lip, u_lip)
+            tau = self.controller.compute(q, v, u_task).tau
         else:
             tau = self.controller.compute(q, v, float(x_lip[IX]), float(x_lip[ILX]),
                                           self.template.omega ** 2 * (float(x_lip[IX]) - u_lip)).tau
         self.control_ms.append(1e3 * (time.perf_counter() - start))
+        if self.framework == 'proposed':
+            self.outside_cwc += not satisfies_exact_cwc(x_task[[IX, IZ]], u_task[[1, 2]], u_task[0],
+                                                        self.contact, self.contact_tolerance)
         self.sim.step(tau)
         self.steps += 1
         return self.sim.ground_truth()

@@ -33,3 +33,22 @@ def test_a_misspelt_override_is_refused():
     run = subprocess.run([sys.executable, str(ROOT / 'scripts' / 'bench.py'), '--mpc', '--set', 'mpc.max_iters=10'],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 2 and "no parameter 'max_iters'" in run.stderr, run.stdout + run.stderr
+
+
+def test_the_closed_loop_counts_commanded_momentum_rates_outside_the_contact_cone():
+    """At rest the proposed framework commands momentum rates inside the exact CWC; right after
+    a 4 N*s push on the trunk the softened first knot lets the command leave it (bench --mpc's
+    alone_control_outside_cwc)."""
+    sys.path.insert(0, str(ROOT / 'scripts'))
+    try:
+        from _closed_loop import ClosedLoop
+    finally:
+        sys.path.remove(str(ROOT / 'scripts'))
+    loop = ClosedLoop('proposed')
+    calm = int(round(0.5 / loop.period))
+    loop.run(calm)
+    assert loop.outside_cwc == 0
+    push = ('link3', [40.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.1)
+    truths = loop.run(int(round(1.0 / loop.period)), {0: push})
+    assert not truths[-1].fallen
+    assert 0 < loop.outside_cwc < len(truths)

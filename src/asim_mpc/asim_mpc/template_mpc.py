@@ -67,10 +67,10 @@ class MpcConfig:
     framework: str = 'proposed'
     cwc_method: str = 'tight'
     # m kept free at the heel and the toe by the CoP rows of the task's CWC (the template's CoP
-    # keeps the whole sole). A smaller cone is still an inner approximation and leaves the
-    # anchor room for what it does not realise exactly; 0.2 m lifts the trunk's push limits,
-    # but the QP then needs slack after moderate pushes and thousands of iterations
-    # (results/push_recovery.md).
+    # keeps the whole sole). A smaller cone is still an inner approximation; 0.2 m lifts the
+    # trunk's push limits, but after a push the QP then buys room at the later knots with slack
+    # at the first one (a commanded u_task further outside the exact cone) and thousands of
+    # iterations (results/push_recovery.md).
     cwc_sole_margin: float = 0.0
     # Stage cost q_x (x - c)^2 + q_l l_x^2 + r_u (u_lip - c)^2, c the support centre; in
     # 1/m^2, 1/(N s)^2 and 1/m^2. These put the unconstrained LIP loop at about -2.5/s and
