@@ -64,6 +64,7 @@ import signal
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Dict, List, Optional, Tuple
 
 import rclpy
@@ -313,8 +314,10 @@ RECORDER_DEFAULTS = {
 }
 
 
-def _declare(node, name):
-    return node.declare_parameter(name, RECORDER_DEFAULTS[name]).value
+def _declare_parameters(node) -> SimpleNamespace:
+    """Every recorder parameter, declared with its default and read as the default's type."""
+    return SimpleNamespace(**{name: type(default)(node.declare_parameter(name, default).value)
+                              for name, default in RECORDER_DEFAULTS.items()})
 
 
 def main(args=None) -> int:
@@ -334,35 +337,21 @@ def main(args=None) -> int:
     writer = None
     code = 0
     try:
-        framework = str(_declare(node, 'framework'))
-        layout = str(_declare(node, 'layout'))
-        bag_path = str(_declare(node, 'bag_path'))
-        bag_dir = str(_declare(node, 'bag_dir'))
-        specs = list(_declare(node, 'topics'))
-        queue_depth = int(_declare(node, 'queue_depth'))
-        compression = str(_declare(node, 'compression'))
-        chunk_size = int(_declare(node, 'chunk_size'))
-        flush_period = float(_declare(node, 'flush_period'))
-        poll_period = float(_declare(node, 'poll_period'))
-        graph_period = float(_declare(node, 'graph_period'))
-        linger_idle = float(_declare(node, 'linger_idle'))
-        linger_max = float(_declare(node, 'linger_max'))
-
-        path = Path(bag_path) if bag_path else bag.default_bag_path(bag_dir, framework,
-                                                                    layout=layout)
-        topics = parse_topic_specs(specs)
-        writer = bag.BagWriter(path, layout=layout, compression=compression,
-                               chunk_size=chunk_size,
-                               custom_data={'framework': framework,
+        p = _declare_parameters(node)
+        path = Path(p.bag_path) if p.bag_path else bag.default_bag_path(p.bag_dir, p.framework, layout=p.layout)
+        topics = parse_topic_specs(p.topics)
+        writer = bag.BagWriter(path, layout=p.layout, compression=p.compression,
+                               chunk_size=p.chunk_size,
+                               custom_data={'framework': p.framework,
                                             'recorded_by': 'asim_sim recorder'})
-        recorder = Recorder(node, writer, topics, queue_depth=queue_depth)
+        recorder = Recorder(node, writer, topics, queue_depth=p.queue_depth)
         diagnostics = Diagnostics(node, recorder.report)
         log.info(f'writing {writer.bag_path} ({len(recorder.topics)} topics)')
         print(f'recorder: writing {writer.bag_path}', flush=True)
 
         wall0, cpu0 = time.monotonic(), time.process_time()
         now = wall0
-        next_flush = now + flush_period
+        next_flush = now + p.flush_period
         next_graph = now + 0.2
         while not signals:
             recorder.drain()
@@ -370,11 +359,11 @@ def main(args=None) -> int:
             now = time.monotonic()
             if now >= next_graph:
                 recorder.check_graph()
-                next_graph = now + graph_period
+                next_graph = now + p.graph_period
             if now >= next_flush:
                 writer.flush()
-                next_flush = now + flush_period
-            time.sleep(poll_period)
+                next_flush = now + p.flush_period
+            time.sleep(p.poll_period)
 
         # Stop requested: take what is still arriving, then close.
         stop_at = time.monotonic()
@@ -383,7 +372,7 @@ def main(args=None) -> int:
             now = time.monotonic()
             if recorder.drain():
                 last_data = now
-            elif now - last_data >= linger_idle or now - stop_at >= linger_max:
+            elif now - last_data >= p.linger_idle or now - stop_at >= p.linger_max:
                 break
             time.sleep(0.002)
         recorder.flush_held()
