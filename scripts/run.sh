@@ -15,6 +15,9 @@
 #                                   the graph runs headless)
 #   --only NODE[,NODE...]           start only these nodes (sim, mpc, interface, wbc, markers,
 #                                   recorder)
+#   --compose control|none          control: sim, interface and wbc share one process (the 1 kHz
+#                                   chain, composed on one executor); none: one process per node
+#                                   (default: control)
 #   --wait-for NODE                 the sim also waits for this node (another node started on its
 #                                   own, a test probe) to subscribe the robot state before its
 #                                   first step, in both modes (repeatable)
@@ -24,12 +27,13 @@
 #   -h, --help                      this text
 #
 # Every process started here is stopped on Ctrl-C, SIGTERM, the end of --duration or when any
-# node exits; the recorder is stopped last so that it keeps every message. The ROS domain is
+# node exits; the recorder is stopped last so that it keeps every message. If this script dies
+# (even by SIGKILL), every node stops by itself within a second. The ROS domain is
 # $ROS_DOMAIN_ID (default 0); DDS traffic stays on loopback.
 set -euo pipefail
 
 ASIM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,28p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,32p' "$0" | sed 's/^# \{0,1\}//'; }
 
 FRAMEWORK=proposed
 MODE=realtime
@@ -39,6 +43,7 @@ RECORD=1
 MARKERS=1
 VIEWER=0
 ONLY=""
+COMPOSE=control
 declare -a SETS=()
 declare -a WAIT_FOR=()
 while [ $# -gt 0 ]; do
@@ -51,6 +56,7 @@ while [ $# -gt 0 ]; do
     --no-markers) MARKERS=0; shift ;;
     --viewer) VIEWER=1; shift ;;
     --only) ONLY="${2:?--only needs a value}"; shift 2 ;;
+    --compose) COMPOSE="${2:?--compose needs control or none}"; shift 2 ;;
     --wait-for) WAIT_FOR+=("${2:?--wait-for needs a node name}"); shift 2 ;;
     --set) SETS+=("${2:?--set needs NODE.PARAM=VALUE}"); shift 2 ;;
     -h|--help) usage; exit 0 ;;
@@ -59,6 +65,7 @@ while [ $# -gt 0 ]; do
 done
 case "$FRAMEWORK" in proposed|standard) ;; *) echo "run.sh: --framework must be proposed or standard, got '$FRAMEWORK'" >&2; exit 2 ;; esac
 case "$MODE" in realtime|lockstep) ;; *) echo "run.sh: --mode must be realtime or lockstep, got '$MODE'" >&2; exit 2 ;; esac
+case "$COMPOSE" in control|none) ;; *) echo "run.sh: --compose must be control or none, got '$COMPOSE'" >&2; exit 2 ;; esac
 if ! [[ "$DURATION" =~ ^[0-9]+([.][0-9]+)?$ ]]; then
   echo "run.sh: --duration must be a non-negative number of seconds, got '$DURATION'" >&2; exit 2
 fi
@@ -153,15 +160,15 @@ WATCHER=""
 stop_all() {
   trap - INT TERM EXIT
   [ -n "$WATCHER" ] && kill "$WATCHER" 2>/dev/null
-  local order=(sim mpc interface wbc markers recorder) node pid
-  for node in "${order[@]}"; do
-    pid="${PIDS[$node]:-}"
+  local order=(control sim mpc interface wbc markers recorder) proc pid
+  for proc in "${order[@]}"; do
+    pid="${PIDS[$proc]:-}"
     [ -n "$pid" ] || continue
     if kill -0 "$pid" 2>/dev/null; then
       kill -INT "$pid" 2>/dev/null || true
       for _ in $(seq 1 100); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
       if kill -0 "$pid" 2>/dev/null; then
-        echo "[run.sh] $node did not stop within 10 s; killing it" >&2
+        echo "[run.sh] $proc did not stop within 10 s; killing it" >&2
         kill -KILL "$pid" 2>/dev/null || true
       fi
     fi
@@ -174,24 +181,61 @@ trap 'stop_all; exit 130' INT
 trap 'stop_all; exit 143' TERM
 trap 'stop_all' EXIT
 
-echo "[run.sh] framework=$FRAMEWORK mode=$MODE duration=${DURATION}s domain=$ROS_DOMAIN_ID nodes: ${NODES[*]}" >&2
-for node in "${NODES[@]}"; do
-  pkg=$(package_of "$node")
-  exe="$ASIM_ROOT/install/$pkg/lib/$pkg/$node"
+# The 1 kHz chain: composed, these nodes share one process (asim_sim's container).
+declare -a COMPOSED=()
+if [ "$COMPOSE" = control ]; then
+  for node in "${NODES[@]}"; do
+    case "$node" in sim|interface|wbc) COMPOSED+=("$node") ;; esac
+  done
+fi
+# What each process asks of the OS (asim_sim.process): the chain gets a core of its own and
+# real-time scheduling where permitted, the planner the other cores, the recorder and the
+# markers node those at a lower priority. ASIM_LAUNCHER_PID: every node stops when this script
+# dies, however it dies.
+role_of() {
+  case "$1" in mpc) echo planner ;; recorder|markers) echo background ;; *) echo control ;; esac
+}
+export ASIM_LAUNCHER_PID=$$
+start() {   # start PROC ROLE EXE ARGS...: one process, in its own session, so that a terminal
+            # Ctrl-C reaches only this script, which then stops the processes in order
+  local proc="$1" role="$2"; shift 2
+  [ "${ASIM_SCHEDULING:-on}" = off ] && role=""
+  ASIM_ROLE="$role" setsid "$@" < /dev/null &
+  PIDS[$proc]=$!
+}
+record_pid() {   # tests use this list to make sure no node outlives them
+  [ -n "${ASIM_PID_FILE:-}" ] && echo "$1 $2" >> "$ASIM_PID_FILE"
+  return 0
+}
+executable() {
+  local pkg="$1" exe="$ASIM_ROOT/install/$1/lib/$1/$2"
   if [ ! -x "$exe" ]; then
-    echo "run.sh: node '$node' is not built ($exe missing)" >&2
+    echo "run.sh: '$2' of $pkg is not built ($exe missing)" >&2
     exit 1
   fi
+  echo "$exe"
+}
+
+echo "[run.sh] framework=$FRAMEWORK mode=$MODE duration=${DURATION}s domain=$ROS_DOMAIN_ID nodes: ${NODES[*]}" \
+     "(composed: ${COMPOSED[*]:-none})" >&2
+for node in "${NODES[@]}"; do package_of "$node" > /dev/null || exit 2; done
+if [ "${#COMPOSED[@]}" -gt 0 ]; then
+  container_args=()
+  for node in "${COMPOSED[@]}"; do
+    mapfile -t args < <(node_args "$node" "$(package_of "$node")")
+    container_args+=(--node "$node" "${args[@]}")
+  done
+  exe=$(executable asim_sim container) || exit 1
+  start control control "$exe" "${container_args[@]}"
+  for node in "${COMPOSED[@]}"; do record_pid "$node" "${PIDS[control]}"; done
+fi
+for node in "${NODES[@]}"; do
+  [[ " ${COMPOSED[*]} " == *" $node "* ]] && continue
+  pkg=$(package_of "$node")
   mapfile -t args < <(node_args "$node" "$pkg")
-  # Each node in its own session, so that a terminal Ctrl-C reaches only this script, which
-  # then stops the nodes in order.
-  # The recorder and the markers node are not in the control loop: on a machine with few cores
-  # they run at a lower CPU priority, so that the sim and the controllers get the cores first.
-  case "$node" in recorder|markers) prio=(nice -n 10) ;; *) prio=() ;; esac
-  setsid "${prio[@]+"${prio[@]}"}" "$exe" "${args[@]}" < /dev/null &
-  PIDS[$node]=$!
-  # Tests use this list to make sure no node outlives them.
-  [ -n "${ASIM_PID_FILE:-}" ] && echo "$node ${PIDS[$node]}" >> "$ASIM_PID_FILE"
+  exe=$(executable "$pkg" "$node") || exit 1
+  start "$node" "$(role_of "$node")" "$exe" "${args[@]}"
+  record_pid "$node" "${PIDS[$node]}"
 done
 [ "$RECORD" = 1 ] && [ -z "$ONLY" ] && echo "[run.sh] recording to $BAG_PATH" >&2
 
@@ -208,12 +252,12 @@ set +e
 wait -n "${PIDS[@]}"
 status=$?
 set -e
-for node in "${!PIDS[@]}"; do
-  if ! kill -0 "${PIDS[$node]}" 2>/dev/null; then
-    if [ "$node" = sim ] && [ "$status" = 0 ]; then
+for proc in "${!PIDS[@]}"; do
+  if ! kill -0 "${PIDS[$proc]}" 2>/dev/null; then
+    if { [ "$proc" = sim ] || [ "$proc" = control ]; } && [ "$status" = 0 ]; then
       echo "[run.sh] simulation finished" >&2
     else
-      echo "[run.sh] node '$node' exited (status $status); stopping the graph" >&2
+      echo "[run.sh] process '$proc' exited (status $status); stopping the graph" >&2
     fi
   fi
 done

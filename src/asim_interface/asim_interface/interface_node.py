@@ -15,16 +15,17 @@ anchor cannot realise it (the first knot of a plan is softened, see the MPC).
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import numpy as np
 from asim_msgs.msg import Certificate, LipTrajectory, MomentumRate, PushEvent
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from asim_sim.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
-from asim_sim.messages import (control_qos, PLAN_QOS, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage, joint_vectors,
-                               stamp_from_ns, stamp_ns)
+from asim_sim.messages import (NS, control_qos, PLAN_QOS, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage,
+                               joint_vectors, stamp_from_ns, stamp_ns)
 from asim_sim.node_main import run_node
+from asim_sim.intra_process import Composable
 from asim_sim.params import ParameterError, declare
 
 from .centroidal import CentroidalModel
@@ -37,9 +38,9 @@ from .template import IX, lip_state
 
 
 
-class InterfaceNode(Node):
-    def __init__(self):
-        super().__init__('interface')
+class InterfaceNode(Composable):
+    def __init__(self, **options):
+        super().__init__('interface', **options)
         framework = declare(self, 'framework', str, '', lambda v: v in ('proposed', 'standard'))
         if framework != 'proposed':
             raise ParameterError(f'parameter interface.framework={framework!r}: the interface belongs '
@@ -67,6 +68,7 @@ class InterfaceNode(Node):
         self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0}
         self.step_timer = StepTimer()
         self.diagnostics = Diagnostics(self, self.report)
+        self.to_certify: deque = deque()
         self.command_pub = self.create_publisher(MomentumRate, '/asim/momentum_rate', PUBLISH_QOS)
         self.certificate_pub = self.create_publisher(Certificate, '/asim/certificate', PUBLISH_QOS)
         self.create_subscription(JointState, '/joint_states', self.on_joint_state, control_qos(self.mode))
@@ -133,7 +135,7 @@ class InterfaceNode(Node):
         if self.held is None:
             x_lip, _ = self.plan.template_at(self.template, t)
             self.held = (lip_state(x_lip[IX], 0.0, self.template.com_height), float(x_lip[IX]))
-            self.get_logger().warn('template plan is stale: holding the template at rest')
+            self.get_logger().warn(f'template plan is stale: holding the template at rest')
         return self.held[0], self.held[1], True
 
     def command(self, t: int, x_task: np.ndarray):
@@ -141,28 +143,39 @@ class InterfaceNode(Node):
         x_lip, u_lip, stale = self.template_now(t)
         u_task = self.design.u_task(x_task, x_lip, u_lip)
         msg = MomentumRate()
-        msg.header.stamp = stamp_from_ns(t)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, NS)
         msg.header.frame_id = 'foot'
-        msg.k_dot, msg.l_x_dot, msg.l_z_dot = (float(x) for x in u_task)
-        msg.x_task = [float(x) for x in x_task]
-        msg.x_lip = [float(x) for x in x_lip]
+        msg.k_dot, msg.l_x_dot, msg.l_z_dot = u_task.tolist()
+        msg.x_task = x_task.tolist()
+        msg.x_lip = x_lip.tolist()
         msg.u_lip = float(u_lip)
         msg.plan_stamp = stamp_from_ns(self.plan.stamp_ns)
         msg.plan_stale = stale
         self.command_pub.publish(msg)
         self.last_command = msg
         self.step_timer.stop()
-        self.diagnostics.maybe_publish(msg.header.stamp)
         self.counts['commands'] += 1
         self.counts['stale_plan'] += int(stale)
-        self.certify(t, x_task, x_lip, u_task, stale)
+        # The certificate waits until the process is idle (idle_work): composed with the wbc, the
+        # torque of this step is computed first.
+        self.to_certify.append((t, x_task, x_lip, u_task, stale, self.plan))
+
+    def idle_work(self):
+        """Certify the commands sent since the last call (the process loop calls this when the
+        step's answer is in, or when it has nothing else to do)."""
+        if not self.to_certify:
+            return
+        while self.to_certify:
+            self.certify(*self.to_certify.popleft())
+        self.diagnostics.maybe_publish(self.last_command.header.stamp if self.last_command else None)
 
     # --- the certificate -------------------------------------------------------------------
-    def restart_reason(self, t: int, x_task: np.ndarray, u_task: np.ndarray, stale: bool) -> str:
-        """Why the bound must restart at t, or '' while the theory applies."""
+    def restart_reason(self, t: int, x_task: np.ndarray, u_task: np.ndarray, stale: bool, plan: Plan) -> str:
+        """Why the bound must restart at t, or '' while the theory applies (`plan`: the one the
+        command at t used)."""
         if stale:
             return 'stale plan'
-        if self.plan.template_reset and self.plan.stamp_ns != self.plan_used_ns:
+        if plan.template_reset and plan.stamp_ns != self.plan_used_ns:
             return 'reset'
         # A push acting over the step into t is outside the theory.
         if any(start < t <= end for start, end in self.pushes):
@@ -172,13 +185,14 @@ class InterfaceNode(Node):
             return 'contact'
         return ''
 
-    def certify(self, t: int, x_task: np.ndarray, x_lip: np.ndarray, u_task: np.ndarray, stale: bool):
-        restart = self.restart_reason(t, x_task, u_task, stale)
-        self.plan_used_ns = self.plan.stamp_ns
+    def certify(self, t: int, x_task: np.ndarray, x_lip: np.ndarray, u_task: np.ndarray, stale: bool,
+                plan: Plan):
+        restart = self.restart_reason(t, x_task, u_task, stale, plan)
+        self.plan_used_ns = plan.stamp_ns
         value = self.certifier.update(t / 1e9, x_task, x_lip, restart)
         self.counts['certificate_violations'] += int(not value.holds)
         msg = Certificate()
-        msg.header.stamp = stamp_from_ns(t)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, NS)
         msg.error, msg.v, msg.bound = value.error, value.v, value.bound
         msg.lambda_rate = self.design.lam
         msg.holds = value.holds

@@ -16,7 +16,6 @@ from collections import deque
 
 import numpy as np
 from asim_msgs.msg import LipTrajectory, RobotState
-from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
 from asim_interface.centroidal import CentroidalModel
@@ -25,6 +24,7 @@ from asim_interface.robot_models import template_and_contact
 from asim_sim.diagnostics import OK, WARN, Diagnostics
 from asim_sim.messages import control_qos, PLAN_PUBLISH_QOS, DropCounter, Throttle, peek_stamp_ns, stamp_from_ns
 from asim_sim.node_main import run_node
+from asim_sim.intra_process import Composable
 from asim_sim.robot import ACTUATED_JOINTS
 from asim_sim.params import ParameterError, declare
 
@@ -32,9 +32,9 @@ from .template_mpc import FRAMEWORKS, MpcConfig, MpcPlan, TemplateMpc, template_
 
 
 
-class MpcNode(Node):
-    def __init__(self):
-        super().__init__('mpc')
+class MpcNode(Composable):
+    def __init__(self, **options):
+        super().__init__('mpc', **options)
         self.framework = declare(self, 'framework', str, '', lambda v: v in FRAMEWORKS,
                                  f'expected one of {FRAMEWORKS}')
         self.mode = declare(self, 'mode', str, '', lambda v: v in ('realtime', 'lockstep'))

@@ -16,6 +16,7 @@ state queue and the plan queue), push events are all kept. Malformed messages ar
 from __future__ import annotations
 
 import signal
+import sys
 import time
 
 import rclpy
@@ -32,6 +33,7 @@ from . import markers as mk
 from .diagnostics import OK, Diagnostics
 from .messages import PLAN_QOS, control_qos, history_qos, DropCounter, MalformedMessage, peek_stamp_ns, stamp_from_ns
 from .params import ParameterError, declare
+from .process import prepare
 
 # Plans kept unparsed until a state at or after their stamp is drawn (the mpc sends 100 a
 # second, the node draws 30 pictures: a few suffice).
@@ -193,6 +195,8 @@ def _never_called(_msg):   # the node is never spun: messages are taken directly
 
 
 def main(args=None) -> int:
+    for line in prepare():
+        print(line, file=sys.stderr, flush=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))

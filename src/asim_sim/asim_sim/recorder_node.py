@@ -73,6 +73,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from asim_sim import bag
 from asim_sim.diagnostics import OK, WARN, Diagnostics
+from asim_sim.process import prepare
 
 DEFAULT_TOPICS = [
     '/clock:rosgraph_msgs/msg/Clock',
@@ -323,6 +324,8 @@ def _declare_parameters(node) -> SimpleNamespace:
 def main(args=None) -> int:
     # Our own signal handling: rclpy's would shut the context down at the first SIGINT, before
     # the queues are drained and the bag is closed.
+    for line in prepare():
+        print(line, file=sys.stderr, flush=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signals = []
 

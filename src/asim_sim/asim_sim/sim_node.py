@@ -16,7 +16,6 @@ import rclpy
 from asim_msgs.msg import JointTorque, PushEvent, RobotState
 from asim_msgs.srv import Push
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -24,7 +23,8 @@ from std_srvs.srv import Trigger
 from . import robot
 from .diagnostics import ERROR, OK, WARN, Diagnostics
 from .node_main import run_node
-from .messages import control_qos, PUBLISH_QOS, Throttle, ns_from_stamp, stamp_from_ns
+from .intra_process import Composable
+from .messages import NS, control_qos, PUBLISH_QOS, Throttle, ns_from_stamp, stamp_from_ns
 from .params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
 from .viewer import open_viewer
@@ -70,9 +70,9 @@ class TorqueInbox:
         self.latest, self.latest_stamp_ns = None, -1
 
 
-class SimNode(Node):
-    def __init__(self):
-        super().__init__('sim')
+class SimNode(Composable):
+    def __init__(self, **options):
+        super().__init__('sim', **options)
         self.mode = declare(self, 'mode', str, 'realtime or lockstep',
                             lambda v: v in ('realtime', 'lockstep'), 'expected realtime or lockstep')
         self.duration = declare(self, 'duration', float, 's of sim time, 0 = forever', lambda v: v >= 0)
@@ -132,6 +132,13 @@ class SimNode(Node):
             else:
                 self.get_logger().info('viewer: MuJoCo viewer opened (closing its window leaves the sim running)')
 
+        self._clock = Clock()
+        self._joint_state = JointState(name=list(robot.ACTUATED_JOINTS))
+        self._robot_state = RobotState()
+        self._robot_state.header.frame_id = 'world'
+        self._q = self._v = [0.0] * len(robot.ACTUATED_JOINTS)
+        self.robot_state_due = False
+        self._fall_logged = False
         self.clock_pub = self.create_publisher(Clock, '/clock', PUBLISH_QOS)
         self.joint_pub = self.create_publisher(JointState, '/joint_states', PUBLISH_QOS)
         self.state_pub = self.create_publisher(RobotState, '/asim/robot_state', PUBLISH_QOS)
@@ -254,39 +261,60 @@ class SimNode(Node):
             self.sim.step(self.hold)
             self.step_index += 1
         self.counters['steps'] += 1
-        gt = self.publish_state()
-        if self.viewer is not None:
-            self.viewer.maybe_sync(gt, self.sim.push)
+        if self.mode == 'lockstep':
+            # The mpc plans from the robot state of a replanning instant, and the chain waits
+            # for that plan: nothing is gained by holding the state back.
+            self.publish_state()
+        else:
+            # In realtime the ground truth goes out once the answer is in (drive), off the
+            # chain's path: the torque of this step does not wait for it.
+            self.publish_joint_state()
         self.diagnostics.maybe_publish(stamp_from_ns(self.stamp_ns))
 
     def publish_state(self):
-        stamp = stamp_from_ns(self.stamp_ns)
+        """The state after the last step: /joint_states (and /clock when due), then the ground
+        truth on /asim/robot_state."""
+        self.publish_joint_state()
+        self.publish_robot_state()
+
+    def publish_joint_state(self):
+        """What the chain answers: /joint_states, first, so that the controllers start at once.
+        The message objects are kept and refilled: building them was a fifth of a step."""
+        ns = self.stamp_ns
+        sec, nanosec = divmod(ns, NS)
         if self.step_index % self.clock_every == 0:
-            self.clock_pub.publish(Clock(clock=stamp))
-        js = JointState()
-        js.header.stamp = stamp
-        js.name = list(robot.ACTUATED_JOINTS)
-        q, v = self.sim.joint_positions().tolist(), self.sim.joint_velocities().tolist()
-        js.position, js.velocity = q, v
+            self._clock.clock.sec, self._clock.clock.nanosec = sec, nanosec
+            self.clock_pub.publish(self._clock)
+        js = self._joint_state
+        js.header.stamp.sec, js.header.stamp.nanosec = sec, nanosec
+        js.position = self._q = self.sim.joint_positions().tolist()
+        js.velocity = self._v = self.sim.joint_velocities().tolist()
         js.effort = self.sim.applied_torque.tolist()
-        self.joint_pub.publish(js)
-        self.published_at[self.stamp_ns] = time.monotonic()
         if len(self.published_at) > 200:
             for old in sorted(self.published_at)[:100]:
                 del self.published_at[old]
+        self.robot_state_due = True
+        # Composed, the chain answers within this publish (asim_sim.intra_process).
+        self.published_at[ns] = time.monotonic()
+        self.joint_pub.publish(js)
+
+    def publish_robot_state(self):
+        """The ground truth of the state last published on /joint_states (once)."""
+        if not self.robot_state_due:
+            return
+        self.robot_state_due = False
         gt = self.sim.ground_truth()
-        s = RobotState()
-        s.header.stamp = stamp
-        s.header.frame_id = 'world'
-        s.joint_position, s.joint_velocity = q, v
-        s.foot_x, s.foot_z, s.foot_pitch = (float(x) for x in gt.foot)
-        s.foot_vx, s.foot_vz, s.foot_pitch_rate = (float(x) for x in gt.foot_vel)
-        s.com_x, s.com_z = (float(x) for x in gt.com)
-        s.com_total_x, s.com_total_z = (float(x) for x in gt.com_total)
+        s = self._robot_state
+        s.header.stamp.sec, s.header.stamp.nanosec = divmod(self.stamp_ns, NS)
+        s.joint_position, s.joint_velocity = self._q, self._v
+        s.foot_x, s.foot_z, s.foot_pitch = gt.foot.tolist()
+        s.foot_vx, s.foot_vz, s.foot_pitch_rate = gt.foot_vel.tolist()
+        s.com_x, s.com_z = gt.com.tolist()
+        s.com_total_x, s.com_total_z = gt.com_total.tolist()
         s.k = gt.k
-        s.l_x, s.l_z = (float(x) for x in gt.l)
-        s.l_total_x, s.l_total_z = (float(x) for x in gt.l_total)
-        s.contact_fx, s.contact_fz = (float(x) for x in gt.contact_force)
+        s.l_x, s.l_z = gt.l.tolist()
+        s.l_total_x, s.l_total_z = gt.l_total.tolist()
+        s.contact_fx, s.contact_fz = gt.contact_force.tolist()
         s.contact_n = float(gt.contact_moment)
         s.cop_x, s.cop_margin = float(gt.cop_x), float(gt.cop_margin)
         s.in_contact = gt.in_contact
@@ -295,12 +323,13 @@ class SimNode(Node):
         s.fallen_reason = gt.fallen_reason
         s.episode = self.episode
         self.state_pub.publish(s)
-        if gt.fallen and not getattr(self, '_fall_logged', False):
+        if gt.fallen and not self._fall_logged:
             self._fall_logged = True
             self.get_logger().warn(f'balance lost at t={self.stamp_ns / 1e9:.3f} s: {gt.fallen_reason}')
         elif not gt.fallen:
             self._fall_logged = False
-        return gt
+        if self.viewer is not None:
+            self.viewer.maybe_sync(gt, self.sim.push)
 
     def report(self):
         c = self.counters
@@ -324,93 +353,107 @@ class SimNode(Node):
 
     def summary(self) -> str:
         c = self.counters
+        latency = ''
+        if self.latency_ms:
+            lat = np.fromiter(self.latency_ms, dtype=float)
+            latency = (f'; state -> torque latency p50 {np.percentile(lat, 50):.2f} ms, '
+                       f'p99 {np.percentile(lat, 99):.2f} ms (last {lat.size})')
         return (f'{c["steps"]} steps: {c["answered"]} answered in time, {c["late"]} late (held), '
-                f'{c["missing"]} without any torque; dropped torque messages: {self.torque.rejected or 0}')
+                f'{c["missing"]} without any torque; dropped torque messages: {self.torque.rejected or 0}'
+                + latency)
 
 
-def wait_for_graph(node: SimNode, executor):
-    """Start once the `lockstep_nodes` subscribe /joint_states or /asim/robot_state (the recorder among them, so
-    that it keeps the first step); lockstep also needs a torque publisher (or, with no nodes
-    listed, any one subscriber), so that the first state is not lost to discovery."""
-    last_note = time.monotonic()
-
-    def ready() -> bool:
-        subscribers = {info.node_name for topic in ('/joint_states', '/asim/robot_state')
-                       for info in node.get_subscriptions_info_by_topic(topic)}
-        wanted = {name for name in node.lockstep_nodes if name}
-        if node.mode == 'realtime':
-            return wanted <= subscribers
-        return (node.torque_sub.get_publisher_count() > 0 and node.joint_pub.get_subscription_count() > 0
-                and wanted <= subscribers)
-
-    while rclpy.ok() and not ready():
-        executor.spin_once(timeout_sec=0.01)
-        if time.monotonic() - last_note > 5.0:
-            last_note = time.monotonic()
-            node.get_logger().info(f'{node.mode}: waiting for {node.lockstep_nodes or "a controller"} '
-                                   'to subscribe the robot state' + (' and a publisher on /asim/joint_torque'
-                                                                      if node.mode == 'lockstep' else ''))
-
-
-def first_answer(node: SimNode, executor):
-    """Publish the initial state until its first answer arrives: the controllers may still be
-    discovering one another (the controllers drop the repeated stamps)."""
-    while rclpy.ok() and not node.answered:
-        node.publish_state()
-        give_up = time.monotonic() + node.lockstep_timeout
-        while rclpy.ok() and not node.answered and time.monotonic() < give_up:
-            executor.spin_once(timeout_sec=0.05)
-        if not node.answered:
-            node.counters['initial_repeats'] = node.counters.get('initial_repeats', 0) + 1
-            node.get_logger().info('lockstep: no answer to the initial state yet, publishing it again')
-
-
-def run(node: SimNode, executor):
-    wait_for_graph(node, executor)
-    if node.mode == 'lockstep':
-        first_answer(node, executor)
-    else:
-        node.publish_state()
-    period = node.period_ns / 1e9
-    wall_start = time.monotonic()
-    while rclpy.ok() and not node.finished:
-        if node.mode == 'lockstep':
-            give_up = time.monotonic() + node.lockstep_timeout
-            while not node.answered and not node.reset_due:
-                remaining = give_up - time.monotonic()
-                if remaining <= 0:
-                    break
-                executor.spin_once(timeout_sec=min(remaining, 0.05))
+    # --- the process's loop ------------------------------------------------------------
+    def drive(self, executor, idle=lambda: None):
+        """The loop of the process the sim is in: steps at the pace of its mode and spins the
+        executor (and with it every node composed with the sim) in between; `idle()` runs the
+        composed nodes' deferred work once the step is answered."""
+        self.wait_for_graph(executor)
+        if self.mode == 'lockstep':
+            self.first_answer(executor)
         else:
-            deadline = wall_start + (node.step_index + 1) * period
-            if time.monotonic() - deadline > MAX_LAG:
-                # Far behind (the machine stalled): drop the backlog instead of bursting steps
-                # at a graph that could not answer them; the real-time factor shows the loss.
-                node.counters['overruns'] += 1
-                wall_start = time.monotonic() - (node.step_index + 1) * period
-                deadline = wall_start + (node.step_index + 1) * period
-            while True:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    break
-                executor.spin_once(timeout_sec=remaining)
-        node.advance()
-    if rclpy.ok():
-        # Let reliable subscribers (the recorder) take the last step before the publishers go:
-        # without this the final robot state was sometimes lost with the process.
-        for pub in (node.clock_pub, node.joint_pub, node.state_pub, node.push_pub):
-            pub.wait_for_all_acked(Duration(seconds=2.0))
+            self.publish_state()
+        period = self.period_ns / 1e9
+        wall_start = time.monotonic()
+        while rclpy.ok() and not self.finished:
+            if self.mode == 'lockstep':
+                give_up = time.monotonic() + self.lockstep_timeout
+                while not self.answered and not self.reset_due:
+                    remaining = give_up - time.monotonic()
+                    if remaining <= 0:
+                        break
+                    executor.spin_once(timeout_sec=min(remaining, 0.05))
+                idle()
+            else:
+                deadline = wall_start + (self.step_index + 1) * period
+                if time.monotonic() - deadline > MAX_LAG:
+                    # Far behind (the machine stalled): drop the backlog instead of bursting steps
+                    # at a graph that could not answer them; the real-time factor shows the loss.
+                    self.counters['overruns'] += 1
+                    wall_start = time.monotonic() - (self.step_index + 1) * period
+                    deadline = wall_start + (self.step_index + 1) * period
+                while True:
+                    if self.robot_state_due and self.answered:
+                        self.publish_robot_state()
+                        idle()
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0:
+                        break
+                    executor.spin_once(timeout_sec=remaining)
+                if self.robot_state_due:   # unanswered: the rest goes out all the same
+                    self.publish_robot_state()
+                    idle()
+            self.advance()
+        if rclpy.ok():
+            self.publish_robot_state()
+            # Let reliable subscribers (the recorder) take the last step before the publishers go:
+            # without this the final robot state was sometimes lost with the process.
+            for pub in (self.clock_pub, self.joint_pub, self.state_pub, self.push_pub):
+                pub.wait_for_all_acked(Duration(seconds=2.0))
+
+    def wait_for_graph(self, executor):
+        """Start once the `lockstep_nodes` subscribe /joint_states or /asim/robot_state (the
+        recorder among them, so that it keeps the first step); lockstep also needs a torque
+        publisher (or, with no nodes listed, any one subscriber), so that the first state is not
+        lost to discovery."""
+        last_note = time.monotonic()
+        wanted = {name for name in self.lockstep_nodes if name}
+
+        def ready() -> bool:
+            subscribers = {info.node_name for topic in ('/joint_states', '/asim/robot_state')
+                           for info in self.get_subscriptions_info_by_topic(topic)}
+            if self.mode == 'realtime':
+                return wanted <= subscribers
+            return (self.publisher_count(self.torque_sub) > 0
+                    and self.joint_pub.get_subscription_count() > 0 and wanted <= subscribers)
+
+        while rclpy.ok() and not ready():
+            executor.spin_once(timeout_sec=0.01)
+            if time.monotonic() - last_note > 5.0:
+                last_note = time.monotonic()
+                self.get_logger().info(
+                    f'{self.mode}: waiting for {self.lockstep_nodes or "a controller"} to subscribe the '
+                    'robot state' + (' and a publisher on /asim/joint_torque' if self.mode == 'lockstep' else ''))
+
+    def first_answer(self, executor):
+        """Publish the initial state until its first answer arrives: the controllers may still be
+        discovering one another (the controllers drop the repeated stamps)."""
+        while rclpy.ok() and not self.answered:
+            self.publish_state()
+            give_up = time.monotonic() + self.lockstep_timeout
+            while rclpy.ok() and not self.answered and time.monotonic() < give_up:
+                executor.spin_once(timeout_sec=0.05)
+            if not self.answered:
+                self.counters['initial_repeats'] = self.counters.get('initial_repeats', 0) + 1
+                self.get_logger().info('lockstep: no answer to the initial state yet, publishing it again')
+
+    def close(self):
+        if self.viewer is not None:
+            self.viewer.close()
 
 
 def main(args=None):
-    def spin(node, executor):
-        try:
-            run(node, executor)
-        finally:
-            if node.viewer is not None:
-                node.viewer.close()
-
-    run_node(SimNode, 'sim', spin=spin, args=args)
+    run_node(SimNode, 'sim', args=args)
 
 
 if __name__ == '__main__':

@@ -15,13 +15,13 @@ import time
 
 from asim_msgs.msg import JointTorque, LipTrajectory, MomentumRate
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from asim_sim import robot
 from asim_sim.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
 from asim_sim.messages import control_qos, PLAN_QOS, PUBLISH_QOS, DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
 from asim_sim.node_main import run_node
+from asim_sim.intra_process import Composable
 from asim_sim.params import declare
 
 from asim_interface.plan import Plan, PlanBook, plan_ready_for
@@ -31,9 +31,9 @@ from .feedback_linearization import FeedbackLinearization, damping_torque
 from .pairing import ANSWER, DROP, REPEAT, WATCHDOG, Decision, Pairing
 from .qp_tracker import QpTracker
 
-class WbcNode(Node):
-    def __init__(self):
-        super().__init__('wbc')
+class WbcNode(Composable):
+    def __init__(self, **options):
+        super().__init__('wbc', **options)
         self.framework = declare(self, 'framework', str, 'proposed or standard',
                                  lambda v: v in ('proposed', 'standard'), 'expected proposed or standard')
         self.mode = declare(self, 'mode', str, '', lambda v: v in ('realtime', 'lockstep'))
@@ -67,6 +67,7 @@ class WbcNode(Node):
         self.counts = {'answered': 0, 'watchdog': 0, 'saturated': 0, 'qp_not_converged': 0}
         self.watchdog_active = False
         self.last_answer: JointTorque | None = None
+        self._torque = JointTorque(name=list(robot.ACTUATED_JOINTS))
         self.step_timer = StepTimer()
         self.diagnostics = Diagnostics(self, self.report)
         self.torque_pub = self.create_publisher(JointTorque, '/asim/joint_torque', PUBLISH_QOS)
@@ -153,10 +154,9 @@ class WbcNode(Node):
         self.step_timer.stop()
 
     def publish(self, t: int, tau: np.ndarray):
-        msg = JointTorque()
+        msg = self._torque      # kept and refilled: a publish serializes it at once
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
-        msg.name = list(robot.ACTUATED_JOINTS)
-        msg.effort = [float(x) for x in tau]
+        msg.effort = tau.tolist()
         self.torque_pub.publish(msg)
         self.last_answer = msg
         self.diagnostics.maybe_publish(msg.header.stamp)
