@@ -3,10 +3,13 @@
 
   scripts/bench.py --sim            simulator alone: lockstep steps/s with a trivial torque
                                     responder, real-time factor in realtime mode
-  scripts/bench.py --graph          the whole graph (default framework: proposed): MPC solve
-                                    times and rate, per-node step times, state-to-torque latency,
-                                    real-time factor and late steps in realtime mode, real-time
-                                    factor in lockstep mode, peak memory per node
+  scripts/bench.py --graph          the whole graph with recorder and markers (default framework:
+                                    proposed), in both deployments one after the other (composed
+                                    control chain, then one process per node; --compose): real-time
+                                    factor, late steps, state-to-torque latency, MPC rate and solve
+                                    times, per-node step times and peak memory in realtime; the
+                                    same with an extra process taking /joint_states and
+                                    /asim/robot_state at 1 kHz; real-time factor in lockstep
   scripts/bench.py --mpc            the controllers alone, in one process without ROS
                                     (scripts/_closed_loop.py): MPC solve and torque times over
                                     12 s of balance with three pushes, free of the graph's
@@ -118,9 +121,12 @@ def peak_rss_mb(pid: int) -> float:
     return float('nan')
 
 
-def bench_graph(seconds: float, lockstep_seconds: float, framework: str, log_dir: Path) -> dict:
+def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, extra_subscriber: bool) -> dict:
+    """One realtime run of the whole graph (recorder and markers included); the figures the sim,
+    the mpc and the controllers report, and, with `extra_subscriber`, this process also takes
+    every /joint_states and /asim/robot_state (as `ros2 topic echo` or a user's logger would)."""
     import numpy as np
-    from asim_msgs.msg import LipTrajectory
+    from asim_msgs.msg import LipTrajectory, RobotState
     from diagnostic_msgs.msg import DiagnosticArray
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
@@ -130,7 +136,7 @@ def bench_graph(seconds: float, lockstep_seconds: float, framework: str, log_dir
     results = {}
     probe_name = f'test_probe_{os.getpid()}'
     graph = Graph(log_dir, '--framework', framework, '--mode', 'realtime', '--duration', str(seconds),
-                  '--no-record', '--wait-for', probe_name)
+                  '--compose', compose, '--bag-dir', str(log_dir), '--wait-for', probe_name)
     probe = Probe(graph.domain_id)
     try:
         plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=1000)
@@ -138,18 +144,32 @@ def bench_graph(seconds: float, lockstep_seconds: float, framework: str, log_dir
         ticks = []
         probe.node.create_subscription(
             Clock, '/clock', lambda c: ticks.append((time.monotonic(), c.clock.sec + c.clock.nanosec * 1e-9)), 100)
-        probe.node.create_subscription(JointState, '/joint_states', lambda m: None, 1)
+        fallen = []
+        if extra_subscriber:
+            counts = {'/joint_states': 0, '/asim/robot_state': 0}
+
+            def count(topic):
+                def take(msg):
+                    counts[topic] += 1
+                    if topic == '/asim/robot_state' and msg.fallen:
+                        fallen.append(msg)
+                return take
+            probe.node.create_subscription(JointState, '/joint_states', count('/joint_states'), 1000)
+            probe.node.create_subscription(RobotState, '/asim/robot_state', count('/asim/robot_state'), 1000)
+        else:
+            probe.node.create_subscription(JointState, '/joint_states', lambda m: None, 1)
         probe.spin_until(lambda: len(ticks) > 10, 120, 'the realtime run to start')
         probe.spin_until(lambda: ticks[-1][1] >= seconds - 0.5, seconds * 3 + 30, 'the end of the realtime run')
         rss = {name: peak_rss_mb(pid) for name, pid in graph.node_pids().items()}
         probe.spin_until(lambda: graph.proc.poll() is not None, 60, 'the graph to stop')
         t = np.array(ticks)
-        results['rtf_realtime'] = round(float((t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0])), 3)
+        wall = t[-1, 0] - t[0, 0]
+        results['rtf'] = round(float((t[-1, 1] - t[0, 1]) / wall), 3)
         solve = np.array([p.solve_time_ms for p in plans])
         results['mpc_solve_ms_p50'] = round(float(np.percentile(solve, 50)), 3)
         results['mpc_solve_ms_p99'] = round(float(np.percentile(solve, 99)), 3)
-        results['mpc_rate_hz'] = round(len(plans) / (t[-1, 0] - t[0, 0]), 1)
-        results['mpc_horizon_s'] = round(plans[-1].t[-1], 3)
+        # Plans per second of simulation time: the mpc re-plans on sim time (100 Hz at RTF 1).
+        results['mpc_rate_hz'] = round(len(plans) / max(t[-1, 1] - t[0, 1], 1e-9), 1)
         sim = diagnostics_values(diags, 'sim')
         for key in ('latency_ms_p50', 'latency_ms_p99', 'late_fraction', 'overruns'):
             if key in sim:
@@ -159,28 +179,59 @@ def bench_graph(seconds: float, lockstep_seconds: float, framework: str, log_dir
             for q in ('p50', 'p99'):
                 if f'step_ms_{q}' in values:
                     results[f'{node}_step_ms_{q}'] = float(values[f'step_ms_{q}'])
-        results['fallen_realtime'] = sim.get('fallen', 'unknown')
+        interface = diagnostics_values(diags, 'interface')
+        if 'stale_plan' in interface:
+            results['stale_plan_steps'] = int(interface['stale_plan'])
+        results['fallen'] = sim.get('fallen', 'unknown')
+        if extra_subscriber:
+            results['extra_subscriber_received'] = dict(counts)
         for name, mb in rss.items():
             results[f'peak_rss_mb_{name}'] = mb
     finally:
         probe.close()
         graph.stop()
+    return results
 
-    graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--duration', str(lockstep_seconds),
-                  '--no-record', '--wait-for', probe_name)
+
+def lockstep_run(log_dir: Path, framework: str, compose: str, seconds: float) -> dict:
+    """Wall time of `seconds` of lockstep simulation of the whole graph (recorder, markers)."""
+    import numpy as np
+    from rosgraph_msgs.msg import Clock
+
+    from asim_sim.graph import Graph, Probe
+
+    probe_name = f'test_probe_{os.getpid()}'
+    graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--duration', str(seconds),
+                  '--compose', compose, '--bag-dir', str(log_dir), '--wait-for', probe_name)
     probe = Probe(graph.domain_id)
     try:
         ticks = []
         probe.node.create_subscription(
             Clock, '/clock', lambda c: ticks.append((time.monotonic(), c.clock.sec + c.clock.nanosec * 1e-9)), 100)
-        probe.node.create_subscription(JointState, '/joint_states', lambda m: None, 1)
-        probe.spin_until(lambda: graph.proc.poll() is not None, lockstep_seconds * 20 + 60, 'the lockstep run')
+        probe.spin_until(lambda: graph.proc.poll() is not None, seconds * 20 + 60, 'the lockstep run')
         t = np.array(ticks)
-        results['rtf_lockstep'] = round(float((t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0])), 3)
+        return {'rtf_lockstep': round(float((t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0])), 3)}
     finally:
         probe.close()
         graph.stop()
+
+
+def bench_graph(seconds: float, lockstep_seconds: float, framework: str, deployments, log_dir: Path) -> dict:
+    """The whole graph in each deployment, one after the other on the same machine: realtime
+    (with and without an extra 1 kHz subscriber process) and lockstep."""
+    results = {}
+    for compose in deployments:
+        figures = realtime_run(log_dir, framework, compose, seconds, extra_subscriber=False)
+        extra = realtime_run(log_dir, framework, compose, seconds / 2, extra_subscriber=True)
+        figures.update({f'extra_subscriber_{k}': v for k, v in extra.items()
+                        if k in ('rtf', 'late_step_fraction', 'latency_ms_p99', 'fallen',
+                                 'extra_subscriber_received')})
+        figures.update(lockstep_run(log_dir, framework, compose, lockstep_seconds))
+        results[DEPLOYMENTS[compose]] = figures
     return results
+
+
+DEPLOYMENTS = {'control': 'composed', 'none': 'process_per_node'}
 
 
 # (time s, body, point in the body frame, impulse N*s along x) of bench --mpc: pushes the
@@ -218,8 +269,12 @@ def main():
     parser.add_argument('--graph', action='store_true', help='benchmark the whole graph')
     parser.add_argument('--mpc', action='store_true', help='benchmark the controllers alone, without ROS')
     parser.add_argument('--framework', choices=('proposed', 'standard'), default='proposed')
+    parser.add_argument('--compose', default='control,none', metavar='LIST',
+                        help='--graph: the deployments to measure, in order (run.sh --compose values; '
+                             'default control,none: composed, then one process per node)')
     parser.add_argument('--seconds', type=float, default=None,
-                        help='measurement window (s; default 10 for --sim, 30 for --graph realtime)')
+                        help='measurement window (s; default 10 for --sim, 60 for --graph realtime; '
+                             'the run with an extra subscriber takes half of it)')
     parser.add_argument('--lockstep-seconds', type=float, default=10.0,
                         help='simulated seconds of the --graph lockstep run (default 10)')
     parser.add_argument('--json', type=Path, help='write the figures to this JSON file')
@@ -242,9 +297,20 @@ def main():
         if args.mpc:
             results.update(bench_mpc(args.framework, args.set))
         if args.graph:
-            results.update(bench_graph(args.seconds or 30.0, args.lockstep_seconds, args.framework, Path(tmp)))
-    width = max(len(k) for k in results)
+            deployments = args.compose.split(',')
+            unknown = [d for d in deployments if d not in DEPLOYMENTS]
+            if unknown:
+                parser.error(f'--compose: unknown deployment(s) {unknown} (control, none)')
+            results.update(bench_graph(args.seconds or 60.0, args.lockstep_seconds, args.framework,
+                                       deployments, Path(tmp)))
+    flat = {}
     for key, value in results.items():
+        if isinstance(value, dict):
+            flat.update({f'{key}.{k}': v for k, v in value.items()})
+        else:
+            flat[key] = value
+    width = max(len(k) for k in flat)
+    for key, value in flat.items():
         print(f'{key:<{width}}  {value}')
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + '\n')

@@ -7,14 +7,18 @@ BAG is a bag written by the recorder (scripts/run.sh): a .mcap file or a rosbag2
 Writes into DIR (default: <bag stem>_plots/ next to the bag):
 
   certificate.png   output error, simulation function V and certified bound over time
-                    (/asim/certificate, log scale), bound restarts marked
+                    (/asim/certificate, log scale), the spans in which the bound restarted
+                    shaded by reason
   com_cop.png       CoM x (/asim/robot_state), template LIP x (/asim/momentum_rate x_lip[0])
                     and CoP x against the sole limits (foot_x + heel / toe of the sole)
   momentum.png      centroidal angular momentum k (/asim/robot_state)
   torques.png       joint torques (/asim/joint_torque), one line per joint
-  summary.json      max error, certificate compliance (% of certificates with holds), minimum
+  summary.json      max error, certificate compliance (% of certificates with holds), the bound's
+                    restarts (count per reason, spans, the longest certified stretch), minimum
                     CoP margin while in contact, pushes, fallen and why, run duration, messages
                     per topic, whether the bag is truncated, and why any figure was skipped
+
+After a fall the figures end AFTER_FALL_S past it, with the axes of the standing part.
 
 Pushes (/asim/push_event) are shaded on every figure, with their impulse in the legend. Time is
 simulation time (header stamps), in seconds.
@@ -57,6 +61,7 @@ FIGURES = {   # name -> file
     'torques': 'torques.png',
 }
 EXIT_NOT_A_BAG = 2
+MAX_SPANS_LISTED = 20
 
 
 def ensure_environment():
@@ -247,6 +252,61 @@ def _save(fig, ax, path: Path) -> None:
     plt.close(fig)
 
 
+# s of simulation time shown after a fall: what follows is a body lying on the ground (and a
+# template that may have diverged), which would set the axes.
+AFTER_FALL_S = 0.5
+# Restarts less than this far apart (s) belong to one span.
+RESTART_SPAN_GAP_S = 0.05
+
+
+def restart_spans(restarts, gap: float = RESTART_SPAN_GAP_S) -> list[dict]:
+    """The bound's restarts merged into spans: consecutive restarts of one reason less than
+    `gap` apart, each span ending at its last restart. [{start, end, reason, restarts}]"""
+    spans = []
+    for t0, reason in restarts:
+        reason = reason or '?'
+        last = spans[-1] if spans else None
+        if last is not None and last['reason'] == reason and t0 - last['end'] <= gap:
+            last['end'] = t0
+            last['restarts'] += 1
+        else:
+            spans.append({'start': t0, 'end': t0, 'reason': reason, 'restarts': 1})
+    return spans
+
+
+def longest_certified(spans, t_start, t_end) -> dict | None:
+    """The longest stretch between restart spans (the bound decaying uninterrupted)."""
+    if t_start is None:
+        return None
+    edges = [t_start] + [x for span in spans for x in (span['start'], span['end'])] + [t_end]
+    gaps = [(edges[i + 1] - edges[i], edges[i]) for i in range(0, len(edges) - 1, 2)]
+    length, start = max(gaps)
+    return {'from_s': start, 'duration_s': max(length, 0.0)}
+
+
+def _limit_to_standing(ax, run: Run, values=()) -> None:
+    """After a fall, show the run up to AFTER_FALL_S past it, with the y range of the standing
+    part (`values`: (times, data) pairs); the fall itself is marked by _mark_events."""
+    import numpy as np
+    if run.fallen_at is None:
+        return
+    end = run.fallen_at + AFTER_FALL_S
+    ax.set_xlim(right=end)
+    lows, highs = [], []
+    for times, data in values:
+        t, y = np.asarray(times, dtype=float), np.asarray(data, dtype=float)
+        if t.size == 0 or t.size != y.size:
+            continue
+        keep = (t <= end) & np.isfinite(y)
+        if keep.any():
+            lows.append(y[keep].min())
+            highs.append(y[keep].max())
+    if lows:
+        low, high = min(lows), max(highs)
+        pad = 0.05 * (high - low) or 0.05 * max(abs(high), 1.0)
+        ax.set_ylim(low - pad, high + pad)
+
+
 def plot_certificate(run: Run, path: Path) -> None:
     import numpy as np
     fig, ax = _figure('Approximate-simulation certificate: error <= V <= bound', run)
@@ -265,13 +325,22 @@ def plot_certificate(run: Run, path: Path) -> None:
                 label=f'holds = false ({int(fails.sum())} of {len(t)})')
     ax.set_yscale('log')
     ax.set_ylabel('mixed units (as the outputs)')
-    for i, (t0, reason) in enumerate(run.restarts):
-        ax.axvline(t0, color='purple', lw=1.0, ls=':',
-                   label='bound restart' if i == 0 else None)
-        ax.annotate(reason or '?', (t0, 1.0), xycoords=('data', 'axes fraction'),
-                    xytext=(2, -2), textcoords='offset points', va='top', fontsize='x-small',
-                    color='purple', rotation=90)
+    # Restarts come in runs (a push, a stretch outside the contact wrench cone restarts the
+    # bound every step): one shaded span per run, one legend entry per reason.
+    spans = restart_spans(run.restarts)
+    colours = {}
+    for span in spans:
+        reason = span['reason']
+        if reason not in colours:
+            colours[reason] = f'C{4 + len(colours) % 6}'
+            n = sum(1 for x in spans if x['reason'] == reason)
+            label = f'bound restarting: {reason} ({n} span{"s" if n > 1 else ""})'
+        else:
+            label = None
+        ax.axvspan(span['start'], max(span['end'], span['start'] + 1e-3), color=colours[reason],
+                   alpha=0.25, lw=0, label=label)
     _mark_events(ax, run)
+    _limit_to_standing(ax, run)
     _save(fig, ax, path)
 
 
@@ -292,6 +361,7 @@ def plot_com_cop(run: Run, path: Path, sole) -> None:
                 label='template LIP x (x_lip[0])')
     ax.set_ylabel('x [m]')
     _mark_events(ax, run)
+    _limit_to_standing(ax, run, values=[(t, run.com_x), (t, run.cop_x), (run.mr_t, run.lip_x), (t, heel), (t, toe)])
     _save(fig, ax, path)
 
 
@@ -301,6 +371,7 @@ def plot_momentum(run: Run, path: Path) -> None:
     ax.axhline(0.0, color='0.5', lw=0.8)
     ax.set_ylabel('k [N·m·s]')
     _mark_events(ax, run)
+    _limit_to_standing(ax, run, values=[(run.rs_t, run.k)])
     _save(fig, ax, path)
 
 
@@ -311,6 +382,7 @@ def plot_torques(run: Run, path: Path) -> None:
         ax.plot(times, values, lw=1.0, label=name)
     ax.set_ylabel('torque [N·m]')
     _mark_events(ax, run)
+    _limit_to_standing(ax, run, values=list(run.torque.values()))
     _save(fig, ax, path)
 
 
@@ -345,10 +417,20 @@ def summarize(run: Run, bag_path: Path, out_dir: Path, truncated: bool, problem,
         summary['max_error_at_s'] = run.c_t[i] if i is not None else None
         summary['certificate_messages'] = len(run.c_t)
         summary['certificate_compliance_percent'] = 100.0 * sum(run.c_holds) / len(run.c_holds)
-        summary['bound_restarts'] = [{'t0': t0, 'reason': r} for t0, r in run.restarts]
+        spans = restart_spans(run.restarts)
+        summary['bound_restarts'] = {
+            'count': len(run.restarts),
+            'by_reason': dict(Counter(r or '?' for _, r in run.restarts)),
+            'spans': len(spans),
+            # The first spans in full; a run with thousands of them says how many in 'spans'.
+            'first_spans': spans[:MAX_SPANS_LISTED],
+            'longest_certified': longest_certified(spans, run.c_t[0], run.c_t[-1]),
+        }
     else:
         summary.update(max_error=None, max_error_at_s=None, certificate_messages=0,
-                       certificate_compliance_percent=None, bound_restarts=[])
+                       certificate_compliance_percent=None,
+                       bound_restarts={'count': 0, 'by_reason': {}, 'spans': 0, 'first_spans': [],
+                                       'longest_certified': None})
     # CoP margin while in contact
     margins = [(m, t) for m, c, t in zip(run.cop_margin, run.in_contact, run.rs_t)
                if c and math.isfinite(m)]
@@ -363,8 +445,10 @@ def summarize(run: Run, bag_path: Path, out_dir: Path, truncated: bool, problem,
         summary['fallen_reason'] = run.fallen_reason if run.fallen_any else ''
         summary['fallen_at_s'] = run.fallen_at
         summary['episodes'] = sorted(run.episodes)
+        # Where the figures' time axes end: what follows a fall is not drawn.
+        summary['figures_end_s'] = run.fallen_at + AFTER_FALL_S if run.fallen_at is not None else None
     else:
-        summary.update(fallen=None, fallen_reason=None, fallen_at_s=None, episodes=[])
+        summary.update(fallen=None, fallen_reason=None, fallen_at_s=None, episodes=[], figures_end_s=None)
     return summary
 
 

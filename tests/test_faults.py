@@ -162,7 +162,10 @@ def test_watchdogs_hold_the_template_damp_the_joints_and_count_missing_answers(g
     # The wbc answers with pure joint damping, tau = -d qdot, once the commands are stale.
     damping = 5.0                                           # wbc.yaml watchdog_damping
     velocity = {stamp_ns(m): np.array(m.velocity) for m in joints}
-    damped = [m for m in torques if stamp_ns(m) > killed_at + 0.1e9 and stamp_ns(m) in velocity]
+    # The probe sees the graph a little late: count from the interface's last command, which
+    # it has received by now (0.3 s of steps later), plus the wbc's command_timeout (0.05 s).
+    last_command = max(stamp_ns(m) for m in commands)
+    damped = [m for m in torques if stamp_ns(m) > last_command + 0.06e9 and stamp_ns(m) in velocity]
     assert len(damped) > 100
     for m in damped:
         assert np.allclose(m.effort, -damping * velocity[stamp_ns(m)], atol=1e-9), stamp_ns(m)
@@ -315,3 +318,39 @@ def test_a_misspelt_parameter_is_refused_before_any_node_starts(graph_factory):
     assert graph.wait(60) == 2
     log = graph.log()
     assert "mpc has no parameter 'horizon_step'" in log and 'framework=' not in log, log[-2000:]
+
+
+def test_a_killed_control_process_is_reported_and_a_restarted_one_rejoins(graph_factory):
+    """Composed, sim, interface and wbc are one process: killing it stops all three at once (the
+    robot is gone with its simulator). The mpc, in its own process, says so on /diagnostics; a
+    restarted control process starts a new simulation from the initial state, and the mpc plans
+    for it from its measured state."""
+    domain = unique_domain_id()
+    control, probe = graph_factory('--only', 'sim,interface,wbc', '--mode', 'realtime',
+                                   '--wait-for', 'mpc', '--wait-for', PROBE, domain_id=domain)
+    states = probe.record(RobotState, '/asim/robot_state', depth=20000)
+    diagnostics = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
+    plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=2000)
+    planner, _ = graph_factory('--only', 'mpc', '--mode', 'realtime', domain_id=domain)
+    probe.spin_until(lambda: states and stamp_ns(states[-1]) >= 2e9, 120, '2 s of simulation')
+    pids = control.node_pids()
+    assert pids['sim'] == pids['interface'] == pids['wbc'], pids
+    kill_node(control, 'sim')
+    probe.spin_until(lambda: 'no robot state' in latest_diagnostics(diagnostics).get('mpc', {}).get('message', ''),
+                     30, 'the mpc to report that the control process is gone')
+    assert latest_diagnostics(diagnostics)['mpc']['level'] == 1     # WARN
+
+    before, plans_before = len(states), len(plans)
+    restarted, _ = graph_factory('--only', 'sim,interface,wbc', '--mode', 'realtime',
+                                 '--wait-for', 'mpc', domain_id=domain)
+    probe.spin_until(lambda: len(states) > before and stamp_ns(states[-1]) >= 3e9, 120,
+                     '3 s of the restarted simulation')
+    new = states[before:]
+    assert stamp_ns(new[0]) < 1e9                 # a new simulation, from the start
+    never_fell(new)
+    assert max(abs(m.com_x - new[0].com_x) for m in new) < 0.05
+    new_plans = plans[plans_before:]
+    assert new_plans and new_plans[0].template_reset, 'the mpc did not plan anew from the new sim'
+    probe.spin_until(lambda: int(latest_diagnostics(diagnostics).get('mpc', {}).get('sim_restarts', 0)) >= 1,
+                     30, 'the mpc to count the restart')
+    assert planner.proc.poll() is None and restarted.proc.poll() is None

@@ -127,11 +127,14 @@ def push_event(body, start, duration, fx, fz) -> PushEvent:
     return m
 
 
-def write_bag(path: Path, topics=TOPICS, flush_every=None) -> dict:
-    """The run above, interleaved per step as the recorder would see it; returns the counts."""
+def write_bag(path: Path, topics=TOPICS, flush_every=None, **replaced) -> dict:
+    """The run above, interleaved per step as the recorder would see it; returns the counts.
+    `replaced`: another maker for a topic, by its last name (certificate=..., momentum_rate=...)."""
     counts = {t: 0 for t in topics}
     makers = {'/asim/robot_state': robot_state, '/asim/certificate': certificate,
               '/asim/momentum_rate': momentum_rate, '/asim/joint_torque': joint_torque}
+    makers.update({topic: replaced[topic.rsplit('/', 1)[1]] for topic in makers
+                   if topic.rsplit('/', 1)[1] in replaced})
     pushes = {round(start / DT): (body, start, d, fx, fz) for body, start, d, fx, fz in PUSHES}
     with bag.BagWriter(path, custom_data={'framework': 'proposed'}) as w:
         cids = {t: w.add_topic(t, ty, [bag.qos_profile(depth=100)]) for t, ty in topics.items()}
@@ -197,7 +200,10 @@ def test_figures_and_summary(full_bag, tmp_path):
     assert s['max_error_at_s'] == pytest.approx(MAX_ERROR_STEP * DT)
     assert s['certificate_messages'] == N
     assert s['certificate_compliance_percent'] == pytest.approx(100.0 * (N - len(FAILS)) / N)
-    assert [(r['t0'], r['reason']) for r in s['bound_restarts']] == [(0.0, 'start'), (0.5, 'push')]
+    restarts = s['bound_restarts']
+    assert restarts['count'] == 2 and restarts['by_reason'] == {'start': 1, 'push': 1}
+    assert [(x['start'], x['reason']) for x in restarts['first_spans']] == [(0.0, 'start'), (0.5, 'push')]
+    assert restarts['longest_certified']['from_s'] == pytest.approx(0.5)
     assert s['min_cop_margin'] == MIN_MARGIN
     assert s['min_cop_margin_at_s'] == pytest.approx(MIN_MARGIN_STEP * DT)
     assert len(s['pushes']) == len(PUSHES)
@@ -285,3 +291,39 @@ def test_not_a_bag(tmp_path):
     r = run_plot(tmp_path / 'missing.mcap')
     assert r.returncode == 2 and 'Traceback' not in r.stderr
     assert 'no such file' in r.stderr
+
+
+def restarting_certificate(k: int) -> Certificate:
+    """From 0.2 s on the bound restarts every step ('contact'), as after a fall."""
+    m = certificate(k)
+    if k * DT >= 0.2:
+        _stamp(m.bound_start, k * DT)
+        m.restart_reason = 'contact'
+    return m
+
+
+def diverging_template(k: int) -> MomentumRate:
+    """The template runs away once the robot lies on the ground."""
+    m = momentum_rate(k)
+    if k > FALL_STEP:
+        m.x_lip[0] = -3.0e8 * (k - FALL_STEP)
+    return m
+
+
+def test_a_fallen_run_with_a_restart_every_step_stays_readable(tmp_path):
+    path = tmp_path / 'fell.mcap'
+    write_bag(path, certificate=restarting_certificate, momentum_rate=diverging_template)
+    out = tmp_path / 'out'
+    r = run_plot(path, '-o', out)
+    assert r.returncode == 0, r.stderr
+    for name in FIGURES:
+        assert_good_png(out / name)
+    summary_file = out / 'summary.json'
+    s = json.loads(summary_file.read_text())
+    restarts = s['bound_restarts']
+    assert restarts['count'] > N // 2 and restarts['by_reason']['contact'] == restarts['count'] - 1
+    assert restarts['spans'] == 2 and len(restarts['first_spans']) == 2     # start, then one span
+    assert restarts['first_spans'][1]['start'] == pytest.approx(0.2)
+    assert restarts['longest_certified'] == {'from_s': 0.0, 'duration_s': pytest.approx(0.2)}
+    assert summary_file.stat().st_size < 20_000
+    assert s['figures_end_s'] == pytest.approx(FALL_STEP * DT + 0.5)

@@ -12,6 +12,7 @@ first state of each replanning period triggers the solve instead.
 """
 from __future__ import annotations
 
+import time
 from collections import deque
 
 import numpy as np
@@ -30,6 +31,12 @@ from asim_sim.params import ParameterError, declare
 
 from .template_mpc import FRAMEWORKS, MpcConfig, MpcPlan, TemplateMpc, template_start
 
+
+
+# s of wall time without a robot state after which the mpc reports the sim as missing.
+SILENCE_S = 1.0
+# A state this many replanning periods older than the last plan means the sim was restarted.
+RESTART_PERIODS = 10
 
 
 class MpcNode(Composable):
@@ -72,7 +79,8 @@ class MpcNode(Composable):
         self.joint_count = len(ACTUATED_JOINTS)
         self.last_message: LipTrajectory | None = None
         self.episode: int | None = None
-        self.counts = {'solves': 0, 'not_converged': 0, 'slack_active': 0, 'skipped_stale': 0}
+        self.counts = {'solves': 0, 'not_converged': 0, 'slack_active': 0, 'skipped_stale': 0, 'sim_restarts': 0}
+        self.last_state_wall = time.monotonic()
         self.solve_ms: deque[float] = deque(maxlen=20000)
         self.diagnostics = Diagnostics(self, self.report)
         self.plan_pub = self.create_publisher(LipTrajectory, '/asim/lip_trajectory', PLAN_PUBLISH_QOS)
@@ -85,8 +93,11 @@ class MpcNode(Composable):
 
     # --- input: one robot state per replanning period ----------------------------------
     def on_robot_state(self, raw: bytes):
+        self.last_state_wall = time.monotonic()
         try:
             t = peek_stamp_ns(raw)
+            if self.time_went_back(t):
+                self.sim_restarted(t)
             if not self.is_trigger(t):
                 return
             if self.last_message is not None and t == self.plan_stamp_ns:
@@ -111,6 +122,19 @@ class MpcNode(Composable):
             self.counts['skipped_stale'] += 1   # a newer trigger is already waiting
             return
         self.solve(t, self.centroidal.task_state(q, v), state)
+
+    def time_went_back(self, t: int) -> bool:
+        """A state, and the simulation clock with it, well before the last plan: a restarted sim
+        (one stale message alone, with /clock going on, is only dropped)."""
+        back = self.plan_stamp_ns - self.replan_ns * RESTART_PERIODS
+        return t < back and self.get_clock().now().nanoseconds < back
+
+    def sim_restarted(self, t: int):
+        """Time went back: the sim (composed: the whole control process) was restarted."""
+        self.get_logger().warn(f'simulation time went back from {self.plan_stamp_ns / 1e9:.3f} s to '
+                               f'{t / 1e9:.3f} s: the sim restarted; planning from its state anew')
+        self.counts['sim_restarts'] += 1
+        self.plan, self.plan_stamp_ns, self.last_message, self.episode = None, -1, None, None
 
     def is_trigger(self, t: int) -> bool:
         if self.mode == 'lockstep' or t == self.plan_stamp_ns:
@@ -176,8 +200,17 @@ class MpcNode(Composable):
         msg.max_slack = float(plan.max_slack)
         return msg
 
+    def idle_work(self):
+        """While no robot state comes (the sim, or the composed control process, is gone), say
+        so on /diagnostics once a second: the solves that normally publish them have stopped."""
+        if time.monotonic() - self.last_state_wall > SILENCE_S:
+            self.diagnostics.maybe_publish()
+
     def report(self):
         values = dict(self.counts, dropped=self.drops.total)
+        silent = time.monotonic() - self.last_state_wall
+        if silent > SILENCE_S:
+            return WARN, f'no robot state for {silent:.1f} s: is the sim (the control process) running?', values
         if self.solve_ms:
             ms = np.fromiter(self.solve_ms, dtype=float)
             values.update(solve_ms_p50=float(np.percentile(ms, 50)), solve_ms_p99=float(np.percentile(ms, 99)))

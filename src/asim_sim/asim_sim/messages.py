@@ -34,14 +34,16 @@ class MalformedMessage(ValueError):
 
 def joint_vectors(msg, joint_names=robot.ACTUATED_JOINTS) -> tuple[np.ndarray, np.ndarray]:
     """(q, v) of a sensor_msgs/JointState in `joint_names` order, or MalformedMessage."""
-    names = list(msg.name)
+    names = msg.name
     if len(msg.position) != len(names) or len(msg.velocity) != len(names):
         raise MalformedMessage('joint state lengths differ from its names')
-    if sorted(names) != sorted(joint_names):
-        raise MalformedMessage(f'joint names {names} are not {list(joint_names)}')
-    index = [names.index(n) for n in joint_names]
-    q = np.asarray(msg.position, dtype=float)[index]
-    v = np.asarray(msg.velocity, dtype=float)[index]
+    q = np.asarray(msg.position, dtype=float)
+    v = np.asarray(msg.velocity, dtype=float)
+    if tuple(names) != tuple(joint_names):     # the sim's own order needs no reordering
+        if sorted(names) != sorted(joint_names):
+            raise MalformedMessage(f'joint names {list(names)} are not {list(joint_names)}')
+        index = [list(names).index(n) for n in joint_names]
+        q, v = q[index], v[index]
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
         raise MalformedMessage('joint state has non-finite values')
     return q, v

@@ -51,10 +51,13 @@ class TorqueInbox:
         """Empty string when accepted, otherwise the reason it was dropped (and counted)."""
         if len(msg.name) != len(msg.effort):
             return self._reject('length mismatch')
-        if sorted(msg.name) != sorted(self.joint_names):
+        if tuple(msg.name) == self.joint_names:     # the wbc's own order
+            tau = np.array(msg.effort, dtype=float)
+        elif sorted(msg.name) != sorted(self.joint_names):
             return self._reject('unknown or missing joint names')
-        effort = dict(zip(msg.name, msg.effort))
-        tau = np.array([effort[n] for n in self.joint_names], dtype=float)
+        else:
+            effort = dict(zip(msg.name, msg.effort))
+            tau = np.array([effort[n] for n in self.joint_names], dtype=float)
         if not np.all(np.isfinite(tau)):
             return self._reject('non-finite effort')
         stamp = ns_from_stamp(msg.header.stamp)
@@ -261,13 +264,13 @@ class SimNode(Composable):
             self.sim.step(self.hold)
             self.step_index += 1
         self.counters['steps'] += 1
-        if self.mode == 'lockstep':
-            # The mpc plans from the robot state of a replanning instant, and the chain waits
-            # for that plan: nothing is gained by holding the state back.
+        if self.mode == 'lockstep' and self.stamp_ns % self.reset_align_ns == 0:
+            # The mpc plans from the robot state of a replanning instant, and in lockstep the
+            # chain waits for that plan: the state goes out first.
             self.publish_state()
         else:
-            # In realtime the ground truth goes out once the answer is in (drive), off the
-            # chain's path: the torque of this step does not wait for it.
+            # Otherwise the ground truth goes out once the answer is in (drive), off the chain's
+            # path: the torque of this step does not wait for it.
             self.publish_joint_state()
         self.diagnostics.maybe_publish(stamp_from_ns(self.stamp_ns))
 
@@ -383,6 +386,7 @@ class SimNode(Composable):
                     if remaining <= 0:
                         break
                     executor.spin_once(timeout_sec=min(remaining, 0.05))
+                self.publish_robot_state()
                 idle()
             else:
                 deadline = wall_start + (self.step_index + 1) * period
