@@ -134,9 +134,10 @@ def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, ex
     from asim_sim.graph import Graph, Probe
 
     results = {}
-    probe_name = f'test_probe_{os.getpid()}'
+    # No --wait-for: the probe measures from the first /clock it gets, and takes no 1 kHz topic
+    # unless asked to (extra_subscriber).
     graph = Graph(log_dir, '--framework', framework, '--mode', 'realtime', '--duration', str(seconds),
-                  '--compose', compose, '--bag-dir', str(log_dir), '--wait-for', probe_name)
+                  '--compose', compose, '--bag-dir', str(log_dir))
     probe = Probe(graph.domain_id)
     try:
         plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=1000)
@@ -156,8 +157,6 @@ def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, ex
                 return take
             probe.node.create_subscription(JointState, '/joint_states', count('/joint_states'), 1000)
             probe.node.create_subscription(RobotState, '/asim/robot_state', count('/asim/robot_state'), 1000)
-        else:
-            probe.node.create_subscription(JointState, '/joint_states', lambda m: None, 1)
         probe.spin_until(lambda: len(ticks) > 10, 120, 'the realtime run to start')
         probe.spin_until(lambda: ticks[-1][1] >= seconds - 0.5, seconds * 3 + 30, 'the end of the realtime run')
         rss = {name: peak_rss_mb(pid) for name, pid in graph.node_pids().items()}
@@ -200,9 +199,8 @@ def lockstep_run(log_dir: Path, framework: str, compose: str, seconds: float) ->
 
     from asim_sim.graph import Graph, Probe
 
-    probe_name = f'test_probe_{os.getpid()}'
     graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--duration', str(seconds),
-                  '--compose', compose, '--bag-dir', str(log_dir), '--wait-for', probe_name)
+                  '--compose', compose, '--bag-dir', str(log_dir))
     probe = Probe(graph.domain_id)
     try:
         ticks = []

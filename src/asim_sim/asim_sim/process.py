@@ -20,11 +20,14 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import threading
 
 PR_SET_PDEATHSIG = 1
 # SCHED_FIFO priority of the control process: above every normal process, below the kernel's
 # threaded interrupt handlers (50), which deliver the very packets the chain waits for.
 CONTROL_FIFO_PRIORITY = 40
+# ... and of the process's DDS threads, on the other cores.
+DDS_FIFO_PRIORITY = 30
 BACKGROUND_NICE = 10
 
 
@@ -97,7 +100,18 @@ class Role:
             return notes
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(CONTROL_FIFO_PRIORITY))
-            notes.append(f'control: SCHED_FIFO priority {CONTROL_FIFO_PRIORITY}')
+            # The process's other threads (DDS receive and event threads, started by now) take
+            # the plans and the readers' acknowledgements in: on the busy other core they must
+            # not wait behind the planner and the recorder, or a lost sample waits for DDS's
+            # repair and the interface holds the template (stale plans, measured).
+            others = [int(tid) for tid in os.listdir('/proc/self/task') if int(tid) != threading.get_native_id()]
+            for tid in others:
+                try:
+                    os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(DDS_FIFO_PRIORITY))
+                except OSError:
+                    pass          # a thread that has ended meanwhile
+            notes.append(f'control: SCHED_FIFO priority {CONTROL_FIFO_PRIORITY}, its {len(others)} other '
+                         f'threads {DDS_FIFO_PRIORITY}')
         except (AttributeError, PermissionError, OSError) as exc:
             notes.append(f'control: real-time scheduling not permitted here ({exc}); '
                          'running at normal priority')
