@@ -31,17 +31,22 @@ the foot and knob weights enter only through the CWC rows):
 The last line is what makes it the standard framework: angular momentum is regulated to zero
 instead of being allowed to help, except where the CWC forces otherwise.
 
-Every call returns usable torques. OSQP's status is checked on each solve; when the QP has no
-answer (with tight torque limits some states leave no acceleration inside the CWC, or the
-iteration budget runs out) a relaxed QP with the CWC rows softened by an exact penalty answers
-(least violation within the torque limits, flagged cwc_relaxed); should that fail as well, a
-damped posture hold through the model does (converged False).
+Every call returns usable torques. The QP is tiny and dense (4 variables, 13 rows) and is solved
+exactly by DAQP, a dual active-set solver (D. Arnström, A. Bemporad, D. Axehill, "A dual
+active-set solver for embedded quadratic programming using recursive LDL^T updates", IEEE TAC
+2022): a few microseconds where OSQP's ADMM took a median of ~0.2 ms and a p99 of ~4 ms on the
+same states (bench.py --mpc --framework standard). Its exit flag is checked on each solve; when
+the QP has no answer (with tight torque limits some states leave no acceleration inside the CWC)
+a relaxed QP with the CWC rows softened by an exact penalty answers (OSQP; least violation
+within the torque limits, flagged cwc_relaxed); should that fail as well, a damped posture hold
+through the model does (converged False).
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
 
+import daqp
 import numpy as np
 import osqp
 import pinocchio as pin
@@ -100,6 +105,9 @@ SLACK_WEIGHT_LINEAR = 1.0e3
 SLACK_WEIGHT_QUADRATIC = 1.0
 # Accepted violation of the CWC rows by an answer that is not "solved" (N or N*m).
 INACCURATE_TOLERANCE = 1.0e-4
+# DAQP: the exit flags of an optimal answer, and what stands for an absent bound.
+DAQP_OPTIMAL = (1, 2)          # optimal; optimal with soft constraints
+DAQP_INFINITY = 1.0e30
 
 
 @dataclass(frozen=True)
@@ -111,8 +119,9 @@ class QpTrackerResult:
     u_task: momentum rate [k_dot, l_x_dot, l_z_dot] the fixed-foot model realises under tau.
     u_desired: the momentum rate the tracker asked for (before the constraints).
     x_task: measured [x, z, k, l_x, l_z] of the moving bodies.
-    status: OSQP status string of the solve whose answer is used (the last one tried).
-    iterations: OSQP iterations, both solves together.
+    status: status of the solve whose answer is used (the last one tried): 'daqp optimal' or
+        the relaxed QP's OSQP status string.
+    iterations: solver iterations, both solves together.
     converged: True when tau is a QP answer; False when it is the posture-hold fallback.
     cwc_relaxed: True when no acceleration met both the CWC and the torque limits and tau
         comes from the relaxed QP (least CWC violation within the torque limits).
@@ -153,7 +162,9 @@ class QpTracker:
     weight_momentum: weights of [k_dot, l_x_dot, l_z_dot] errors.
     weight_posture, weight_regularization: weights of |N (q_ddot - p)|^2 and |q_ddot|^2.
     joint_damping: viscous damping to compensate; None takes the description's.
-    eps_abs, eps_rel, max_iter, time_limit: OSQP settings (time_limit in s, 0 disables it).
+    max_iter: iteration budget of DAQP (active-set changes) and of the relaxed QP's OSQP.
+    eps_abs, eps_rel, time_limit: settings of the relaxed QP's OSQP (time_limit in s, 0
+        disables it).
     """
 
     def __init__(
@@ -246,17 +257,17 @@ class QpTracker:
                         check_termination=check_termination, check_dualgap=False)
         # The QP is solved in whitened variables y = L^T q_ddot (H = L L^T the cost Hessian):
         # the Hessian becomes I whatever the spread of its eigenvalues (0.1 to ~70 here, less
-        # near singular postures), which cuts the p99 iteration count on random states from
-        # ~280 to ~120. P is then constant and only the dense 9 x 4 constraint matrix changes;
-        # its pattern is fixed with explicit entries so that values that happen to be zero keep
-        # their slot. Placeholder values: compute() replaces them all before solving.
-        # Polishing stays off: OSQP prints from it even when not verbose, and the bounds are
-        # backed off by more than the solver tolerance instead (BOUND_BACKOFF).
+        # near singular postures), which keeps both solvers well conditioned; only the dense
+        # 13 x 4 constraint matrix changes. For the relaxed QP (OSQP) its pattern is fixed
+        # with explicit entries so that values that happen to be zero keep their slot.
+        # Placeholder values: compute() replaces them all before solving. OSQP's polishing
+        # stays off: it prints even when not verbose, and the bounds are backed off by more
+        # than the solver tolerance instead (BOUND_BACKOFF).
         dense = sp.csc_matrix((np.ones(m * n), np.tile(np.arange(m), n),
                                np.arange(0, m * n + 1, m)), shape=(m, n))
-        self._solver = osqp.OSQP()
-        self._solver.setup(sp.identity(n, format='csc'), np.zeros(n), dense, -np.ones(m),
-                           np.ones(m), **settings)
+        self._hessian_y = np.eye(n)
+        self._iter_limit = max_iter
+        self._sense = np.zeros(m, dtype=np.int32)
 
         # Relaxed QP, used only when the one above has no answer: with the torque limits some
         # states leave no acceleration inside the CWC (the CWC alone is always feasible, the
@@ -353,21 +364,27 @@ class QpTracker:
         self._u[nc:nc + self.nv] = self._torque_bound - bias
         m = nc + self.nv
         q_y = l_inv_t.T @ grad
-        a_y = (self._a @ l_inv_t).ravel(order='F')
-        self._solver.update(q=q_y, Ax=a_y, l=self._l[:m], u=self._u[:m])
-        res = self._solver.solve(raise_error=False)
-        iterations = int(res.info.iter)
-        answer = self._usable(res, q, v, l_inv_t, A, a, x_task)
+        a_dense = self._a @ l_inv_t
+        y, _, flag, info = daqp.solve(self._hessian_y, q_y, a_dense,
+                                      np.minimum(self._u[:m], DAQP_INFINITY),
+                                      np.maximum(self._l[:m], -DAQP_INFINITY), self._sense,
+                                      iter_limit=self._iter_limit)
+        iterations = int(info['iterations'])
+        status = 'daqp optimal' if flag in DAQP_OPTIMAL else f'daqp exit flag {flag}'
+        answer = self._usable(y, flag in DAQP_OPTIMAL, False, q, v, l_inv_t, A, a, x_task)
         relaxed = answer is None
         if relaxed:
             self._relaxed_q[:self.nv] = q_y
-            self._relaxed.update(q=self._relaxed_q, Ax=np.r_[a_y, self._relaxed_slack_x],
+            self._relaxed.update(q=self._relaxed_q,
+                                 Ax=np.r_[a_dense.ravel(order='F'), self._relaxed_slack_x],
                                  l=self._l, u=self._u)
             res = self._relaxed.solve(raise_error=False)
             iterations += int(res.info.iter)
+            status = str(res.info.status)
             # Its answer breaks the CWC by construction when the hard QP was infeasible.
-            answer = self._usable(res, q, v, l_inv_t, A, a, x_task, check_cwc=False)
-        status = str(res.info.status)
+            answer = self._usable(res.x, res.info.status_val == osqp.SolverStatus.OSQP_SOLVED,
+                                  res.info.status_val == osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+                                  q, v, l_inv_t, A, a, x_task, check_cwc=False)
         converged = answer is not None
         if converged:
             tau, q_ddot, u_task, margin = answer
@@ -384,14 +401,14 @@ class QpTracker:
                                converged, relaxed and converged, saturated, margin, active,
                                1e3 * (time.perf_counter() - start))
 
-    def _usable(self, res, q, v, l_inv_t, A, a, x_task, check_cwc: bool = True):
-        """(tau, q_ddot, u_task, CWC margin) from an OSQP answer, or None when it has none:
-        "solved", or "solved inaccurate" that still respects the contact."""
-        status_val = res.info.status_val
-        solved = status_val == osqp.SolverStatus.OSQP_SOLVED
-        if not (solved or status_val == osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
+    def _usable(self, x, solved: bool, inaccurate: bool, q, v, l_inv_t, A, a, x_task,
+                check_cwc: bool = True):
+        """(tau, q_ddot, u_task, CWC margin) from a solver's answer x (whitened accelerations
+        first), or None when it has none: solved, or solved inaccurately (OSQP) while still
+        respecting the contact."""
+        if not (solved or inaccurate) or x is None:
             return None
-        y = np.array(res.x[:self.nv])
+        y = np.array(x[:self.nv])
         if not np.all(np.isfinite(y)):
             return None
         tau, q_ddot, u_task = self._realise(q, v, l_inv_t @ y, A, a)
@@ -411,6 +428,7 @@ class QpTracker:
         return clipped, q_ddot, A @ q_ddot + a
 
     def reset(self):
-        """New OSQP workspaces (e.g. after a simulation reset): their warm starts and adapted
-        step sizes are state, and the next episode answers as a freshly built tracker."""
+        """A new relaxed-QP workspace (e.g. after a simulation reset): OSQP's warm start and
+        adapted step sizes are state, and the next episode answers as a freshly built tracker
+        (DAQP keeps none between solves)."""
         self._build(*self._solver_settings)

@@ -93,7 +93,7 @@ def test_realises_desired_momentum_rate_when_contact_allows(tracker, contact):
         lip = (x + rng.uniform(-0.02, 0.02), rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3))
         res = tracker.compute(q, v, *lip)
         assert isinstance(res, QpTrackerResult)
-        assert res.converged and res.status == 'solved'
+        assert res.converged and res.status == 'daqp optimal'
         np.testing.assert_allclose(res.u_desired, _desired(tracker, q, v, *lip), atol=1e-9)
         if res.cwc_active or res.saturated:
             continue
@@ -204,7 +204,7 @@ def test_solver_failure_falls_back_to_posture_hold(model, contact):
     v = np.array([0.5, -0.5, 1.0, -1.0])
     res = starved.compute(q, v, 0.0, 0.0, 0.0)
     assert not res.converged and not res.cwc_relaxed
-    assert res.status != 'solved'
+    assert res.status not in ('daqp optimal', 'solved')
     fl = FeedbackLinearization(model)
     hold = pin.rnea(model, model.createData(), q, v, fl.posture_acceleration(q, v))
     np.testing.assert_allclose(
