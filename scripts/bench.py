@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -230,6 +229,39 @@ def bench_graph(seconds: float, lockstep_seconds: float, framework: str, deploym
 
 
 DEPLOYMENTS = {'control': 'composed', 'none': 'process_per_node'}
+# The side-by-side table of --md: (label, key, format), the targets of the realtime work.
+TABLE_ROWS = (
+    ('realtime: real-time factor (≥ 0.99)', 'rtf', '{:.3f}'),
+    ('realtime: steps answered late (< 1%)', 'late_step_fraction', '{:.2%}'),
+    ('state → torque latency at the sim, median', 'latency_ms_p50', '{:.2f} ms'),
+    ('state → torque latency at the sim, p99 (≤ 1 ms)', 'latency_ms_p99', '{:.2f} ms'),
+    ('MPC plans per second of simulation (≥ 95)', 'mpc_rate_hz', '{:.0f}'),
+    ('MPC solve in the graph, median', 'mpc_solve_ms_p50', '{:.2f} ms'),
+    ('MPC solve in the graph, p99 (≤ 5 ms)', 'mpc_solve_ms_p99', '{:.2f} ms'),
+    ('steps on a stale plan', 'stale_plan_steps', '{}'),
+    ('fell', 'fallen', '{}'),
+    ('with an extra 1 kHz subscriber: late (< 1%)', 'extra_subscriber_late_step_fraction', '{:.2%}'),
+    ('with an extra 1 kHz subscriber: latency p99', 'extra_subscriber_latency_ms_p99', '{:.2f} ms'),
+    ('with an extra 1 kHz subscriber: fell', 'extra_subscriber_fallen', '{}'),
+    ('lockstep: real-time factor, whole graph (≥ 2)', 'rtf_lockstep', '{:.2f}'),
+)
+
+
+def markdown_table(results: dict) -> str:
+    """The deployments side by side, one row per figure."""
+    columns = [name for name in DEPLOYMENTS.values() if name in results]
+    lines = ['| figure | ' + ' | '.join(c.replace('_', ' ') for c in columns) + ' |',
+             '|---|' + '---|' * len(columns)]
+    for label, key, fmt in TABLE_ROWS:
+        cells = []
+        for column in columns:
+            value = results[column].get(key)
+            try:
+                cells.append(fmt.format(float(value) if fmt != '{}' else value) if value is not None else '—')
+            except (TypeError, ValueError):
+                cells.append(str(value))
+        lines.append(f'| {label} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines) + '\n'
 
 
 # (time s, body, point in the body frame, impulse N*s along x) of bench --mpc: pushes the
@@ -276,6 +308,7 @@ def main():
     parser.add_argument('--lockstep-seconds', type=float, default=10.0,
                         help='simulated seconds of the --graph lockstep run (default 10)')
     parser.add_argument('--json', type=Path, help='write the figures to this JSON file')
+    parser.add_argument('--md', type=Path, help='--graph: also write the deployments side by side as a Markdown table')
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                         help='--mpc only: override a parameter of the packages\' YAML (repeatable)')
     args = parser.parse_args()
@@ -312,6 +345,8 @@ def main():
         print(f'{key:<{width}}  {value}')
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + '\n')
+    if args.md and any(name in results for name in DEPLOYMENTS.values()):
+        args.md.write_text(markdown_table(results))
 
 
 if __name__ == '__main__':

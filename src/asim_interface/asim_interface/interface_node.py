@@ -37,7 +37,6 @@ from .robot_models import template_and_contact
 from .template import IX, lip_state
 
 
-
 class InterfaceNode(Composable):
     def __init__(self, **options):
         super().__init__('interface', **options)
@@ -135,7 +134,7 @@ class InterfaceNode(Composable):
         if self.held is None:
             x_lip, _ = self.plan.template_at(self.template, t)
             self.held = (lip_state(x_lip[IX], 0.0, self.template.com_height), float(x_lip[IX]))
-            self.get_logger().warn(f'template plan is stale: holding the template at rest')
+            self.get_logger().warn('template plan is stale: holding the template at rest')
         return self.held[0], self.held[1], True
 
     def command(self, t: int, x_task: np.ndarray):

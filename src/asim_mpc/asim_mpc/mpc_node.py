@@ -32,7 +32,6 @@ from asim_sim.params import ParameterError, declare
 from .template_mpc import FRAMEWORKS, MpcConfig, MpcPlan, TemplateMpc, template_start
 
 
-
 # s of wall time without a robot state after which the mpc reports the sim as missing.
 SILENCE_S = 1.0
 # A state this many replanning periods older than the last plan means the sim was restarted.

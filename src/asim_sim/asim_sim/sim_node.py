@@ -365,8 +365,7 @@ class SimNode(Composable):
                 f'{c["missing"]} without any torque; dropped torque messages: {self.torque.rejected or 0}'
                 + latency)
 
-
-    # --- the process's loop ------------------------------------------------------------
+    # --- the process's loop ----------------------------------------------------------------
     def drive(self, executor, idle=lambda: None):
         """The loop of the process the sim is in: steps at the pace of its mode and spins the
         executor (and with it every node composed with the sim) in between; `idle()` runs the

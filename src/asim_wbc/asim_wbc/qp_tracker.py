@@ -233,7 +233,6 @@ class QpTracker:
         self._solver_settings = (eps_abs, eps_rel, max_iter, time_limit, check_termination)
         self._build(*self._solver_settings)
 
-
     @classmethod
     def from_parameters(cls, params, contact: ContactParams) -> 'QpTracker':
         """The tracker from the wbc node's parameters (names as in config/wbc.yaml)."""

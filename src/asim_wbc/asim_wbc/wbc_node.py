@@ -31,6 +31,7 @@ from .feedback_linearization import FeedbackLinearization, damping_torque
 from .pairing import ANSWER, DROP, REPEAT, WATCHDOG, Decision, Pairing
 from .qp_tracker import QpTracker
 
+
 class WbcNode(Composable):
     def __init__(self, **options):
         super().__init__('wbc', **options)
