@@ -130,7 +130,9 @@ def soak_in(args, work: Path) -> dict:
     try:
         diags = probe.record(DiagnosticArray, '/diagnostics', depth=200)
         probe.spin_until(lambda: latest_status(diags, 'sim').get('steps'), 120, 'the graph to run')
-        pids = {name: pid for name, pid in graph.node_pids().items()}
+        # One memory figure per process: composed nodes (sim+interface+wbc) share theirs.
+        by_node = graph.node_pids()
+        pids = {'+'.join(n for n, p in by_node.items() if p == pid): pid for pid in dict.fromkeys(by_node.values())}
         start = time.monotonic()
         next_sample = start
         next_push = start + push_gap(rng)

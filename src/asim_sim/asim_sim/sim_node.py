@@ -31,6 +31,8 @@ from .viewer import open_viewer
 
 # s of wall time the realtime loop may fall behind before it gives the time up.
 MAX_LAG = 0.005
+# Lockstep: the composed nodes' deferred work is done at least every this many steps.
+LOCKSTEP_IDLE_EVERY = 10
 
 
 class TorqueInbox:
@@ -379,6 +381,11 @@ class SimNode(Composable):
         wall_start = time.monotonic()
         while rclpy.ok() and not self.finished:
             if self.mode == 'lockstep':
+                if not self.answered and not self.reset_due or self.step_index % LOCKSTEP_IDLE_EVERY == 0:
+                    # Composed, the chain answers within the step, except at a replanning
+                    # instant, where it waits for the mpc's plan: the deferred work of the steps
+                    # since (certificates) is done meanwhile, not on the chain's time.
+                    idle()
                 give_up = time.monotonic() + self.lockstep_timeout
                 while not self.answered and not self.reset_due:
                     remaining = give_up - time.monotonic()
@@ -386,7 +393,6 @@ class SimNode(Composable):
                         break
                     executor.spin_once(timeout_sec=min(remaining, 0.05))
                 self.publish_robot_state()
-                idle()
             else:
                 deadline = wall_start + (self.step_index + 1) * period
                 if time.monotonic() - deadline > MAX_LAG:
@@ -409,6 +415,7 @@ class SimNode(Composable):
             self.advance()
         if rclpy.ok():
             self.publish_robot_state()
+            idle()
             # Let reliable subscribers (the recorder) take the last step before the publishers go:
             # without this the final robot state was sometimes lost with the process.
             for pub in (self.clock_pub, self.joint_pub, self.state_pub, self.push_pub):
