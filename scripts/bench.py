@@ -16,6 +16,9 @@
                                     scheduling (the --graph figures include it)
   scripts/bench.py --mpc --set NODE.PARAM=VALUE
                                     the same with a parameter of the packages' YAML changed
+  scripts/bench.py --step           where the time of one control step goes in the composed
+                                    process: a cProfile of its loop over a realtime run with
+                                    recorder and markers, per step (cProfile's overhead included)
   scripts/bench.py ... --json FILE  also write the figures as JSON
 
 Each graph runs in its own ROS domain through scripts/run.sh and is torn down at the end.
@@ -25,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -228,6 +232,52 @@ def bench_graph(seconds: float, lockstep_seconds: float, framework: str, deploym
     return results
 
 
+# Where the time of one control step goes in the composed process (bench --step): the parts of
+# the cProfile of its loop, (label, function), cumulative.
+STEP_PARTS = (
+    ('step: physics, /joint_states and the chain within it', 'sim_node.py', 'advance'),
+    ('  interface: task state, u_task, /asim/momentum_rate', 'interface_node.py', 'on_joint_state'),
+    ('  wbc: feedback linearization, /asim/joint_torque', 'wbc_node.py', 'on_command'),
+    ('  sim: the torque taken in', 'sim_node.py', 'on_torque'),
+    ('after the answer: ground truth on /asim/robot_state', 'sim_node.py', 'publish_robot_state'),
+    ('after the answer: certificate (idle work)', 'interface_node.py', 'idle_work'),
+    ('DDS publish calls, all of the above', 'publisher.py', 'publish'),
+)
+
+
+def bench_step(seconds: float, framework: str, log_dir: Path) -> dict:
+    """cProfile of the composed process over a realtime run with recorder and markers: per
+    control step, the cumulative time of each part (cProfile slows Python code about twofold:
+    read the shares)."""
+    import pstats
+
+    from asim_sim.graph import Graph
+
+    prefix = log_dir / 'step-profile'
+    os.environ['ASIM_PROFILE'] = str(prefix)
+    try:
+        graph = Graph(log_dir, '--framework', framework, '--mode', 'realtime', '--duration', str(seconds),
+                      '--bag-dir', str(log_dir))
+        graph.wait(seconds * 3 + 120)
+        graph.stop()
+    finally:
+        del os.environ['ASIM_PROFILE']
+    profiles = sorted(log_dir.glob('step-profile.*'))
+    stats = None
+    for path in profiles:          # the composed process is the one whose loop stepped the sim
+        candidate = pstats.Stats(str(path))
+        if any(fn[2] == 'advance' and fn[0].endswith('sim_node.py') for fn in candidate.stats):
+            stats = candidate
+    if stats is None:
+        raise RuntimeError(f'no profile of the control process among {profiles}')
+    steps = next(v[1] for fn, v in stats.stats.items() if fn[2] == 'advance' and fn[0].endswith('sim_node.py'))
+    results = {'step_profile_steps': steps}
+    for label, file, function in STEP_PARTS:
+        cumulative = sum(v[3] for fn, v in stats.stats.items() if fn[2] == function and fn[0].endswith(file))
+        results[f'step_us {label}'] = round(1e6 * cumulative / steps, 1)
+    return results
+
+
 DEPLOYMENTS = {'control': 'composed', 'none': 'process_per_node'}
 # The side-by-side table of --md: (label, key, format), the targets of the realtime work.
 TABLE_ROWS = (
@@ -298,6 +348,8 @@ def main():
     parser.add_argument('--sim', action='store_true', help='benchmark the simulator alone')
     parser.add_argument('--graph', action='store_true', help='benchmark the whole graph')
     parser.add_argument('--mpc', action='store_true', help='benchmark the controllers alone, without ROS')
+    parser.add_argument('--step', action='store_true',
+                        help='where the time of one control step goes in the composed process (cProfile)')
     parser.add_argument('--framework', choices=('proposed', 'standard'), default='proposed')
     parser.add_argument('--compose', default='control,none', metavar='LIST',
                         help='--graph: the deployments to measure, in order (run.sh --compose values; '
@@ -312,8 +364,8 @@ def main():
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                         help='--mpc only: override a parameter of the packages\' YAML (repeatable)')
     args = parser.parse_args()
-    if not (args.sim or args.graph or args.mpc):
-        parser.error('choose what to benchmark: --sim, --graph and/or --mpc')
+    if not (args.sim or args.graph or args.mpc or args.step):
+        parser.error('choose what to benchmark: --sim, --graph, --mpc and/or --step')
     if args.set and (args.sim or args.graph):
         parser.error('--set applies to --mpc only')
     ensure_environment()
@@ -327,6 +379,8 @@ def main():
             results.update(bench_sim(args.seconds or 10.0, Path(tmp)))
         if args.mpc:
             results.update(bench_mpc(args.framework, args.set))
+        if args.step:
+            results.update(bench_step(args.seconds or 20.0, args.framework, Path(tmp)))
         if args.graph:
             deployments = args.compose.split(',')
             unknown = [d for d in deployments if d not in DEPLOYMENTS]

@@ -111,11 +111,14 @@ def test_a_killed_mpc_restarted_rejoins_and_the_robot_keeps_balancing(graph_fact
     plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=2000)
     probe.spin_until(lambda: states and stamp_ns(states[-1]) > 1.5e9, 120, '1.5 s of simulation')
     kill_node(graphs['mpc'], 'mpc')
-    killed_at = stamp_ns(states[-1])
     pause(probe, 0.5)                                       # the outage
+    # The probe sees the graph a little late: what the killed mpc sent has arrived by now, and
+    # its last plan says when it went.
+    old_plans = len(plans)
+    killed_at = stamp_ns(plans[-1])
     restarted, _ = graph_factory('--only', 'mpc', '--mode', 'lockstep', domain_id=domain)
-    probe.spin_until(lambda: plans and stamp_ns(plans[-1]) > killed_at, 60, 'a plan from the restarted mpc')
-    back_at = stamp_ns(plans[-1])
+    probe.spin_until(lambda: len(plans) > old_plans, 60, 'a plan from the restarted mpc')
+    back_at = stamp_ns(plans[old_plans])
     # The interface follows the new plans once it has discovered the new mpc (which can take a
     # few seconds of wall time here; meanwhile it keeps answering on the held template).
     probe.spin_until(lambda: commands and ns_from_stamp(commands[-1].plan_stamp) > killed_at, 60,
@@ -125,7 +128,7 @@ def test_a_killed_mpc_restarted_rejoins_and_the_robot_keeps_balancing(graph_fact
 
     outage = [m for m in commands if killed_at < stamp_ns(m) < back_at]
     stale = [m for m in outage if m.plan_stale]
-    first_new = next(m for m in plans if stamp_ns(m) > killed_at)
+    first_new = plans[old_plans]
     print(f'mpc gone from {killed_at / 1e9:.3f} s to {back_at / 1e9:.3f} s of sim time, followed again '
           f'from {followed_at / 1e9:.3f} s; '
           f'{len(stale)} of {len(outage)} commands on the held template; '
@@ -157,15 +160,16 @@ def test_watchdogs_hold_the_template_damp_the_joints_and_count_missing_answers(g
                      30, 'the interface to report the stale plan')
 
     kill_node(graphs['interface'], 'interface')
-    killed_at = stamp_ns(states[-1])
-    probe.spin_until(lambda: stamp_ns(states[-1]) > killed_at + 0.3e9, 60, 'steps without the interface')
+    # The probe sees the graph a little late: count from the interface's last command (none
+    # comes after it is gone), plus the wbc's command_timeout (0.05 s).
+    def after_last_command():
+        last_command = max(stamp_ns(m) for m in commands)
+        return [m for m in torques if stamp_ns(m) > last_command + 0.06e9]
+    probe.spin_until(lambda: len(after_last_command()) > 200, 60, 'steps without the interface')
     # The wbc answers with pure joint damping, tau = -d qdot, once the commands are stale.
     damping = 5.0                                           # wbc.yaml watchdog_damping
     velocity = {stamp_ns(m): np.array(m.velocity) for m in joints}
-    # The probe sees the graph a little late: count from the interface's last command, which
-    # it has received by now (0.3 s of steps later), plus the wbc's command_timeout (0.05 s).
-    last_command = max(stamp_ns(m) for m in commands)
-    damped = [m for m in torques if stamp_ns(m) > last_command + 0.06e9 and stamp_ns(m) in velocity]
+    damped = [m for m in after_last_command() if stamp_ns(m) in velocity]
     assert len(damped) > 100
     for m in damped:
         assert np.allclose(m.effort, -damping * velocity[stamp_ns(m)], atol=1e-9), stamp_ns(m)
