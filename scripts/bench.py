@@ -235,13 +235,13 @@ def bench_graph(seconds: float, lockstep_seconds: float, framework: str, deploym
 # Where the time of one control step goes in the composed process (bench --step): the parts of
 # the cProfile of its loop, (label, function), cumulative.
 STEP_PARTS = (
-    ('step: physics, /joint_states and the chain within it', 'sim_node.py', 'advance'),
-    ('  interface: task state, u_task, /asim/momentum_rate', 'interface_node.py', 'on_joint_state'),
-    ('  wbc: feedback linearization, /asim/joint_torque', 'wbc_node.py', 'on_command'),
-    ('  sim: the torque taken in', 'sim_node.py', 'on_torque'),
-    ('after the answer: ground truth on /asim/robot_state', 'sim_node.py', 'publish_robot_state'),
-    ('after the answer: certificate (idle work)', 'interface_node.py', 'idle_work'),
-    ('DDS publish calls, all of the above', 'publisher.py', 'publish'),
+    ('step: physics, /joint_states and the chain within it', 'sim_node.py', ('advance',)),
+    ('  interface: task state, u_task, /asim/momentum_rate', 'interface_node.py', ('on_joint_state',)),
+    ('  wbc: feedback linearization, /asim/joint_torque', 'wbc_node.py', ('on_joint_state', 'on_command')),
+    ('  sim: the torque taken in', 'sim_node.py', ('on_torque',)),
+    ('after the answer: ground truth on /asim/robot_state', 'sim_node.py', ('publish_robot_state',)),
+    ('after the answer: certificate (idle work)', 'interface_node.py', ('idle_work',)),
+    ('DDS publish calls, all of the above', 'publisher.py', ('publish',)),
 )
 
 
@@ -272,8 +272,8 @@ def bench_step(seconds: float, framework: str, log_dir: Path) -> dict:
         raise RuntimeError(f'no profile of the control process among {profiles}')
     steps = next(v[1] for fn, v in stats.stats.items() if fn[2] == 'advance' and fn[0].endswith('sim_node.py'))
     results = {'step_profile_steps': steps}
-    for label, file, function in STEP_PARTS:
-        cumulative = sum(v[3] for fn, v in stats.stats.items() if fn[2] == function and fn[0].endswith(file))
+    for label, file, functions in STEP_PARTS:
+        cumulative = sum(v[3] for fn, v in stats.stats.items() if fn[2] in functions and fn[0].endswith(file))
         results[f'step_us {label}'] = round(1e6 * cumulative / steps, 1)
     return results
 

@@ -38,11 +38,10 @@ def assert_standing_at_the_centre(state: RobotState):
     assert state.in_contact
 
 
-@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
-def test_balances_for_30_s(graph_factory, mode):
-    # The control loop alone: on two cores the realtime loop is CPU-bound (most answers arrive a
-    # period or two late), and the markers node, which is not part of it, takes a share of a core.
-    graph, probe, (states,) = start(graph_factory, mode, 30.0, '--no-markers',
+@pytest.mark.parametrize('mode, compose', [('lockstep', 'control'), ('realtime', 'control'),
+                                           ('realtime', 'none')])
+def test_balances_for_30_s(graph_factory, mode, compose):
+    graph, probe, (states,) = start(graph_factory, mode, 30.0, '--compose', compose,
                                     record=[(RobotState, '/asim/robot_state')])
     probe.spin_until(lambda: graph.proc.poll() is not None, 400, 'the 30 s run to end')
     assert graph.proc.returncode == 0, graph.log()
@@ -85,10 +84,11 @@ def test_certificate_holds_on_recorded_data(graph_factory):
     assert not any(m.plan_stale for m in commands)
 
 
-def test_push_of_half_the_lip_capture_impulse_is_recovered(graph_factory):
+@pytest.mark.parametrize('compose', ['control', 'none'])
+def test_push_of_half_the_lip_capture_impulse_is_recovered(graph_factory, compose):
     j_lip = capture_impulse_limit(TEMPLATE, CONTACT.half_length)
     assert 4.0 < j_lip < 5.5
-    graph, probe, (states, plans) = start(graph_factory, 'lockstep', 7.0, record=[
+    graph, probe, (states, plans) = start(graph_factory, 'lockstep', 7.0, '--compose', compose, record=[
         (RobotState, '/asim/robot_state'), (LipTrajectory, '/asim/lip_trajectory')])
     probe.spin_until(lambda: states and stamp_ns(states[-1]) > 1e9, 120, 'one second of balance')
     request = Push.Request()

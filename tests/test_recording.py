@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import pytest
 from asim_msgs.msg import JointTorque, LipTrajectory, MomentumRate, RobotState
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -25,10 +26,11 @@ def only_bag(folder: Path) -> Path:
     return bags[0]
 
 
-def test_a_30_s_realtime_run_is_recorded_completely(graph_factory, tmp_path):
+@pytest.mark.parametrize('compose', ['control', 'none'])
+def test_a_30_s_realtime_run_is_recorded_completely(graph_factory, tmp_path, compose):
     bags = tmp_path / 'bags'
     graph, probe = graph_factory('--mode', 'realtime', '--duration', '30', '--bag-dir', str(bags),
-                                 '--wait-for', PROBE)
+                                 '--wait-for', PROBE, '--compose', compose)
     live = probe.record(RobotState, '/asim/robot_state', depth=5000)
     probe.spin_until(lambda: graph.proc.poll() is not None, 180, 'the 30 s run to end')
     assert graph.proc.returncode == 0, graph.log()[-3000:]

@@ -117,3 +117,21 @@ def test_a_node_whose_starter_is_already_gone_exits_at_once():
                          capture_output=True, text=True, env=dict(os.environ, ASIM_LAUNCHER_PID='1'),
                          timeout=60)
     assert out.returncode != 0 and 'is gone' in out.stderr
+
+
+def test_on_one_core_the_chain_shares_it_at_normal_priority():
+    if not os.path.exists('/usr/bin/taskset'):
+        pytest.skip('taskset (util-linux) is not installed')
+    first = min(os.sched_getaffinity(0))
+    out = subprocess.run(['taskset', '-c', str(first), sys.executable, '-c', textwrap.dedent('''
+        import json, os
+        from asim_sim.process import Role
+        role = Role('control')
+        notes = role.prepare() + role.enter_loop()
+        print(json.dumps({'cores': sorted(os.sched_getaffinity(0)),
+                          'policy': os.sched_getscheduler(0) == os.SCHED_OTHER, 'notes': notes}))
+    ''')], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert result['cores'] == [first] and result['policy']
+    assert any('one core only' in note for note in result['notes'])
