@@ -37,6 +37,18 @@ class ClosedLoop:
                                MpcConfig.from_parameters({**mpc_p, 'framework': framework}, realtime=False))
         self.controller = (FeedbackLinearization.from_parameters(wbc_p) if proposed
                            else QpTracker.from_parameters(wbc_p, self.contact))
+        # --- wbc.anchor: contact_consistent (the proposed framework's anchor layer within the
+        # contact and torque limits; the template state then runs on the input actually used).
+        self.anchor, self.x_lip_used = None, None
+        self.template_changed = 0            # control periods whose template input was moved
+        self.not_exact = 0                   # control periods whose interface was not realised
+        if proposed and wbc_p.get('anchor', 'unconstrained') == 'contact_consistent':
+            from asim_wbc.contact_consistent import ContactConsistentAnchor
+            robot_contact = template_and_contact(mu=wbc_p['friction'])[1]
+            self.anchor = ContactConsistentAnchor.from_parameters(wbc_p, self.design, robot_contact)
+        elif wbc_p.get('anchor', 'unconstrained') not in ('unconstrained', 'contact_consistent'):
+            raise ValueError(f"unknown wbc.anchor {wbc_p['anchor']!r}")
+        # --- end wbc.anchor
         self.centroidal = CentroidalModel()
         self.period = self.sim.config.control_period
         self.replan_steps = max(1, int(round(mpc_p['replan_period'] / self.period)))
@@ -67,6 +79,8 @@ class ClosedLoop:
         elapsed = (self.steps - self.plan_step) * self.period
         if self.steps % self.replan_steps == 0:
             x_lip0 = template_start(self.framework, self.template, x_task, self.plan, elapsed, self.offset)
+            if self.x_lip_used is not None:             # wbc.anchor: contact_consistent
+                x_lip0 = self.x_lip_used
             start = time.perf_counter()
             self.plan = self.mpc.solve(x_lip0, x_task, self.contact.sole_centre)
             self.solve_ms.append(1e3 * (time.perf_counter() - start))
@@ -75,7 +89,15 @@ class ClosedLoop:
             self.plan_step, elapsed = self.steps, 0.0
         x_lip, u_lip = self.plan.template_at(self.template, elapsed)
         start = time.perf_counter()
-        if self.framework == 'proposed':
+        if self.anchor is not None:                     # wbc.anchor: contact_consistent
+            if self.x_lip_used is not None:
+                x_lip = self.x_lip_used
+            answer = self.anchor.compute(q, v, x_lip, u_lip)
+            tau, u_task = answer.tau, answer.u_task_interface
+            self.x_lip_used = self.template.propagate_template(x_lip, answer.u_lip_used, self.period)
+            self.template_changed += answer.template_changed
+            self.not_exact += not answer.exact
+        elif self.framework == 'proposed':
             u_task = self.design.u_task(x_task, x_lip, u_lip)
             tau = self.controller.compute(q, v, u_task).tau
         else:

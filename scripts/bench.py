@@ -206,6 +206,9 @@ def bench_mpc(framework: str, sets=()) -> dict:
     results['alone_mpc_unconverged'] = loop.unconverged
     results['alone_mpc_slack_active'] = loop.slack_active
     results['alone_control_outside_cwc'] = loop.outside_cwc
+    if loop.anchor is not None:     # wbc.anchor: contact_consistent
+        results['alone_anchor_template_changed'] = loop.template_changed
+        results['alone_anchor_not_exact'] = loop.not_exact
     results.update({f'alone_control_ms_{q}': round(float(np.percentile(control, p)), 3)
                     for q, p in (('p50', 50), ('p99', 99))})
     results['alone_fallen'] = str(fell)

@@ -182,14 +182,7 @@ class FeedbackLinearization:
 
         x_task, A, a = self.centroidal.maps(q, v)
         p = self.posture_acceleration(q, v)
-        # Least-norm correction of the posture acceleration: A q_ddot = u_task - a holds exactly
-        # and only p's null-space part survives. Near a singular posture (the arms aligned: their
-        # columns of A coincide) the exact inverse asks for unbounded accelerations, so the
-        # inverse is damped there and u_task is realised only approximately.
-        u_sv, sigma, vt = np.linalg.svd(A, full_matrices=False)
-        damping2 = singular_damping(float(sigma[-1]))
-        correction = vt.T @ ((sigma / (sigma ** 2 + damping2)) * (u_sv.T @ (u_task - a - A @ p)))
-        q_ddot = p + correction
+        q_ddot, _ = self.posture_projection(A, a, p, u_task)
 
         damping = self.joint_damping * v
         tau = pin.rnea(self.model, self.data, q, v, q_ddot) + damping
@@ -201,6 +194,18 @@ class FeedbackLinearization:
                 return within
             return self.saturated_answer(q, v, u_task, x_task, A, a, p, damping, m_inv)
         return FeedbackLinearizationResult(tau, q_ddot, x_task, False, self._zero_error)
+
+    @staticmethod
+    def posture_projection(A, a, p, u_task) -> tuple[np.ndarray, bool]:
+        """(q_ddot, damped): the least-norm correction of the posture acceleration p, so that
+        A q_ddot = u_task - a holds exactly and only p's null-space part survives. Near a singular
+        posture (the arms aligned: their columns of A coincide) the exact inverse asks for
+        unbounded accelerations, so the inverse is damped there (damped True) and u_task is
+        realised only approximately."""
+        u_sv, sigma, vt = np.linalg.svd(A, full_matrices=False)
+        damping2 = singular_damping(float(sigma[-1]))
+        correction = vt.T @ ((sigma / (sigma ** 2 + damping2)) * (u_sv.T @ (u_task - a - A @ p)))
+        return p + correction, damping2 > 0.0
 
     def inverse_inertia(self, q) -> np.ndarray:
         m_inv = pin.computeMinverse(self.model, self.data, q)

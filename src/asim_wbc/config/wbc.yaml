@@ -6,6 +6,13 @@ wbc:
     posture_kd: 20.0           # 1/s
     saturation_posture_weight: 0.1   # proposed: when a torque limit binds, the torque within the limits
                                      # minimising |u_task error|^2 + w |posture acceleration error|^2
+    # Proposed framework: the anchor layer. unconstrained: the feedback linearization above;
+    # contact_consistent: u_task realised within the exact CWC and the torque limits, the template
+    # CoP moved when that is not possible (asim_wbc/contact_consistent.py; single-process loop only).
+    anchor: unconstrained
+    anchor_cop_margin: 0.02          # m, contact_consistent: the CoP keeps this far from heel and toe
+    anchor_friction_margin: 0.0      # contact_consistent: friction coefficient scaled by (1 - this)
+    anchor_solver: daqp              # contact_consistent: QP solver (daqp, proxsuite, osqp)
     command_timeout: 0.05      # s of sim time; older commands are stale and the watchdog takes over
     watchdog_damping: 5.0      # N*m*s/rad, safe torque tau = -d * qdot while commands are stale
     # Standard framework only: the whole-body QP tracker of the LIP plan.

@@ -1,0 +1,334 @@
+"""Anchor layer of the proposed framework that respects contact: contact-consistent feedback
+linearization.
+
+The interface commands u_task = R u_lip + Q x_lip + K (x_task - P x_lip). The plain feedback
+linearization (feedback_linearization.py) realises it whatever the contact can bear; this layer
+realises it only within the torque limits and the exact contact wrench cone (CWC) at the measured
+CoM, and when that is impossible it changes the *template* side instead of the physics, as in
+Kurtz, Wensing and Lin, "Approximate Simulation for Template-Based Whole-Body Control" (RA-L
+2021): there the template input is a decision variable near its nominal value and the interface
+is an equality on the realised dynamics. The approximate-simulation relation holds for any
+template input, so the certificate is kept whenever the interface is realised exactly, provided
+the template state follows the input that was used (AnchorResult.u_lip_used).
+
+Model: the fixed-foot rigid body of the feedback linearization (foot flat, 4 joints),
+u = A q_ddot + a, tau = M q_ddot + b (b: Coriolis, gravity and the compensated joint damping).
+The template input enters u_task through the column r = R[:, 0] only (the CoP moves l_x_dot by
+-m w^2 per metre), so with a change delta of u_lip and q_ddot on the exact solutions,
+
+    q_ddot = q_p + G (r delta + sigma) + n s,          u = u_task + r delta + sigma,
+
+q_p the posture projection of the feedback linearization for u_task, G = A^+ and n the unit
+null vector of A (s is the posture task's freedom: q_p is its optimum, so its cost is s^2). sigma
+is a change of u_task that no template input explains: the interface is then not realised.
+
+Each step, in order of priority (lexicographic):
+1. exact: delta = 0, sigma = 0, when u_task is inside the CWC (with the margins below) and the
+   torques that realise it exactly (a line, along n) meet the torque limits. This is the plain
+   feedback linearization's own answer (its null-space step included).
+2. template: the smallest |delta| (and then the smallest |s|) for which the interface's output is
+   realisable: sigma = 0, the certificate holds for the template driven by u_lip + delta, with
+   the template CoP kept on the sole.
+3. relaxed: the smallest |sigma| (then |delta|, |s|): the interface is not realised and the bound
+   must restart (AnchorResult.restart_reason).
+4. fallback: no torque within the limits keeps the realised rate in the CWC; the plain feedback
+   linearization's bounded least-squares compromise.
+Stages 2 and 3 are one small dense least-distance QP each (2 and 5 variables, 10 rows), min |y|^2
+on scaled variables, solved by DAQP (a dual active-set solver: exact active sets, a few
+microseconds here; measured against ProxQP and OSQP in results/push_recovery.md).
+
+The CWC rows are asim_interface.cwc.momentum_rate_rows (exact for the measured CoM), on a sole
+shortened by `cop_margin` at both ends and with mu scaled by (1 - friction_margin).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pinocchio as pin
+
+from asim_interface import cwc
+from asim_interface.cwc import ContactParams
+from asim_interface.design import InterfaceDesign
+from asim_interface.template import IX, IZ
+from asim_sim import robot
+
+from .feedback_linearization import (
+    DEFAULT_KD_POSTURE,
+    DEFAULT_KP_POSTURE,
+    DEFAULT_SATURATION_POSTURE_WEIGHT,
+    FeedbackLinearization,
+    shared_parameters,
+)
+from .qp_tracker import BOUND_BACKOFF
+
+ANCHORS = ('unconstrained', 'contact_consistent')
+STAGES = ('exact', 'template', 'relaxed', 'fallback')
+SOLVERS = ('daqp', 'proxsuite', 'osqp')
+
+# Margins of the contact the anchor keeps (m of sole at heel and toe; fraction of mu).
+DEFAULT_COP_MARGIN = 0.02
+DEFAULT_FRICTION_MARGIN = 0.0
+# Cost weights of the QPs, per unit squared: the template's force change (m w^2 delta, N), the
+# unexplained change sigma (N) and the posture freedom s (rad/s^2). Their ratios make the
+# priorities: sigma before delta before s. With these a minimal delta sits on its constraint
+# (exactly minimal) unless it is below ~1e-3 N (0.02 mm of CoP).
+WEIGHT_TEMPLATE_FORCE = 1.0
+WEIGHT_UNEXPLAINED = 1.0e4
+WEIGHT_POSTURE_FREEDOM = 1.0e-6
+# Tolerance of the feasibility checks on the exact answer (N, N*m).
+EXACT_TOLERANCE = 1.0e-9
+# A |sigma| below this (N) counts as zero: the solver's accuracy, far below contact_tolerance.
+SIGMA_TOLERANCE = 1.0e-7
+_INF = 1.0e30
+
+
+@dataclass(frozen=True)
+class AnchorResult:
+    """One answer of the contact-consistent anchor (plain numbers and arrays: publishable).
+
+    tau: joint torques (N*m), joint1..joint4, within the torque limit.
+    q_ddot: joint accelerations of the fixed-foot model under tau.
+    x_task: measured [x, z, k, l_x, l_z] of the moving bodies.
+    u_task: [k_dot, l_x_dot, l_z_dot] the model realises under tau (N*m, N, N).
+    u_task_interface: the interface's output for the template input used, u_lip_used.
+    u_task_planned: the interface's output for the plan's template input u_lip_plan.
+    u_lip_plan, u_lip_used: template CoP (m from the foot origin) of the plan and the one used.
+    template_changed: u_lip_used differs from u_lip_plan; the template state must follow
+        u_lip_used for the certificate to hold.
+    exact: u_task equals u_task_interface (the interface is realised; the certificate holds).
+    stage: which of STAGES answered (module docstring).
+    saturated: a torque is at its limit.
+    cwc_margin: exact CWC margins of u_task on the whole sole (cwc.WRENCH_ROW_NAMES; >= 0 holds).
+    iterations: QP solver iterations (0 for the exact stage).
+    """
+
+    tau: np.ndarray
+    q_ddot: np.ndarray
+    x_task: np.ndarray
+    u_task: np.ndarray
+    u_task_interface: np.ndarray
+    u_task_planned: np.ndarray
+    u_lip_plan: float
+    u_lip_used: float
+    template_changed: bool
+    exact: bool
+    stage: str
+    saturated: bool
+    cwc_margin: np.ndarray
+    iterations: int
+
+    @property
+    def restart_reason(self) -> str:
+        """'' while the certificate holds (the template follows u_lip_used), else the reason
+        for certificate.CertifiedBound to restart its bound: the contact did not let the
+        anchor realise the interface."""
+        return '' if self.exact else 'contact'
+
+
+class ContactConsistentAnchor:
+    """Torques that realise the interface exactly within the CWC and the torque limits, moving
+    the template input when needed (module docstring).
+
+    Parameters
+    ----------
+    design: the approximate-simulation design (its u_task and R).
+    contact: contact parameters of the robot (exact CWC rows; the template CoP keeps its sole).
+    model, nominal_posture, kp_posture, kd_posture, torque_limit, joint_damping,
+    saturation_posture_weight: as FeedbackLinearization, which supplies the dynamics terms, the
+        posture task and the exact stage.
+    cop_margin: m the CoP keeps from heel and toe; friction_margin: mu is scaled by (1 - it).
+    solver: QP solver of stages 2 and 3 (SOLVERS; daqp unless measuring).
+    """
+
+    def __init__(self, design: InterfaceDesign, contact: ContactParams,
+                 model: pin.Model | None = None, *,
+                 nominal_posture=robot.NOMINAL_POSTURE,
+                 kp_posture=DEFAULT_KP_POSTURE, kd_posture=DEFAULT_KD_POSTURE,
+                 torque_limit=None, joint_damping=None,
+                 saturation_posture_weight=DEFAULT_SATURATION_POSTURE_WEIGHT,
+                 cop_margin: float = DEFAULT_COP_MARGIN,
+                 friction_margin: float = DEFAULT_FRICTION_MARGIN,
+                 solver: str = 'daqp'):
+        self.fl = FeedbackLinearization(model, nominal_posture=nominal_posture,
+                                        kp_posture=kp_posture, kd_posture=kd_posture,
+                                        torque_limit=torque_limit, joint_damping=joint_damping,
+                                        saturation_posture_weight=saturation_posture_weight)
+        self.model, self.data, self.nv = self.fl.model, self.fl.data, self.fl.nv
+        if abs(contact.moving_mass - self.fl.mass) > 1e-9 * self.fl.mass:
+            raise ValueError(f'contact.moving_mass {contact.moving_mass} differs from the '
+                             f'model moving mass {self.fl.mass}')
+        if not 0.0 <= cop_margin < contact.half_length:
+            raise ValueError(f'cop_margin must be in [0, {contact.half_length}), got {cop_margin}')
+        if not 0.0 <= friction_margin < 1.0:
+            raise ValueError(f'friction_margin must be in [0, 1), got {friction_margin}')
+        if solver not in SOLVERS:
+            raise ValueError(f'unknown solver {solver!r}, expected one of {SOLVERS}')
+        self.design = design
+        self.contact = contact
+        self.limits = replace(contact, x_heel=contact.x_heel + cop_margin,
+                              x_toe=contact.x_toe - cop_margin,
+                              mu=contact.mu * (1.0 - friction_margin))
+        self.r = np.asarray(design.R, dtype=float)[:, 0].copy()
+        if not np.any(self.r):
+            raise ValueError('the design has no template input column in R')
+        self.solver = solver
+        finite = np.isfinite(self.fl.torque_limit)
+        self._torque_bound = np.where(
+            finite, np.maximum(self.fl.torque_limit - BOUND_BACKOFF, 0.5 * self.fl.torque_limit),
+            _INF)
+        # Scale of each variable, so that the QP's cost is |y|^2 with y = scale * x:
+        # x = [s, delta, sigma (3)].
+        template_force = float(np.linalg.norm(self.r))
+        self._scale = np.sqrt(np.r_[WEIGHT_POSTURE_FREEDOM,
+                                    WEIGHT_TEMPLATE_FORCE * template_force ** 2,
+                                    np.full(3, WEIGHT_UNEXPLAINED)])
+        self._solve = _SOLVE[solver]
+
+    @classmethod
+    def from_parameters(cls, params, design: InterfaceDesign,
+                        contact: ContactParams) -> 'ContactConsistentAnchor':
+        """The anchor from the wbc parameters (names as in config/wbc.yaml)."""
+        return cls(design, contact, cop_margin=params['anchor_cop_margin'],
+                   friction_margin=params['anchor_friction_margin'],
+                   solver=params['anchor_solver'],
+                   saturation_posture_weight=params['saturation_posture_weight'],
+                   **shared_parameters(params))
+
+    def compute(self, q, v, x_lip, u_lip: float) -> AnchorResult:
+        """Torques for joint positions q, velocities v (4 each), the template state x_lip (5)
+        and the plan's template input u_lip (CoP, m from the foot origin)."""
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(v, dtype=float)
+        if q.shape != (self.nv,) or v.shape != (self.nv,):
+            raise ValueError(f'expected q and v of shape ({self.nv},)')
+        u_lip = float(np.asarray(u_lip, dtype=float).reshape(-1)[0])
+        fl = self.fl
+        # task_state first: maps() alone may return the momentum of an earlier call (qp_tracker).
+        fl.centroidal.task_state(q, v)
+        x_task, A, a = fl.centroidal.maps(q, v)
+        u_plan = self.design.u_task(x_task, x_lip, [u_lip])
+        p = fl.posture_acceleration(q, v)
+        q_p, damped = fl.posture_projection(A, a, p, u_plan)
+        a_u, b_u = cwc.momentum_rate_rows(x_task[[IX, IZ]], self.limits)
+        damping = fl.joint_damping * v
+
+        # 1. exact: the plain feedback linearization, when it is exact and inside the cone.
+        inside = bool(np.all(a_u @ u_plan <= b_u + EXACT_TOLERANCE))
+        if inside and not damped:
+            tau = pin.rnea(self.model, self.data, q, v, q_p) + damping
+            answer = None
+            if np.all(np.abs(tau) <= fl.torque_limit):
+                answer = (tau, q_p)
+            else:
+                within = fl.null_space_answer(tau, q_p, A, fl.inverse_inertia(q), x_task)
+                if within is not None:
+                    answer = (within.tau, within.q_ddot)
+            if answer is not None:
+                return self._result(answer[0], answer[1], x_task, A, a, u_plan, u_plan, u_lip,
+                                    0.0, 'exact', 0)
+
+        # 2./3. the least template change, then the least unexplained change (QPs).
+        mass_matrix = pin.crba(self.model, self.data, q).copy()
+        upper = np.triu_indices(self.nv, 1)
+        mass_matrix.T[upper] = mass_matrix[upper]
+        bias = pin.nle(self.model, self.data, q, v) + damping
+        _, sigma_a, vt = np.linalg.svd(A)
+        rank_ok = sigma_a[-1] > 1e-6 * sigma_a[0]
+        if rank_ok:
+            gain = np.linalg.pinv(A)
+            null = vt[-1]
+            q_exact = q_p if not damped else p + gain @ (u_plan - a - A @ p)
+            tau_p = mass_matrix @ q_exact + bias
+            cols = np.column_stack([null, gain @ self.r, gain])     # q_ddot per [s, delta, sigma]
+            t_cols = mass_matrix @ cols
+            c_cols = np.column_stack([np.zeros(a_u.shape[0]), a_u @ self.r, a_u])
+            d_row = np.r_[0.0, 1.0, 0.0, 0.0, 0.0]
+            lo_d = min(self.contact.x_heel - u_lip, 0.0)
+            hi_d = max(self.contact.x_toe - u_lip, 0.0)
+            rows = np.vstack([t_cols, c_cols, d_row])
+            lower = np.r_[-self._torque_bound - tau_p, np.full(a_u.shape[0], -_INF), lo_d]
+            upper_b = np.r_[self._torque_bound - tau_p, b_u - a_u @ u_plan, hi_d]
+            iterations = 0
+            for stage, n_var in (('template', 2), ('relaxed', 5)):
+                scaled = rows[:, :n_var] / self._scale[:n_var]
+                y, its = self._solve(scaled, lower, upper_b)
+                iterations += its
+                if y is None:
+                    continue
+                x = y / self._scale[:n_var]
+                x = np.r_[x, np.zeros(5 - n_var)]
+                if stage == 'relaxed' and np.all(np.abs(x[2:]) < SIGMA_TOLERANCE):
+                    x[2:] = 0.0
+                    stage = 'template'
+                q_ddot = q_exact + cols @ x
+                tau = tau_p + t_cols @ x
+                delta = float(x[1])
+                return self._result(tau, q_ddot, x_task, A, a, u_plan + self.r * delta, u_plan,
+                                    u_lip, delta, stage, iterations, mass_matrix, bias)
+        # 4. fallback: the plain feedback linearization's compromise within the torque limits.
+        answer = fl.saturated_answer(q, v, u_plan, x_task, A, a, p, damping, fl.inverse_inertia(q))
+        return self._result(answer.tau, answer.q_ddot, x_task, A, a, u_plan, u_plan, u_lip, 0.0,
+                            'fallback', 0)
+
+    def _result(self, tau, q_ddot, x_task, A, a, u_interface, u_plan, u_lip, delta, stage,
+                iterations, mass_matrix=None, bias=None) -> AnchorResult:
+        limit = self.fl.torque_limit
+        clipped = np.minimum(np.maximum(tau, -limit), limit)
+        if np.any(clipped != tau) and mass_matrix is not None:
+            q_ddot = np.linalg.solve(mass_matrix, clipped - bias)
+        u_task = A @ q_ddot + a
+        margin = cwc.exact_cwc_margin(x_task[[IX, IZ]], u_task[1:], u_task[0], self.contact)
+        exact = stage in ('exact', 'template')
+        return AnchorResult(
+            tau=clipped, q_ddot=q_ddot, x_task=x_task, u_task=u_task,
+            u_task_interface=np.asarray(u_interface, dtype=float),
+            u_task_planned=np.asarray(u_plan, dtype=float), u_lip_plan=u_lip,
+            u_lip_used=u_lip + delta, template_changed=delta != 0.0, exact=exact, stage=stage,
+            saturated=bool(np.any(np.abs(clipped) >= limit - 1e-2)), cwc_margin=margin,
+            iterations=int(iterations))
+
+
+# ---- least-distance QP: min |y|^2 s.t. lower <= C y <= upper; (y, iterations) or (None, its) ----
+
+def _solve_daqp(c_mat, lower, upper):
+    import daqp
+    n = c_mat.shape[1]
+    x, _, exitflag, info = daqp.solve(np.eye(n), np.zeros(n), np.ascontiguousarray(c_mat),
+                                      np.ascontiguousarray(upper), np.ascontiguousarray(lower),
+                                      np.zeros(c_mat.shape[0], dtype=np.int32))
+    its = int(info['iterations'])
+    return (np.asarray(x, dtype=float), its) if exitflag == 1 else (None, its)
+
+
+def _solve_proxsuite(c_mat, lower, upper):
+    from proxsuite import proxqp
+    n, m = c_mat.shape[1], c_mat.shape[0]
+    qp = proxqp.dense.QP(n, 0, m)
+    qp.settings.eps_abs = 1e-9
+    qp.settings.verbose = False
+    qp.init(np.eye(n), np.zeros(n), None, None, c_mat, np.maximum(lower, -1e20),
+            np.minimum(upper, 1e20))
+    qp.solve()
+    its = int(qp.results.info.iter)
+    if qp.results.info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
+        return None, its
+    return np.array(qp.results.x), its
+
+
+def _solve_osqp(c_mat, lower, upper):
+    import osqp
+    import scipy.sparse as sp
+    n = c_mat.shape[1]
+    solver = osqp.OSQP()
+    solver.setup(sp.identity(n, format='csc'), np.zeros(n), sp.csc_matrix(c_mat),
+                 np.maximum(lower, -1e20), np.minimum(upper, 1e20), verbose=False,
+                 eps_abs=1e-9, eps_rel=1e-9, max_iter=20000, polishing=True)
+    res = solver.solve(raise_error=False)
+    its = int(res.info.iter)
+    if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+        return None, its
+    return np.array(res.x), its
+
+
+_SOLVE = {'daqp': _solve_daqp, 'proxsuite': _solve_proxsuite, 'osqp': _solve_osqp}
