@@ -69,6 +69,9 @@ SOLVERS = ('daqp', 'proxsuite', 'osqp')
 # Margins of the contact the anchor keeps (m of sole at heel and toe; fraction of mu).
 DEFAULT_COP_MARGIN = 0.02
 DEFAULT_FRICTION_MARGIN = 0.0
+# Largest change of the template CoP in one control period (m); the template CoP also keeps
+# the sole.
+DEFAULT_MAX_TEMPLATE_CHANGE = 1.0
 # Cost weights of the QPs, per unit squared: the template's force change (m w^2 delta, N), the
 # unexplained change sigma (N) and the posture freedom s (rad/s^2). Their ratios make the
 # priorities: sigma before delta before s. With these a minimal delta sits on its constraint
@@ -149,6 +152,7 @@ class ContactConsistentAnchor:
                  saturation_posture_weight=DEFAULT_SATURATION_POSTURE_WEIGHT,
                  cop_margin: float = DEFAULT_COP_MARGIN,
                  friction_margin: float = DEFAULT_FRICTION_MARGIN,
+                 max_template_change: float = DEFAULT_MAX_TEMPLATE_CHANGE,
                  solver: str = 'daqp'):
         self.fl = FeedbackLinearization(model, nominal_posture=nominal_posture,
                                         kp_posture=kp_posture, kd_posture=kd_posture,
@@ -173,6 +177,10 @@ class ContactConsistentAnchor:
         if not np.any(self.r):
             raise ValueError('the design has no template input column in R')
         self.solver = solver
+        self.posture_weight = float(saturation_posture_weight)
+        if not max_template_change >= 0.0:
+            raise ValueError(f'max_template_change must be >= 0, got {max_template_change}')
+        self.max_template_change = float(max_template_change)
         finite = np.isfinite(self.fl.torque_limit)
         self._torque_bound = np.where(
             finite, np.maximum(self.fl.torque_limit - BOUND_BACKOFF, 0.5 * self.fl.torque_limit),
@@ -184,6 +192,11 @@ class ContactConsistentAnchor:
                                     WEIGHT_TEMPLATE_FORCE * template_force ** 2,
                                     np.full(3, WEIGHT_UNEXPLAINED)])
         self._solve = _SOLVE[solver]
+        self._solve(np.eye(1), np.zeros(1), np.eye(1), -np.ones(1), np.ones(1))  # imports it
+        self._identity2, self._zero2 = np.eye(2), np.zeros(2)
+        self._relaxed_weights = np.diag(np.r_[0.0, template_force ** 2, np.ones(3)])
+        self._template_row = np.array([0.0, 1.0, 0.0, 0.0, 0.0])   # the row of delta's bounds
+        self._no_lower = np.full(len(cwc.WRENCH_ROW_NAMES), -_INF)
 
     @classmethod
     def from_parameters(cls, params, design: InterfaceDesign,
@@ -191,6 +204,7 @@ class ContactConsistentAnchor:
         """The anchor from the wbc parameters (names as in config/wbc.yaml)."""
         return cls(design, contact, cop_margin=params['anchor_cop_margin'],
                    friction_margin=params['anchor_friction_margin'],
+                   max_template_change=params['anchor_max_template_change'],
                    solver=params['anchor_solver'],
                    saturation_posture_weight=params['saturation_posture_weight'],
                    **shared_parameters(params))
@@ -233,31 +247,38 @@ class ContactConsistentAnchor:
         upper = np.triu_indices(self.nv, 1)
         mass_matrix.T[upper] = mass_matrix[upper]
         bias = pin.nle(self.model, self.data, q, v) + damping
-        _, sigma_a, vt = np.linalg.svd(A)
-        rank_ok = sigma_a[-1] > 1e-6 * sigma_a[0]
-        if rank_ok:
-            gain = np.linalg.pinv(A)
+        u_sv, sigma_a, vt = np.linalg.svd(A)
+        if sigma_a[-1] > 1e-6 * sigma_a[0]:
+            gain = vt[:3].T @ (u_sv.T / sigma_a[:, None])          # A^+ (A has full row rank)
             null = vt[-1]
             q_exact = q_p if not damped else p + gain @ (u_plan - a - A @ p)
             tau_p = mass_matrix @ q_exact + bias
             cols = np.column_stack([null, gain @ self.r, gain])     # q_ddot per [s, delta, sigma]
             t_cols = mass_matrix @ cols
             c_cols = np.column_stack([np.zeros(a_u.shape[0]), a_u @ self.r, a_u])
-            d_row = np.r_[0.0, 1.0, 0.0, 0.0, 0.0]
-            lo_d = min(self.contact.x_heel - u_lip, 0.0)
-            hi_d = max(self.contact.x_toe - u_lip, 0.0)
-            rows = np.vstack([t_cols, c_cols, d_row])
-            lower = np.r_[-self._torque_bound - tau_p, np.full(a_u.shape[0], -_INF), lo_d]
-            upper_b = np.r_[self._torque_bound - tau_p, b_u - a_u @ u_plan, hi_d]
-            iterations = 0
-            for stage, n_var in (('template', 2), ('relaxed', 5)):
-                scaled = rows[:, :n_var] / self._scale[:n_var]
-                y, its = self._solve(scaled, lower, upper_b)
+            lo_d = min(max(self.contact.x_heel - u_lip, -self.max_template_change), 0.0)
+            hi_d = max(min(self.contact.x_toe - u_lip, self.max_template_change), 0.0)
+            rows = np.vstack([t_cols, c_cols, self._template_row])
+            lower = np.concatenate([-self._torque_bound - tau_p, self._no_lower, [lo_d]])
+            upper_b = np.concatenate([self._torque_bound - tau_p, b_u - a_u @ u_plan, [hi_d]])
+            # template: min w_s s^2 + w_d (r delta)^2 with sigma = 0, on scaled variables.
+            scaled = rows[:, :2] / self._scale[:2]
+            y, iterations = self._solve(self._identity2, self._zero2, scaled, lower, upper_b)
+            stage = 'template'
+            if y is not None:
+                x = np.zeros(5)
+                x[:2] = y / self._scale[:2]
+            else:
+                # relaxed: the compromise of the plain feedback linearization's saturated
+                # answer, |u - u_interface|^2 + w |q_ddot - p|^2, here with the template's share
+                # of the change (r delta) paid as the rest (sigma), within the CWC.
+                w = self.posture_weight
+                hess = w * cols.T @ cols + self._relaxed_weights
+                grad = w * cols.T @ (q_exact - p)
+                x, its = self._solve(hess, grad, rows, lower, upper_b)
                 iterations += its
-                if y is None:
-                    continue
-                x = y / self._scale[:n_var]
-                x = np.r_[x, np.zeros(5 - n_var)]
+                stage = 'relaxed'
+            if x is not None:
                 if stage == 'relaxed' and np.all(np.abs(x[2:]) < SIGMA_TOLERANCE):
                     x[2:] = 0.0
                     stage = 'template'
@@ -289,25 +310,25 @@ class ContactConsistentAnchor:
             iterations=int(iterations))
 
 
-# ---- least-distance QP: min |y|^2 s.t. lower <= C y <= upper; (y, iterations) or (None, its) ----
+# ---- dense QP: min 1/2 x'Hx + f'x s.t. lower <= C x <= upper; (x, iterations) or (None, its) ----
 
-def _solve_daqp(c_mat, lower, upper):
+def _solve_daqp(hess, grad, c_mat, lower, upper):
     import daqp
-    n = c_mat.shape[1]
-    x, _, exitflag, info = daqp.solve(np.eye(n), np.zeros(n), np.ascontiguousarray(c_mat),
+    x, _, exitflag, info = daqp.solve(np.ascontiguousarray(hess), np.ascontiguousarray(grad),
+                                      np.ascontiguousarray(c_mat),
                                       np.ascontiguousarray(upper), np.ascontiguousarray(lower),
                                       np.zeros(c_mat.shape[0], dtype=np.int32))
     its = int(info['iterations'])
     return (np.asarray(x, dtype=float), its) if exitflag == 1 else (None, its)
 
 
-def _solve_proxsuite(c_mat, lower, upper):
+def _solve_proxsuite(hess, grad, c_mat, lower, upper):
     from proxsuite import proxqp
     n, m = c_mat.shape[1], c_mat.shape[0]
     qp = proxqp.dense.QP(n, 0, m)
     qp.settings.eps_abs = 1e-9
     qp.settings.verbose = False
-    qp.init(np.eye(n), np.zeros(n), None, None, c_mat, np.maximum(lower, -1e20),
+    qp.init(hess, grad, None, None, c_mat, np.maximum(lower, -1e20),
             np.minimum(upper, 1e20))
     qp.solve()
     its = int(qp.results.info.iter)
@@ -316,12 +337,11 @@ def _solve_proxsuite(c_mat, lower, upper):
     return np.array(qp.results.x), its
 
 
-def _solve_osqp(c_mat, lower, upper):
+def _solve_osqp(hess, grad, c_mat, lower, upper):
     import osqp
     import scipy.sparse as sp
-    n = c_mat.shape[1]
     solver = osqp.OSQP()
-    solver.setup(sp.identity(n, format='csc'), np.zeros(n), sp.csc_matrix(c_mat),
+    solver.setup(sp.csc_matrix(np.triu(hess)), grad, sp.csc_matrix(c_mat),
                  np.maximum(lower, -1e20), np.minimum(upper, 1e20), verbose=False,
                  eps_abs=1e-9, eps_rel=1e-9, max_iter=20000, polishing=True)
     res = solver.solve(raise_error=False)

@@ -1,0 +1,193 @@
+"""Contact-consistent anchor layer: exact feedback linearization when the contact and the torque
+limits allow it, the CWC and the limits always met, the template input moved only when needed
+and then as little as possible, and an honest report of what was realised."""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from asim_interface import cwc
+from asim_interface.design import design_interface
+from asim_interface.robot_models import template_and_contact
+from asim_interface.template import IX, IZ
+from asim_sim import robot
+from asim_wbc.contact_consistent import STAGES, AnchorResult, ContactConsistentAnchor
+from asim_wbc.feedback_linearization import FeedbackLinearization
+
+NOMINAL = np.array(robot.NOMINAL_POSTURE)
+TORQUE_LIMIT = 50.0
+RNG_SEED = 20261216
+
+
+@pytest.fixture(scope='module')
+def setup():
+    template, contact = template_and_contact()
+    design = design_interface(template)
+    anchor = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT)
+    return template, contact, design, anchor
+
+
+def _states(template, anchor, n, seed, spread=1.0):
+    """Random joint states around the nominal posture with a template near the measured CoM."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        q = NOMINAL + rng.normal(0.0, 0.3 * spread, 4)
+        v = rng.normal(0.0, 2.0 * spread, 4)
+        x_task = anchor.fl.centroidal.task_state(q, v)
+        x_lip = np.array([x_task[IX] + rng.normal(0.0, 0.05 * spread), template.com_height, 0.0,
+                          x_task[3] + rng.normal(0.0, 0.5 * spread), 0.0])
+        yield q, v, x_lip, float(rng.uniform(-0.4, 0.4))
+
+
+def _realised(anchor, q, v, tau):
+    """u_task of the fixed-foot model under tau (forward dynamics, the compensated damping)."""
+    model = anchor.model
+    data = model.createData()
+    qdd = pin.aba(model, data, q, v, tau - anchor.fl.joint_damping * v)
+    anchor.fl.centroidal.task_state(q, v)
+    x_task, A, a = anchor.fl.centroidal.maps(q, v)
+    return A @ qdd + a, x_task
+
+
+def _feasible(anchor, q, v, u):
+    """Independent check: is there a torque within the limits that realises u exactly, with u
+    inside the anchor's (margined) CWC? The exact torques form a line tau0 + M n s."""
+    model = anchor.model
+    data = model.createData()
+    anchor.fl.centroidal.task_state(q, v)
+    x_task, A, a = anchor.fl.centroidal.maps(q, v)
+    a_u, b_u = cwc.momentum_rate_rows(x_task[[IX, IZ]], anchor.limits)
+    if np.any(a_u @ u > b_u + 1e-9):
+        return False
+    qdd0 = np.linalg.lstsq(A, u - a, rcond=None)[0]
+    null = np.linalg.svd(A)[2][-1]
+    tau0 = pin.rnea(model, data, q, v, qdd0) + anchor.fl.joint_damping * v
+    mass = pin.crba(model, data, q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    direction = mass @ null
+    lo, hi = -np.inf, np.inf
+    for t0, d in zip(tau0, direction):
+        if abs(d) < 1e-12:
+            if abs(t0) > TORQUE_LIMIT + 1e-9:
+                return False
+            continue
+        ends = sorted(((-TORQUE_LIMIT - t0) / d, (TORQUE_LIMIT - t0) / d))
+        lo, hi = max(lo, ends[0]), min(hi, ends[1])
+    return lo <= hi + 1e-9
+
+
+def test_exact_stage_is_the_feedback_linearization(setup):
+    template, contact, design, anchor = setup
+    fl = FeedbackLinearization(torque_limit=TORQUE_LIMIT)
+    exact = 0
+    for q, v, x_lip, u_lip in _states(template, anchor, 200, RNG_SEED, spread=0.3):
+        res = anchor.compute(q, v, x_lip, u_lip)
+        if res.stage != 'exact':
+            continue
+        exact += 1
+        u_plan = design.u_task(anchor.fl.centroidal.task_state(q, v), x_lip, [u_lip])
+        reference = fl.compute(q, v, u_plan)
+        np.testing.assert_allclose(res.tau, reference.tau, atol=1e-9, rtol=0)
+        realised, _ = _realised(anchor, q, v, res.tau)
+        np.testing.assert_allclose(realised, u_plan, atol=1e-7, rtol=0)
+        np.testing.assert_allclose(res.u_task, u_plan, atol=1e-7, rtol=0)
+        assert res.u_lip_used == res.u_lip_plan == u_lip
+        assert not res.template_changed and res.exact and res.restart_reason == ''
+    assert exact > 100          # the calm states are mostly realisable as they are
+
+
+def test_cwc_and_torque_limits_always_met(setup):
+    template, contact, design, anchor = setup
+    seen = set()
+    for q, v, x_lip, u_lip in _states(template, anchor, 400, RNG_SEED + 1):
+        res = anchor.compute(q, v, x_lip, u_lip)
+        assert isinstance(res, AnchorResult) and res.stage in STAGES
+        seen.add(res.stage)
+        assert np.all(np.abs(res.tau) <= TORQUE_LIMIT)
+        if res.stage == 'fallback':
+            continue          # no torque within the limits keeps this state's rate in the cone
+        realised, x_task = _realised(anchor, q, v, res.tau)
+        np.testing.assert_allclose(realised, res.u_task, atol=1e-6, rtol=0)
+        margin = cwc.exact_cwc_margin(x_task[[IX, IZ]], realised[1:], realised[0], anchor.limits)
+        assert margin.min() > -1e-5, (res.stage, margin)
+        if res.exact:
+            np.testing.assert_allclose(realised, res.u_task_interface, atol=1e-5, rtol=0)
+        # The interface output reported is the interface's for the template input used, so the
+        # template driven by u_lip_used keeps the error dynamics e_dot = (A1 + B1 K) e.
+        np.testing.assert_allclose(res.u_task_interface,
+                                   design.u_task(x_task, x_lip, [res.u_lip_used]), atol=1e-9)
+        assert contact.x_heel - 1e-9 <= res.u_lip_used <= contact.x_toe + 1e-9
+    assert {'exact', 'template', 'relaxed'} <= seen
+
+
+def test_template_changed_only_when_needed_and_minimal(setup):
+    template, contact, design, anchor = setup
+    changed = 0
+    for q, v, x_lip, u_lip in _states(template, anchor, 300, RNG_SEED + 2, spread=0.6):
+        res = anchor.compute(q, v, x_lip, u_lip)
+        x_task = anchor.fl.centroidal.task_state(q, v)
+        needed = not _feasible(anchor, q, v, design.u_task(x_task, x_lip, [u_lip]))
+        damped = np.linalg.svd(anchor.fl.centroidal.maps(q, v)[1], compute_uv=False)[-1] < 0.15
+        if not needed and not damped:
+            assert res.stage == 'exact' and not res.template_changed
+        if res.stage != 'template':
+            continue
+        assert needed
+        changed += res.template_changed
+        delta = res.u_lip_used - u_lip
+        assert _feasible(anchor, q, v, res.u_task_interface)
+        if abs(delta) > 1e-4:
+            # A slightly smaller change would not do: the change is the least one.
+            smaller = u_lip + delta * (1.0 - 1e-3)
+            assert not _feasible(anchor, q, v, design.u_task(x_task, x_lip, [smaller]))
+    assert changed > 10
+
+
+def test_friction_bound_moves_the_template_cop(setup):
+    # At rest, a template CoP far behind the CoM asks l_x_dot = m w^2 (x - u_lip) beyond
+    # friction (mu * weight = 8.6 N): the template CoP moves just far enough forwards that the
+    # friction row is met with equality, and the rest is realised exactly.
+    template, contact, design, anchor = setup
+    q, v = NOMINAL.copy(), np.zeros(4)
+    x_lip = template.rest_state()
+    u_lip = -0.48
+    res = anchor.compute(q, v, x_lip, u_lip)
+    asked = design.u_task(res.x_task, x_lip, [u_lip])[1]
+    assert asked > anchor.limits.mu * anchor.limits.total_weight
+    assert res.stage == 'template' and res.template_changed and res.exact
+    assert res.u_lip_used > u_lip
+    friction = res.cwc_margin[cwc.WRENCH_ROW_NAMES.index('friction_fwd')]
+    assert abs(friction) < 1e-5
+    np.testing.assert_allclose(res.u_task, res.u_task_interface, atol=1e-6)
+
+
+def test_unrealisable_interface_is_flagged(setup):
+    # Wherever no template CoP makes the interface's output realisable, the answer says so and
+    # names the reason for the bound to restart.
+    template, contact, design, anchor = setup
+    for q, v, x_lip, u_lip in _states(template, anchor, 400, RNG_SEED + 3):
+        res = anchor.compute(q, v, x_lip, u_lip)
+        assert res.exact == (res.stage in ('exact', 'template'))
+        assert res.restart_reason == ('' if res.exact else 'contact')
+
+
+@pytest.mark.parametrize('solver', ['proxsuite', 'osqp'])
+def test_solvers_agree(setup, solver):
+    template, contact, design, anchor = setup
+    other = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT, solver=solver)
+    for q, v, x_lip, u_lip in _states(template, anchor, 60, RNG_SEED + 4):
+        res, ref = other.compute(q, v, x_lip, u_lip), anchor.compute(q, v, x_lip, u_lip)
+        assert res.stage == ref.stage
+        assert abs(res.u_lip_used - ref.u_lip_used) < 1e-4
+        np.testing.assert_allclose(res.u_task, ref.u_task, atol=1e-3)
+
+
+def test_parameters_are_checked(setup):
+    template, contact, design, _ = setup
+    with pytest.raises(ValueError):
+        ContactConsistentAnchor(design, contact, cop_margin=contact.half_length)
+    with pytest.raises(ValueError):
+        ContactConsistentAnchor(design, contact, friction_margin=1.0)
+    with pytest.raises(ValueError):
+        ContactConsistentAnchor(design, contact, solver='none')
