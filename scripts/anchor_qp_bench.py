@@ -5,7 +5,7 @@ Runs the single-process closed loop of `bench.py --mpc` (its 12 s with three pus
 wbc.anchor=contact_consistent, records every QP the anchor solves (stages 2 and 3 of
 asim_wbc/contact_consistent.py), then solves each recorded problem again with every solver,
 timing the solver call alone (wall time of the Python call, setup included: each problem is
-new). Reports per solver: p50, p99 and max in microseconds, how many problems it did not solve
+new), on up to --max-problems of them. Reports per solver: p50, p99 and max in microseconds, how many problems it did not solve
 although DAQP did, and the largest distance of its answer from DAQP's.
 
   scripts/anchor_qp_bench.py
@@ -36,6 +36,8 @@ def main():
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE')
     parser.add_argument('--repeat', type=int, default=3, help='solves per problem and solver (the fastest counts)')
+    parser.add_argument('--max-problems', type=int, default=400,
+                        help='time this many of the recorded problems, evenly spaced (default 400)')
     parser.add_argument('--json', type=Path)
     args = parser.parse_args()
 
@@ -51,8 +53,11 @@ def main():
     pushes = {int(round(t / loop.period)): (body, [j / 0.1, 0.0, 0.0], point, 0.1)
               for t, body, point, j in MPC_BENCH_PUSHES}
     loop.run(int(round(MPC_BENCH_SECONDS / loop.period)), pushes)
+    recorded = len(problems)
+    if recorded > args.max_problems:
+        problems = [problems[i] for i in np.linspace(0, recorded - 1, args.max_problems).astype(int)]
     reference = [cc._solve_daqp(*qp)[0] for qp in problems]
-    results = {'problems': len(problems),
+    results = {'recorded': recorded, 'problems': len(problems),
                'infeasible_for_daqp': sum(x is None for x in reference)}
     for name, fn in cc._SOLVE.items():
         times, failed, worst = [], 0, 0.0

@@ -70,8 +70,9 @@ SOLVERS = ('daqp', 'proxsuite', 'osqp')
 DEFAULT_COP_MARGIN = 0.02
 DEFAULT_FRICTION_MARGIN = 0.0
 # Largest change of the template CoP in one control period (m); the template CoP also keeps
-# the sole.
-DEFAULT_MAX_TEMPLATE_CHANGE = 1.0
+# the sole. Push sweeps (single-process, sole flat) measured best without any (0): moving the
+# template CoP by up to 0.1 m or up to the whole sole lost on the arm tip (results/push_recovery.md).
+DEFAULT_MAX_TEMPLATE_CHANGE = 0.0
 # Cost weights of the QPs, per unit squared: the template's force change (m w^2 delta, N), the
 # unexplained change sigma (N) and the posture freedom s (rad/s^2). Their ratios make the
 # priorities: sigma before delta before s. With these a minimal delta sits on its constraint
@@ -83,6 +84,8 @@ WEIGHT_POSTURE_FREEDOM = 1.0e-6
 EXACT_TOLERANCE = 1.0e-9
 # A |sigma| below this (N) counts as zero: the solver's accuracy, far below contact_tolerance.
 SIGMA_TOLERANCE = 1.0e-7
+# A template change below this (m) is the solver's rounding of zero.
+DELTA_TOLERANCE = 1.0e-10
 _INF = 1.0e30
 
 
@@ -284,7 +287,7 @@ class ContactConsistentAnchor:
                     stage = 'template'
                 q_ddot = q_exact + cols @ x
                 tau = tau_p + t_cols @ x
-                delta = float(x[1])
+                delta = float(x[1]) if abs(x[1]) > DELTA_TOLERANCE else 0.0
                 return self._result(tau, q_ddot, x_task, A, a, u_plan + self.r * delta, u_plan,
                                     u_lip, delta, stage, iterations, mass_matrix, bias)
         # 4. fallback: the plain feedback linearization's compromise within the torque limits.

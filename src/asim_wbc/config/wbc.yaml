@@ -12,7 +12,8 @@ wbc:
     anchor: unconstrained
     anchor_cop_margin: 0.02          # m, contact_consistent: the CoP keeps this far from heel and toe
     anchor_friction_margin: 0.0      # contact_consistent: friction coefficient scaled by (1 - this)
-    anchor_max_template_change: 1.0  # m, contact_consistent: largest change of the template CoP
+    anchor_max_template_change: 0.0  # m, contact_consistent: largest change of the template CoP per period
+                                     # (0: realised within the cone or the compromise; 0.1 and 1 measured worse)
     anchor_solver: daqp              # contact_consistent: QP solver (daqp, proxsuite, osqp)
     command_timeout: 0.05      # s of sim time; older commands are stale and the watchdog takes over
     watchdog_damping: 5.0      # N*m*s/rad, safe torque tau = -d * qdot while commands are stale

@@ -24,7 +24,8 @@ RNG_SEED = 20261216
 def setup():
     template, contact = template_and_contact()
     design = design_interface(template)
-    anchor = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT)
+    anchor = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT,
+                                     max_template_change=1.0)
     return template, contact, design, anchor
 
 
@@ -175,7 +176,8 @@ def test_unrealisable_interface_is_flagged(setup):
 @pytest.mark.parametrize('solver', ['proxsuite', 'osqp'])
 def test_solvers_agree(setup, solver):
     template, contact, design, anchor = setup
-    other = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT, solver=solver)
+    other = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT,
+                                    max_template_change=1.0, solver=solver)
     for q, v, x_lip, u_lip in _states(template, anchor, 60, RNG_SEED + 4):
         res, ref = other.compute(q, v, x_lip, u_lip), anchor.compute(q, v, x_lip, u_lip)
         assert res.stage == ref.stage
@@ -183,8 +185,21 @@ def test_solvers_agree(setup, solver):
         np.testing.assert_allclose(res.u_task, ref.u_task, atol=1e-3)
 
 
+def test_no_template_change_allowed(setup):
+    # With no template change allowed the template input is the plan's, whatever the state.
+    template, contact, design, anchor = setup
+    fixed = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT,
+                                    max_template_change=0.0)
+    for q, v, x_lip, u_lip in _states(template, anchor, 100, RNG_SEED + 5, spread=0.6):
+        res = fixed.compute(q, v, x_lip, u_lip)
+        assert res.u_lip_used == u_lip and not res.template_changed
+        assert np.all(np.abs(res.tau) <= TORQUE_LIMIT)
+
+
 def test_parameters_are_checked(setup):
     template, contact, design, _ = setup
+    with pytest.raises(ValueError):
+        ContactConsistentAnchor(design, contact, max_template_change=-0.1)
     with pytest.raises(ValueError):
         ContactConsistentAnchor(design, contact, cop_margin=contact.half_length)
     with pytest.raises(ValueError):
