@@ -35,9 +35,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE')
-    parser.add_argument('--repeat', type=int, default=3, help='solves per problem and solver (the fastest counts)')
-    parser.add_argument('--max-problems', type=int, default=400,
-                        help='time this many of the recorded problems, evenly spaced (default 400)')
+    parser.add_argument('--repeat', type=int, default=1, help='solves per problem and solver (the fastest counts)')
+    parser.add_argument('--max-problems', type=int, default=60,
+                        help='time this many of the recorded problems, evenly spaced (default 60)')
     parser.add_argument('--json', type=Path)
     args = parser.parse_args()
 

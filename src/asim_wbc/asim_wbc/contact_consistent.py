@@ -35,7 +35,7 @@ Each step, in order of priority (lexicographic):
    linearization's bounded least-squares compromise.
 Stages 2 and 3 are one small dense least-distance QP each (2 and 5 variables, 10 rows), min |y|^2
 on scaled variables, solved by DAQP (a dual active-set solver: exact active sets, a few
-microseconds here; measured against ProxQP and OSQP in results/push_recovery.md).
+microseconds here; scripts/anchor_qp_bench.py measures it against ProxQP and OSQP).
 
 The CWC rows are asim_interface.cwc.momentum_rate_rows (exact for the measured CoM), on a sole
 shortened by `cop_margin` at both ends and with mu scaled by (1 - friction_margin).
@@ -330,6 +330,7 @@ def _solve_proxsuite(hess, grad, c_mat, lower, upper):
     n, m = c_mat.shape[1], c_mat.shape[0]
     qp = proxqp.dense.QP(n, 0, m)
     qp.settings.eps_abs = 1e-9
+    qp.settings.max_iter = 2000      # without it an infeasible problem ran for a minute
     qp.settings.verbose = False
     qp.init(hess, grad, None, None, c_mat, np.maximum(lower, -1e20),
             np.minimum(upper, 1e20))
@@ -346,7 +347,7 @@ def _solve_osqp(hess, grad, c_mat, lower, upper):
     solver = osqp.OSQP()
     solver.setup(sp.csc_matrix(np.triu(hess)), grad, sp.csc_matrix(c_mat),
                  np.maximum(lower, -1e20), np.minimum(upper, 1e20), verbose=False,
-                 eps_abs=1e-9, eps_rel=1e-9, max_iter=20000, polishing=True)
+                 eps_abs=1e-9, eps_rel=1e-9, max_iter=20000, polishing=False)
     res = solver.solve(raise_error=False)
     its = int(res.info.iter)
     if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
