@@ -28,12 +28,13 @@
 #
 # Every process started here is stopped on Ctrl-C, SIGTERM, the end of --duration or when any
 # node exits; the recorder is stopped last so that it keeps every message. If this script dies
-# (even by SIGKILL), every node stops by itself within a second. The ROS domain is
-# $ROS_DOMAIN_ID (default 0); DDS traffic stays on loopback.
+# (even by SIGKILL), every node stops by itself within a second. Each process gets the CPU
+# share of its role (docs/speed.md); ASIM_SCHEDULING=off leaves every process as started. The
+# ROS domain is $ROS_DOMAIN_ID (default 0); DDS traffic stays on loopback.
 set -euo pipefail
 
 ASIM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,32p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,33p' "$0" | sed 's/^# \{0,1\}//'; }
 
 FRAMEWORK=proposed
 MODE=realtime

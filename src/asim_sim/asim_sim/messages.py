@@ -32,6 +32,17 @@ class MalformedMessage(ValueError):
     """A message that must be dropped; the text is the reason."""
 
 
+def joint_order(names, joint_names=robot.ACTUATED_JOINTS) -> list[int] | None:
+    """Where each of `joint_names` stands in a message's `names`: None when they are already in
+    that order (what asim's own nodes send: no reordering, no sorting, on every message),
+    MalformedMessage when they are not the same joints."""
+    if tuple(names) == tuple(joint_names):
+        return None
+    if sorted(names) != sorted(joint_names):
+        raise MalformedMessage(f'joint names {list(names)} are not {list(joint_names)}')
+    return [list(names).index(n) for n in joint_names]
+
+
 def joint_vectors(msg, joint_names=robot.ACTUATED_JOINTS) -> tuple[np.ndarray, np.ndarray]:
     """(q, v) of a sensor_msgs/JointState in `joint_names` order, or MalformedMessage."""
     names = msg.name
@@ -39,10 +50,8 @@ def joint_vectors(msg, joint_names=robot.ACTUATED_JOINTS) -> tuple[np.ndarray, n
         raise MalformedMessage('joint state lengths differ from its names')
     q = np.asarray(msg.position, dtype=float)
     v = np.asarray(msg.velocity, dtype=float)
-    if tuple(names) != tuple(joint_names):     # the sim's own order needs no reordering
-        if sorted(names) != sorted(joint_names):
-            raise MalformedMessage(f'joint names {list(names)} are not {list(joint_names)}')
-        index = [list(names).index(n) for n in joint_names]
+    index = joint_order(names, joint_names)
+    if index is not None:
         q, v = q[index], v[index]
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
         raise MalformedMessage('joint state has non-finite values')

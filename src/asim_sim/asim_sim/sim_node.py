@@ -24,7 +24,8 @@ from . import robot
 from .diagnostics import ERROR, OK, WARN, Diagnostics
 from .node_main import run_node
 from .intra_process import Composable
-from .messages import NS, control_qos, PUBLISH_QOS, Throttle, ns_from_stamp, stamp_from_ns
+from .messages import (NS, control_qos, PUBLISH_QOS, MalformedMessage, Throttle, joint_order, ns_from_stamp,
+                       stamp_from_ns)
 from .params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
 from .viewer import open_viewer
@@ -53,13 +54,13 @@ class TorqueInbox:
         """Empty string when accepted, otherwise the reason it was dropped (and counted)."""
         if len(msg.name) != len(msg.effort):
             return self._reject('length mismatch')
-        if tuple(msg.name) == self.joint_names:     # the wbc's own order
-            tau = np.array(msg.effort, dtype=float)
-        elif sorted(msg.name) != sorted(self.joint_names):
+        try:
+            index = joint_order(msg.name, self.joint_names)
+        except MalformedMessage:
             return self._reject('unknown or missing joint names')
-        else:
-            effort = dict(zip(msg.name, msg.effort))
-            tau = np.array([effort[n] for n in self.joint_names], dtype=float)
+        tau = np.array(msg.effort, dtype=float)
+        if index is not None:
+            tau = tau[index]
         if not np.all(np.isfinite(tau)):
             return self._reject('non-finite effort')
         stamp = ns_from_stamp(msg.header.stamp)
@@ -346,23 +347,25 @@ class SimNode(Composable):
         values = dict(c, mode=self.mode, sim_time=self.stamp_ns / 1e9, rtf=rtf,
                       late_fraction=late_fraction, dropped_torques=sum(self.torque.rejected.values()),
                       episode=self.episode, fallen=self.sim.fallen)
-        if self.latency_ms:
-            lat = np.fromiter(self.latency_ms, dtype=float)
-            values.update(latency_ms_p50=float(np.percentile(lat, 50)),
-                          latency_ms_p99=float(np.percentile(lat, 99)))
+        values.update(self.latency_percentiles())
         if self.sim.fallen:
             return ERROR, f'balance lost: {self.sim.fallen_reason}', values
         if late_fraction > 0.01:
             return WARN, f'{100 * late_fraction:.1f}% of steps answered late', values
         return OK, 'running', values
 
+    def latency_percentiles(self) -> dict[str, float]:
+        """Median and p99 of the state -> torque latency over the last 10 s (empty before any)."""
+        if not self.latency_ms:
+            return {}
+        lat = np.fromiter(self.latency_ms, dtype=float)
+        return {'latency_ms_p50': float(np.percentile(lat, 50)), 'latency_ms_p99': float(np.percentile(lat, 99))}
+
     def summary(self) -> str:
         c = self.counters
-        latency = ''
-        if self.latency_ms:
-            lat = np.fromiter(self.latency_ms, dtype=float)
-            latency = (f'; state -> torque latency p50 {np.percentile(lat, 50):.2f} ms, '
-                       f'p99 {np.percentile(lat, 99):.2f} ms (last {lat.size})')
+        lat = self.latency_percentiles()
+        latency = (f'; state -> torque latency p50 {lat["latency_ms_p50"]:.2f} ms, '
+                   f'p99 {lat["latency_ms_p99"]:.2f} ms (last {len(self.latency_ms)})' if lat else '')
         return (f'{c["steps"]} steps: {c["answered"]} answered in time, {c["late"]} late (held), '
                 f'{c["missing"]} without any torque; dropped torque messages: {self.torque.rejected or 0}'
                 + latency)
