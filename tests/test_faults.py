@@ -271,8 +271,9 @@ def test_malformed_messages_on_every_topic_are_dropped_and_counted(graph_factory
             publishers[topic].publish(msgs[rounds % len(msgs)])
             sent += 1
         rounds += 1
-        pause(probe, 0.01)
-    print(f'{sent} malformed messages sent')
+        pause(probe, 0.005)
+    print(f'{sent} malformed messages sent in {rounds} rounds')
+    assert rounds >= 20, 'too few rounds to judge the counters'
     probe.spin_until(lambda: graph.proc.poll() is not None, 120, 'the run to end')
     assert graph.proc.returncode == 0, graph.log()[-3000:]
     states = [m for m in states if m.header.frame_id == 'world']   # the sim's, not the fuzzed ones
@@ -280,8 +281,9 @@ def test_malformed_messages_on_every_topic_are_dropped_and_counted(graph_factory
     assert stamp_ns(states[-1]) >= 3.99e9
     assert max(abs(m.com_x - states[0].com_x) for m in states) < 0.02
     diag = latest_diagnostics(diagnostics)
-    # Every node counted what it dropped (one in ten robot states is read by the mpc).
-    assert int(diag['sim']['dropped_torques']) > 50
+    # Every node counted what it dropped (one torque per round; the last diagnostics may
+    # predate the last rounds, and one in ten robot states is read by the mpc).
+    assert int(diag['sim']['dropped_torques']) > rounds // 2
     assert int(diag['sim']['missing']) == 0        # and no real answer was pushed out by them
     for node in ('mpc', 'interface', 'wbc'):
         assert int(diag[node]['dropped']) > 10, (node, diag[node])
