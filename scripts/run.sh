@@ -24,17 +24,27 @@
 #   --set NODE.PARAM=VALUE          override one ROS parameter of one node (repeatable),
 #                                   e.g. --set sim.initial_posture=[0.1,0,-0.78,0.78];
 #                                   NODE "all" sets it for every node, e.g. --set all.friction=0.3
+#   --network localhost|subnet      localhost: DDS discovery and traffic stay on this machine's
+#                                   loopback; subnet: discovery by multicast on every interface
+#                                   (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET), for a graph split
+#                                   across hosts (docs/multihost.md) (default: localhost)
+#   --peer ADDR[,ADDR...]           discover the nodes on these hosts by unicast as well
+#                                   (ROS_STATIC_PEERS; repeatable); implies --network subnet
+#   --transport default|udp         udp: no shared memory, every message through UDP
+#                                   (FASTDDS_BUILTIN_TRANSPORTS=UDPv4), for "hosts" that share
+#                                   one machine (network namespaces); needs subnet or a peer
+#                                   (default: Fast DDS's own choice)
 #   -h, --help                      this text
 #
 # Every process started here is stopped on Ctrl-C, SIGTERM, the end of --duration or when any
 # node exits; the recorder is stopped last so that it keeps every message. If this script dies
 # (even by SIGKILL), every node stops by itself within a second. Each process gets the CPU
 # share of its role (docs/speed.md); ASIM_SCHEDULING=off leaves every process as started. The
-# ROS domain is $ROS_DOMAIN_ID (default 0); DDS traffic stays on loopback.
+# ROS domain is $ROS_DOMAIN_ID (default 0); by default DDS traffic stays on loopback.
 set -euo pipefail
 
 ASIM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,33p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,43p' "$0" | sed 's/^# \{0,1\}//'; }
 
 FRAMEWORK=proposed
 MODE=realtime
@@ -47,6 +57,9 @@ ONLY=""
 COMPOSE=control
 declare -a SETS=()
 declare -a WAIT_FOR=()
+NETWORK=localhost
+PEERS=""
+TRANSPORT=default
 while [ $# -gt 0 ]; do
   case "$1" in
     --framework) FRAMEWORK="${2:?--framework needs a value}"; shift 2 ;;
@@ -60,6 +73,9 @@ while [ $# -gt 0 ]; do
     --compose) COMPOSE="${2:?--compose needs control or none}"; shift 2 ;;
     --wait-for) WAIT_FOR+=("${2:?--wait-for needs a node name}"); shift 2 ;;
     --set) SETS+=("${2:?--set needs NODE.PARAM=VALUE}"); shift 2 ;;
+    --network) NETWORK="${2:?--network needs localhost or subnet}"; shift 2 ;;
+    --peer) PEERS+="${PEERS:+,}${2:?--peer needs an address}"; shift 2 ;;
+    --transport) TRANSPORT="${2:?--transport needs default or udp}"; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) echo "run.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
@@ -74,6 +90,9 @@ fi
 "$ASIM_ROOT/scripts/setup.sh"
 # shellcheck disable=SC1091
 source "$ASIM_ROOT/scripts/env.sh"
+# shellcheck disable=SC1091
+source "$ASIM_ROOT/scripts/network.sh"
+asim_network "$NETWORK" "$PEERS" "$TRANSPORT" || exit 2
 # A node ignores a parameter it does not declare: a misspelt --set would leave the run at its
 # defaults without a word, so each is checked against the YAML files first.
 if [ "${#SETS[@]}" -gt 0 ]; then
@@ -217,7 +236,7 @@ executable() {
   echo "$exe"
 }
 
-echo "[run.sh] framework=$FRAMEWORK mode=$MODE duration=${DURATION}s domain=$ROS_DOMAIN_ID nodes: ${NODES[*]}" \
+echo "[run.sh] framework=$FRAMEWORK mode=$MODE duration=${DURATION}s domain=$ROS_DOMAIN_ID $(asim_network_summary) nodes: ${NODES[*]}" \
      "(composed: ${COMPOSED[*]:-none})" >&2
 for node in "${NODES[@]}"; do package_of "$node" > /dev/null || exit 2; done
 if [ "${#COMPOSED[@]}" -gt 0 ]; then

@@ -38,15 +38,17 @@ def _default_sigint():
 class Graph:
     """scripts/run.sh in its own process group, with its output kept in a log file."""
 
-    def __init__(self, tmp_path: Path, *args: str, domain_id: int | None = None):
+    def __init__(self, tmp_path: Path, *args: str, domain_id: int | None = None, prefix: tuple = (),
+                 name: str = ''):
+        # prefix: a command run.sh runs under (e.g. `ip netns exec NS`); name: for the log file
         self.domain_id = domain_id if domain_id is not None else unique_domain_id()
-        self.log_path = tmp_path / f'run_{self.domain_id}.log'
-        self.pid_file = tmp_path / f'pids_{self.domain_id}.txt'
+        self.log_path = tmp_path / f'run_{self.domain_id}{name}.log'
+        self.pid_file = tmp_path / f'pids_{self.domain_id}{name}.txt'
         env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id),
                    ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ASIM_PID_FILE=str(self.pid_file),
                    ASIM_PARENT_PID=str(os.getpid()))
         self._log = open(self.log_path, 'w')
-        self.proc = subprocess.Popen([str(ROOT / 'scripts' / 'run.sh'), *args], stdout=self._log,
+        self.proc = subprocess.Popen([*prefix, str(ROOT / 'scripts' / 'run.sh'), *args], stdout=self._log,
                                      stderr=subprocess.STDOUT, env=env, start_new_session=True,
                                      preexec_fn=_default_sigint)
 

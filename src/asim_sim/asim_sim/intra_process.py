@@ -24,6 +24,10 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 
 PROFILE = Path(__file__).with_name('profiles') / 'composed_participant.xml'
+# A graph across hosts (run.sh --network subnet) gives every process network_participant.xml;
+# a composed process takes the same with its own endpoints ignored.
+NETWORK_PROFILE = PROFILE.with_name('network_participant.xml')
+COMPOSED_NETWORK_PROFILE = PROFILE.with_name('composed_network_participant.xml')
 
 
 class _Process:
@@ -40,12 +44,24 @@ def enable(environ=os.environ) -> str:
     """Turn intra-process delivery on for this process, before rclpy.init and before any node is
     made; returns a line saying what was done. A DDS profile file of the user's own is left in
     place, and then delivery stays with DDS."""
-    if environ.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
+    own = environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')
+    if own and _same_file(own, NETWORK_PROFILE):
+        environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(COMPOSED_NETWORK_PROFILE)
+        _PROCESS.enabled = True
+        return 'intra-process delivery on (with the network profile): the nodes of this process reach each other directly'
+    if own:
         return ('intra-process delivery off: FASTRTPS_DEFAULT_PROFILES_FILE is set, so the nodes of this '
                 'process reach each other through DDS')
     environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(PROFILE)
     _PROCESS.enabled = True
     return 'intra-process delivery on: the nodes of this process reach each other directly'
+
+
+def _same_file(path: str, profile: Path) -> bool:
+    try:
+        return Path(path).read_bytes() == profile.read_bytes()
+    except OSError:
+        return False
 
 
 def enabled() -> bool:
