@@ -15,12 +15,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _bootstrap import ensure_environment  # noqa: E402
+from _bootstrap import ensure_environment
 
 ensure_environment(__file__)
 
@@ -28,9 +26,9 @@ ensure_environment(__file__)
 def main():
     import numpy as np
 
-    from _closed_loop import ClosedLoop
+    from asim_experiments.closed_loop import ClosedLoop
     from asim_wbc import contact_consistent as cc
-    from bench import MPC_BENCH_PUSHES, MPC_BENCH_SECONDS
+    from asim_experiments.bench import MPC_BENCH_PUSHES, MPC_BENCH_SECONDS
 
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -3,347 +3,33 @@
 
   scripts/bench.py --sim            simulator alone: lockstep steps/s with a trivial torque
                                     responder, real-time factor in realtime mode
-  scripts/bench.py --graph          the whole graph with recorder and markers (default framework:
-                                    proposed), in both deployments one after the other (composed
-                                    control chain, then one process per node; --compose): real-time
-                                    factor, late steps, state-to-torque latency, MPC rate and solve
+  scripts/bench.py --graph          the whole graph with recorder and markers, in both
+                                    deployments one after the other (composed control chain,
+                                    then one process per node; --compose): real-time factor,
+                                    late steps, state-to-torque latency, MPC rate and solve
                                     times, per-node step times and peak memory in realtime; the
                                     same with an extra process taking /joint_states and
                                     /asim/robot_state at 1 kHz; real-time factor in lockstep
   scripts/bench.py --mpc            the controllers alone, in one process without ROS
-                                    (scripts/_closed_loop.py): MPC solve and torque times over
-                                    12 s of balance with three pushes, free of the graph's
-                                    scheduling (the --graph figures include it)
+                                    (asim_experiments.closed_loop): MPC solve and torque times over
+                                    12 s of balance with three pushes
   scripts/bench.py --mpc --set NODE.PARAM=VALUE
                                     the same with a parameter of the packages' YAML changed
   scripts/bench.py --step           where the time of one control step goes in the composed
-                                    process: a cProfile of its loop over a realtime run with
-                                    recorder and markers, per step (cProfile's overhead included)
+                                    process (cProfile of its loop, per step)
   scripts/bench.py ... --json FILE  also write the figures as JSON
 
-Each graph runs in its own ROS domain through scripts/run.sh and is torn down at the end.
-This machine is shared and noisy: rerun and compare medians, not single figures.
+The measurements are asim_experiments.bench. This machine is shared and noisy: rerun and
+compare medians, not single figures.
 """
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import tempfile
-import time
 from pathlib import Path
 
 import _bootstrap
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def ensure_environment():
-    """Re-run under the project's environment when started from a bare shell."""
-    _bootstrap.ensure_environment(__file__)
-
-
-def stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
-
-def bench_sim(seconds: float, log_dir: Path) -> dict:
-    import numpy as np
-    from asim_msgs.msg import JointTorque
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-
-    from asim_sim.graph import Graph, Probe
-
-    results = {}
-    # Lockstep: a responder answers each state with zero torque as fast as it can.
-    graph = Graph(log_dir, '--only', 'sim', '--mode', 'lockstep')
-    probe = Probe(graph.domain_id)
-    try:
-        pub = probe.node.create_publisher(JointTorque, '/asim/joint_torque', 100)
-        seen = []
-
-        def answer(js):
-            msg = JointTorque()
-            msg.header.stamp = js.header.stamp
-            msg.name = list(js.name)
-            msg.effort = [0.0] * len(js.name)
-            pub.publish(msg)
-            seen.append((time.monotonic(), stamp_ns(js)))
-
-        probe.node.create_subscription(JointState, '/joint_states', answer, 100)
-        probe.spin_until(lambda: len(seen) > 200, 120, 'lockstep to start')
-        t0 = time.monotonic()
-        probe.spin_until(lambda: time.monotonic() - t0 > seconds, seconds + 5, 'the measurement')
-        window = [(w, s) for w, s in seen if w >= t0]
-        wall = window[-1][0] - window[0][0]
-        sim = (window[-1][1] - window[0][1]) / 1e9
-        results['sim_lockstep_steps_per_s'] = round(len(window) / wall, 1)
-        results['sim_lockstep_rtf'] = round(sim / wall, 3)
-    finally:
-        probe.close()
-        graph.stop()
-
-    # Realtime: sim time against wall time from /clock, no controller.
-    graph = Graph(log_dir, '--only', 'sim', '--mode', 'realtime')
-    probe = Probe(graph.domain_id)
-    try:
-        ticks = []
-        probe.node.create_subscription(
-            Clock, '/clock', lambda c: ticks.append((time.monotonic(), c.clock.sec * 1e9 + c.clock.nanosec)), 100)
-        probe.spin_until(lambda: len(ticks) > 200, 120, 'realtime to start')
-        t0 = time.monotonic()
-        probe.spin_until(lambda: time.monotonic() - t0 > seconds, seconds + 5, 'the measurement')
-        window = np.array([(w, s) for w, s in ticks if w >= t0])
-        wall = window[-1, 0] - window[0, 0]
-        results['sim_realtime_rtf'] = round((window[-1, 1] - window[0, 1]) / 1e9 / wall, 3)
-        # Period of /clock as the probe sees it (clock_period, plus DDS delivery jitter).
-        gaps = np.diff(window[:, 0]) * 1e3
-        results['sim_realtime_clock_period_ms_p50'] = round(float(np.median(gaps)), 3)
-        results['sim_realtime_clock_period_ms_p99'] = round(float(np.percentile(gaps, 99)), 3)
-    finally:
-        probe.close()
-        graph.stop()
-    return results
-
-
-def diagnostics_values(messages, name: str) -> dict:
-    """Key/values of the last /diagnostics status of node `name`."""
-    for msg in reversed(messages):
-        for status in msg.status:
-            if status.name == name:
-                return {kv.key: kv.value for kv in status.values}
-    return {}
-
-
-def peak_rss_mb(pid: int) -> float:
-    """Peak resident memory (VmHWM) of a running process, MB."""
-    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
-        if line.startswith('VmHWM:'):
-            return round(int(line.split()[1]) / 1024, 1)
-    return float('nan')
-
-
-def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, extra_subscriber: bool) -> dict:
-    """One realtime run of the whole graph (recorder and markers included); the figures the sim,
-    the mpc and the controllers report, and, with `extra_subscriber`, this process also takes
-    every /joint_states and /asim/robot_state (as `ros2 topic echo` or a user's logger would)."""
-    import numpy as np
-    from asim_msgs.msg import LipTrajectory, RobotState
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-
-    from asim_sim.graph import Graph, Probe
-
-    results = {}
-    # No --wait-for: the probe measures from the first /clock it gets, and takes no 1 kHz topic
-    # unless asked to (extra_subscriber).
-    graph = Graph(log_dir, '--framework', framework, '--mode', 'realtime', '--duration', str(seconds),
-                  '--compose', compose, '--bag-dir', str(log_dir))
-    probe = Probe(graph.domain_id)
-    try:
-        plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=1000)
-        diags = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
-        ticks = []
-        probe.node.create_subscription(
-            Clock, '/clock', lambda c: ticks.append((time.monotonic(), c.clock.sec + c.clock.nanosec * 1e-9)), 100)
-        fallen = []
-        if extra_subscriber:
-            counts = {'/joint_states': 0, '/asim/robot_state': 0}
-
-            def count(topic):
-                def take(msg):
-                    counts[topic] += 1
-                    if topic == '/asim/robot_state' and msg.fallen:
-                        fallen.append(msg)
-                return take
-            probe.node.create_subscription(JointState, '/joint_states', count('/joint_states'), 1000)
-            probe.node.create_subscription(RobotState, '/asim/robot_state', count('/asim/robot_state'), 1000)
-        probe.spin_until(lambda: len(ticks) > 10, 120, 'the realtime run to start')
-        probe.spin_until(lambda: ticks[-1][1] >= seconds - 0.5, seconds * 3 + 30, 'the end of the realtime run')
-        rss = {name: peak_rss_mb(pid) for name, pid in graph.node_pids().items()}
-        probe.spin_until(lambda: graph.proc.poll() is not None, 60, 'the graph to stop')
-        t = np.array(ticks)
-        wall = t[-1, 0] - t[0, 0]
-        results['rtf'] = round(float((t[-1, 1] - t[0, 1]) / wall), 3)
-        solve = np.array([p.solve_time_ms for p in plans])
-        results['mpc_solve_ms_p50'] = round(float(np.percentile(solve, 50)), 3)
-        results['mpc_solve_ms_p99'] = round(float(np.percentile(solve, 99)), 3)
-        # Plans per second of simulation time: the mpc re-plans on sim time (100 Hz at RTF 1).
-        results['mpc_rate_hz'] = round(len(plans) / max(t[-1, 1] - t[0, 1], 1e-9), 1)
-        sim = diagnostics_values(diags, 'sim')
-        for key in ('latency_ms_p50', 'latency_ms_p99', 'late_fraction', 'overruns'):
-            if key in sim:
-                results[key if key != 'late_fraction' else 'late_step_fraction'] = float(sim[key])
-        for node in ('interface', 'wbc'):
-            values = diagnostics_values(diags, node)
-            for q in ('p50', 'p99'):
-                if f'step_ms_{q}' in values:
-                    results[f'{node}_step_ms_{q}'] = float(values[f'step_ms_{q}'])
-        interface = diagnostics_values(diags, 'interface')
-        if 'stale_plan' in interface:
-            results['stale_plan_steps'] = int(interface['stale_plan'])
-        results['fallen'] = sim.get('fallen', 'unknown')
-        if extra_subscriber:
-            results['extra_subscriber_received'] = dict(counts)
-        for name, mb in rss.items():
-            results[f'peak_rss_mb_{name}'] = mb
-    finally:
-        probe.close()
-        graph.stop()
-    return results
-
-
-def lockstep_run(log_dir: Path, framework: str, compose: str, seconds: float) -> dict:
-    """Wall time of `seconds` of lockstep simulation of the whole graph (recorder, markers)."""
-    import numpy as np
-    from rosgraph_msgs.msg import Clock
-
-    from asim_sim.graph import Graph, Probe
-
-    graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--duration', str(seconds),
-                  '--compose', compose, '--bag-dir', str(log_dir))
-    probe = Probe(graph.domain_id)
-    try:
-        ticks = []
-        probe.node.create_subscription(
-            Clock, '/clock', lambda c: ticks.append((time.monotonic(), c.clock.sec + c.clock.nanosec * 1e-9)), 100)
-        probe.spin_until(lambda: graph.proc.poll() is not None, seconds * 20 + 60, 'the lockstep run')
-        t = np.array(ticks)
-        return {'rtf_lockstep': round(float((t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0])), 3)}
-    finally:
-        probe.close()
-        graph.stop()
-
-
-def bench_graph(seconds: float, lockstep_seconds: float, framework: str, deployments, log_dir: Path) -> dict:
-    """The whole graph in each deployment, one after the other on the same machine: realtime
-    (with and without an extra 1 kHz subscriber process) and lockstep."""
-    results = {}
-    for compose in deployments:
-        figures = realtime_run(log_dir, framework, compose, seconds, extra_subscriber=False)
-        extra = realtime_run(log_dir, framework, compose, seconds / 2, extra_subscriber=True)
-        figures.update({f'extra_subscriber_{k}': v for k, v in extra.items()
-                        if k in ('rtf', 'late_step_fraction', 'latency_ms_p99', 'fallen',
-                                 'extra_subscriber_received')})
-        figures.update(lockstep_run(log_dir, framework, compose, lockstep_seconds))
-        results[DEPLOYMENTS[compose]] = figures
-    return results
-
-
-# Where the time of one control step goes in the composed process (bench --step): the parts of
-# the cProfile of its loop, (label, function), cumulative.
-STEP_PARTS = (
-    ('step: physics, /joint_states and the chain within it', 'sim_node.py', ('advance',)),
-    ('  interface: task state, u_task, /asim/momentum_rate', 'interface_node.py', ('on_joint_state',)),
-    ('  wbc: feedback linearization, /asim/joint_torque', 'wbc_node.py', ('on_joint_state', 'on_command')),
-    ('  sim: the torque taken in', 'sim_node.py', ('on_torque',)),
-    ('after the answer: ground truth on /asim/robot_state', 'sim_node.py', ('publish_robot_state',)),
-    ('after the answer: certificate (idle work)', 'interface_node.py', ('idle_work',)),
-    ('DDS publish calls, all of the above', 'publisher.py', ('publish',)),
-)
-
-
-def bench_step(seconds: float, framework: str, log_dir: Path) -> dict:
-    """cProfile of the composed process over a realtime run with recorder and markers: per
-    control step, the cumulative time of each part (cProfile slows Python code about twofold:
-    read the shares)."""
-    import pstats
-
-    from asim_sim.graph import Graph
-
-    prefix = log_dir / 'step-profile'
-    os.environ['ASIM_PROFILE'] = str(prefix)
-    try:
-        graph = Graph(log_dir, '--framework', framework, '--mode', 'realtime', '--duration', str(seconds),
-                      '--bag-dir', str(log_dir))
-        graph.wait(seconds * 3 + 120)
-        graph.stop()
-    finally:
-        del os.environ['ASIM_PROFILE']
-    profiles = sorted(log_dir.glob('step-profile.*'))
-    stats = None
-    for path in profiles:          # the composed process is the one whose loop stepped the sim
-        candidate = pstats.Stats(str(path))
-        if any(fn[2] == 'advance' and fn[0].endswith('sim_node.py') for fn in candidate.stats):
-            stats = candidate
-    if stats is None:
-        raise RuntimeError(f'no profile of the control process among {profiles}')
-    steps = next(v[1] for fn, v in stats.stats.items() if fn[2] == 'advance' and fn[0].endswith('sim_node.py'))
-    results = {'step_profile_steps': steps}
-    for label, file, functions in STEP_PARTS:
-        cumulative = sum(v[3] for fn, v in stats.stats.items() if fn[2] in functions and fn[0].endswith(file))
-        results[f'step_us {label}'] = round(1e6 * cumulative / steps, 1)
-    return results
-
-
-DEPLOYMENTS = {'control': 'composed', 'none': 'process_per_node'}
-# The side-by-side table of --md: (label, key, format), the targets of the realtime work.
-TABLE_ROWS = (
-    ('realtime: real-time factor (≥ 0.99)', 'rtf', '{:.3f}'),
-    ('realtime: steps answered late (< 1%)', 'late_step_fraction', '{:.2%}'),
-    ('state → torque latency at the sim, median', 'latency_ms_p50', '{:.2f} ms'),
-    ('state → torque latency at the sim, p99 (≤ 1 ms)', 'latency_ms_p99', '{:.2f} ms'),
-    ('MPC plans per second of simulation (≥ 95)', 'mpc_rate_hz', '{:.0f}'),
-    ('MPC solve in the graph, median', 'mpc_solve_ms_p50', '{:.2f} ms'),
-    ('MPC solve in the graph, p99 (≤ 5 ms)', 'mpc_solve_ms_p99', '{:.2f} ms'),
-    ('steps on a stale plan', 'stale_plan_steps', '{}'),
-    ('fell', 'fallen', '{}'),
-    ('with an extra 1 kHz subscriber: late (< 1%)', 'extra_subscriber_late_step_fraction', '{:.2%}'),
-    ('with an extra 1 kHz subscriber: latency p99', 'extra_subscriber_latency_ms_p99', '{:.2f} ms'),
-    ('with an extra 1 kHz subscriber: fell', 'extra_subscriber_fallen', '{}'),
-    ('lockstep: real-time factor, whole graph (≥ 2)', 'rtf_lockstep', '{:.2f}'),
-)
-
-
-def markdown_table(results: dict) -> str:
-    """The deployments side by side, one row per figure."""
-    columns = [name for name in DEPLOYMENTS.values() if name in results]
-    lines = ['| figure | ' + ' | '.join(c.replace('_', ' ') for c in columns) + ' |',
-             '|---|' + '---|' * len(columns)]
-    for label, key, fmt in TABLE_ROWS:
-        cells = []
-        for column in columns:
-            value = results[column].get(key)
-            try:
-                cells.append(fmt.format(float(value) if fmt != '{}' else value) if value is not None else '—')
-            except (TypeError, ValueError):
-                cells.append(str(value))
-        lines.append(f'| {label} | ' + ' | '.join(cells) + ' |')
-    return '\n'.join(lines) + '\n'
-
-
-# (time s, body, point in the body frame, impulse N*s along x) of bench --mpc: pushes the
-# recovery of which makes the MPC work hardest, below both frameworks' limits.
-MPC_BENCH_PUSHES = ((1.0, 'link3', (0.0, 0.0, 1.0), 4.0), (5.0, 'link3', (0.0, 0.0, 1.0), -4.0),
-                    (9.0, 'link4', (0.0, 0.0, 1.05), 2.5))
-MPC_BENCH_SECONDS = 12.0
-
-
-def bench_mpc(framework: str, sets=()) -> dict:
-    import numpy as np
-    from _closed_loop import ClosedLoop
-
-    loop = ClosedLoop(framework, sets)
-    pushes = {int(round(t / loop.period)): (body, [j / 0.1, 0.0, 0.0], point, 0.1)
-              for t, body, point, j in MPC_BENCH_PUSHES}
-    fell = loop.run(int(round(MPC_BENCH_SECONDS / loop.period)), pushes)[-1].fallen
-    solve, control = np.array(loop.solve_ms), np.array(loop.control_ms)
-    results = {f'alone_mpc_solve_ms_{q}': round(float(np.percentile(solve, p)), 3)
-               for q, p in (('p50', 50), ('p99', 99))}
-    results['alone_mpc_solve_ms_max'] = round(float(solve.max()), 3)
-    results['alone_mpc_solves'] = int(solve.size)
-    results['alone_mpc_unconverged'] = loop.unconverged
-    results['alone_mpc_slack_active'] = loop.slack_active
-    results['alone_control_outside_cwc'] = loop.outside_cwc
-    if loop.anchor is not None:     # wbc.anchor: contact_consistent
-        results['alone_anchor_template_changed'] = loop.template_changed
-        results['alone_anchor_not_exact'] = loop.not_exact
-    results.update({f'alone_control_ms_{q}': round(float(np.percentile(control, p)), 3)
-                    for q, p in (('p50', 50), ('p99', 99))})
-    results['alone_fallen'] = str(fell)
-    return results
 
 
 def main():
@@ -371,39 +57,35 @@ def main():
         parser.error('choose what to benchmark: --sim, --graph, --mpc and/or --step')
     if args.set and (args.sim or args.graph):
         parser.error('--set applies to --mpc only')
-    ensure_environment()
-    from asim_sim.params import override_errors
-    errors = override_errors(args.set, ROOT)
+    deployments = args.compose.split(',')
+    if any(d not in ('control', 'none') for d in deployments):
+        parser.error(f'--compose: unknown deployment in {args.compose!r} (control, none)')
+    _bootstrap.ensure_environment(__file__)
+    from asim_experiments import bench
+    from asim_ros.params import override_errors
+
+    errors = override_errors(args.set, _bootstrap.ROOT)
     if errors:
         parser.error('; '.join(errors))
     results = {}
     with tempfile.TemporaryDirectory(prefix='asim-bench-') as tmp:
         if args.sim:
-            results.update(bench_sim(args.seconds or 10.0, Path(tmp)))
+            results.update(bench.bench_sim(args.seconds or 10.0, Path(tmp)))
         if args.mpc:
-            results.update(bench_mpc(args.framework, args.set))
+            results.update(bench.bench_mpc(args.framework, args.set))
         if args.step:
-            results.update(bench_step(args.seconds or 20.0, args.framework, Path(tmp)))
+            results.update(bench.bench_step(args.seconds or 20.0, args.framework, Path(tmp)))
         if args.graph:
-            deployments = args.compose.split(',')
-            unknown = [d for d in deployments if d not in DEPLOYMENTS]
-            if unknown:
-                parser.error(f'--compose: unknown deployment(s) {unknown} (control, none)')
-            results.update(bench_graph(args.seconds or 60.0, args.lockstep_seconds, args.framework,
-                                       deployments, Path(tmp)))
-    flat = {}
-    for key, value in results.items():
-        if isinstance(value, dict):
-            flat.update({f'{key}.{k}': v for k, v in value.items()})
-        else:
-            flat[key] = value
+            results.update(bench.bench_graph(args.seconds or 60.0, args.lockstep_seconds, args.framework,
+                                             deployments, Path(tmp)))
+    flat = bench.flatten(results)
     width = max(len(k) for k in flat)
     for key, value in flat.items():
         print(f'{key:<{width}}  {value}')
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + '\n')
-    if args.md and any(name in results for name in DEPLOYMENTS.values()):
-        args.md.write_text(markdown_table(results))
+    if args.md and any(name in results for name in bench.DEPLOYMENTS.values()):
+        args.md.write_text(bench.markdown_table(results))
 
 
 if __name__ == '__main__':

@@ -4,7 +4,7 @@
 For each case (body, point, direction, duration, as in push_sweep.py) and each impulse, a
 push-recovery trajectory of the fixed-foot rigid-body model is searched by direct transcription
 (IPOPT via CasADi): from rest at the nominal posture, through the push, back to rest within the
-horizon, with the robot's torque limit and friction (asim_sim/config/sim.yaml), the exact contact
+horizon, with the robot's torque limit and friction (asim_description/config/robot.yaml), the exact contact
 wrench cone of the flat sole and the CoM above the fall threshold. The trajectory does not know
 the push in advance: for its first --reaction-delay s (default 20 ms) the torque stays the standing
 one; from then on it knows the push's force and its end (an idealised disturbance observer: the
@@ -32,18 +32,15 @@ Writes OUT/recovery_bound.md and OUT/recovery_bound.json: {"cases": [{"body", "p
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
 from pathlib import Path
 
 import _bootstrap
-from push_sweep import case_error, cases_from
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = _bootstrap.ROOT
 DEFAULT_IMPULSES = (3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0)
-ARM_JOINTS = (2, 3)     # joint3, joint4
 
 
 def parse(argv=None):
@@ -79,106 +76,18 @@ def parse(argv=None):
     bad += [f'--impulses {j}' for j in args.impulses if not (math.isfinite(j) and 0.0 < j <= 50.0)]
     if bad:
         p.error('out of range: ' + ', '.join(bad) + ' (duration (0, 1] s, dt (0, 0.05] s, horizon at '
-                'least duration + 0.5 s and at most 10 s, reaction-delay [0, duration] s, max-tilt (0, 5) deg, impulses (0, 50] N*s)')
+                'least duration + 0.5 s and at most 10 s, reaction-delay [0, duration] s, max-tilt (0, 5) deg, '
+                'impulses (0, 50] N*s)')
     if args.body and args.point is None:
         p.error('--body needs --point')
     return args
 
 
-def arm_turns(plan) -> float:
-    q = plan.q[list(ARM_JOINTS)]
-    return float(abs(q - q[:, :1]).max() / (2.0 * math.pi))
-
-
-def finishing_controller(framework: str, sim):
-    """A callable stepping `sim` with that framework's controllers (scripts/_closed_loop.py, fresh,
-    started on the first call) and returning the ground truth; None for 'hold'."""
-    if framework == 'hold':
-        return None
-    from _closed_loop import ClosedLoop
-
-    loop = ClosedLoop(framework)
-    loop.sim = sim
-    return loop.step
-
-
-def run_case(case: dict, args, log) -> dict:
-    from _recovery_bound import AnchorModel, Push, plan_recovery, replay
-    from asim_interface.robot_models import template_and_contact
-    from asim_sim.balance import RecoveryCriteria
-    from asim_sim.params import yaml_parameters
-    from asim_sim.simulation import BalancerSim, SimConfig
-
-    sim_p, wbc_p = yaml_parameters('sim', (), ROOT), yaml_parameters('wbc', (), ROOT)
-    config = SimConfig.from_parameters(sim_p)
-    _, contact = template_and_contact(mu=config.friction)
-    criteria = RecoveryCriteria(max_foot_tilt_deg=args.max_tilt)
-    sim = BalancerSim(config)
-    sign = 1.0 if case['direction'] == '+x' else -1.0
-    trials, guess, best = [], None, None
-    # The symbols depend on the push point only (the force is an argument): built once per case.
-    anchor = AnchorModel(Push(case['body'], tuple(case['point']), 0.0, case['duration']), contact)
-    anchor.check()
-    limits = dict(torque_limit=config.torque_limit, rest_offset=criteria.max_com_offset,
-                  min_com_height=config.thresholds.min_com_height_ratio * sim.nominal_com_z,
-                  dt=args.dt, horizon=args.horizon, reaction_delay=args.reaction_delay)
-    for impulse in sorted(args.impulses):
-        push = Push(case['body'], tuple(case['point']), sign * impulse / case['duration'], case['duration'])
-        started = time.monotonic()
-        plan = plan_recovery(anchor, push, contact, config.initial_posture, guess=guess, **limits)
-        if plan is None and guess is not None:
-            plan = plan_recovery(anchor, push, contact, config.initial_posture, **limits)
-        trial = dict(impulse=impulse, planned=plan is not None, recovered=False, why='no trajectory found',
-                     max_tilt_deg=None, arm_turns=None)
-        if plan is not None:
-            guess = plan
-            ok, why, tilt = replay(plan, push, sim, criteria, wbc_p['posture_kp'], wbc_p['posture_kd'],
-                                   anchor, contact.sole_centre, finishing_controller(args.finish, sim))
-            trial.update(recovered=ok, why=why, max_tilt_deg=round(tilt, 3), arm_turns=round(arm_turns(plan), 2))
-            if ok:
-                best = impulse
-        if plan is None:
-            outcome = trial['why']
-        else:
-            outcome = (f'replayed: {trial["why"]} (tilt {trial["max_tilt_deg"]:.2f} deg, '
-                       f'arms {trial["arm_turns"]:.2f} turns)')
-        log(f'{case["body"]} {case["direction"]} {impulse:5.2f} N*s: {outcome} [{time.monotonic() - started:.0f} s]')
-        trials.append(trial)
-    return dict(case, trials=trials, max_witnessed_impulse=best)
-
-
-def write_outputs(rows, args) -> None:
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / 'recovery_bound.json').write_text(json.dumps(
-        dict(cases=rows, dt=args.dt, horizon=args.horizon, reaction_delay=args.reaction_delay,
-             finish=args.finish, max_foot_tilt_deg=args.max_tilt), indent=1) + '\n')
-    lines = ['| body | point | direction | duration (s) | ' + ' | '.join(f'{j:g} N·s' for j in sorted(args.impulses))
-             + ' | largest witnessed (N·s) |',
-             '|---|---|---|---|' + '---|' * len(args.impulses) + '---|']
-    for r in rows:
-        cells = []
-        for t in r['trials']:
-            if not t['planned']:
-                cells.append('no trajectory')
-            else:
-                cells.append(f'{"recovered" if t["recovered"] else "failed"} ({t["max_tilt_deg"]:.2f}°, '
-                             f'{t["arm_turns"]:.1f} turns)')
-        best = r['max_witnessed_impulse']
-        lines.append(f'| {r["body"]} | {tuple(r["point"])} | {r["direction"]} | {r["duration"]} | '
-                     + ' | '.join(cells) + f' | {"none" if best is None else f"{best:g}"} |')
-    flat = '' if args.max_tilt is None else f', the sole never tilted more than {args.max_tilt}°'
-    finish = ('the last posture held' if args.finish == 'hold'
-              else f'then the {args.finish} framework\'s controllers')
-    lines += ['', f'Trajectory of the fixed-foot model (knots {args.dt} s, standing torque for the first '
-              f'{args.reaction_delay} s of the push, rest {args.horizon} s after its start) replayed on the MuJoCo robot, {finish}; recovered = not fallen{flat} and back at rest '
-              f'4 s after the push, as in push_sweep.py. In brackets: the largest sole tilt in the replay '
-              f'and the largest arm-joint excursion of the trajectory in turns.']
-    (args.out / 'recovery_bound.md').write_text('\n'.join(lines) + '\n')
-
-
 def main(argv=None) -> int:
     args = parse(argv)
     _bootstrap.ensure_environment(__file__)
+    from asim_experiments.push_sweep import case_error, cases_from
+    from asim_experiments.witness import run_case, write_outputs
     from asim_sim.simulation import BalancerSim
 
     cases = cases_from(args)
@@ -187,7 +96,10 @@ def main(argv=None) -> int:
         print(f'recovery_bound.py: error: {reason}', file=sys.stderr)
         return 2
     started = time.monotonic()
-    log = lambda msg: print(f'[{time.monotonic() - started:6.0f} s] {msg}', flush=True)
+
+    def log(msg):
+        print(f'[{time.monotonic() - started:6.0f} s] {msg}', flush=True)
+
     rows = [run_case(c, args, log) for c in cases]
     write_outputs(rows, args)
     print((args.out / 'recovery_bound.md').read_text())

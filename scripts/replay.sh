@@ -8,4 +8,4 @@ set -euo pipefail
 ASIM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
 source "$ASIM_ROOT/scripts/env.sh"
-exec python -m asim_sim.replay "$@"
+exec python -m asim_bag.replay "$@"

@@ -77,28 +77,27 @@ source "$ASIM_ROOT/scripts/env.sh"
 # A node ignores a parameter it does not declare: a misspelt --set would leave the run at its
 # defaults without a word, so each is checked against the YAML files first.
 if [ "${#SETS[@]}" -gt 0 ]; then
-  python3 -m asim_sim.params --root "$ASIM_ROOT" "${SETS[@]}" || { echo "run.sh: see the --set errors above (try --help)" >&2; exit 2; }
+  python3 -m asim_ros.params --root "$ASIM_ROOT" "${SETS[@]}" || { echo "run.sh: see the --set errors above (try --help)" >&2; exit 2; }
 fi
 
-# The graph of each framework (the standard one has no approximate-simulation interface).
-if [ "$FRAMEWORK" = proposed ]; then NODES=(sim mpc interface wbc); else NODES=(sim mpc wbc); fi
-[ "$MARKERS" = 1 ] && NODES+=(markers)
-[ "$RECORD" = 1 ] && NODES+=(recorder)
-if [ -n "$ONLY" ]; then IFS=',' read -r -a NODES <<< "$ONLY"; fi
-
-package_of() {
-  case "$1" in
-    sim|markers|recorder) echo asim_sim ;;
-    mpc) echo asim_mpc ;;
-    interface) echo asim_interface ;;
-    wbc) echo asim_wbc ;;
-    *) echo "run.sh: unknown node '$1' (sim, mpc, interface, wbc, markers, recorder)" >&2; return 1 ;;
+# What to start comes from the graph's one table (asim_ros.graph): the nodes of the framework,
+# the parameter files of each, the processes and the role of each.
+graph_args=(--root "$ASIM_ROOT" --framework "$FRAMEWORK" --compose "$COMPOSE")
+[ "$MARKERS" = 1 ] || graph_args+=(--no-markers)
+[ "$RECORD" = 1 ] || graph_args+=(--no-record)
+[ -n "$ONLY" ] && graph_args+=(--only "$ONLY")
+GRAPH="$(python3 -m asim_ros.graph "${graph_args[@]}")" || exit 2
+declare -a NODES=() PROCESSES=()
+declare -A NODE_FILES=()
+while IFS=$'\t' read -r -a row; do
+  case "${row[0]}" in
+    node) NODES+=("${row[1]}"); NODE_FILES[${row[1]}]="$(printf '%s\t' "${row[@]:2}")" ;;
+    process) PROCESSES+=("$(printf '%s\t' "${row[@]:1}")") ;;
   esac
-}
+done <<< "$GRAPH"
 
 mkdir -p "$BAG_DIR"
 BAG_PATH="$BAG_DIR/$(date +%Y%m%d-%H%M%S)_${FRAMEWORK}.mcap"
-ROBOT_YAML="$ASIM_ROOT/src/asim_sim/config/sim.yaml"
 
 # The viewer needs a display; without one the graph still runs, and says why there is no window.
 if [ "$VIEWER" = 1 ] && [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ]; then
@@ -120,7 +119,7 @@ OVERRIDES="$(mktemp "${TMPDIR:-/tmp}/asim-run-XXXXXX.yaml")"
       kv="${s#*.}"; echo "    ${kv%%=*}: ${kv#*=}"
     fi
   done
-  for node in sim mpc interface wbc markers recorder; do
+  for node in "${NODES[@]}"; do
     echo "$node:"
     echo "  ros__parameters:"
     echo "    framework: $FRAMEWORK"
@@ -145,14 +144,11 @@ OVERRIDES="$(mktemp "${TMPDIR:-/tmp}/asim-run-XXXXXX.yaml")"
   done
 } > "$OVERRIDES"
 
-node_args() {
-  local node="$1" pkg="$2"
+node_args() {   # the ROS arguments of one node: its name, its files in order, this run's overrides
+  local node="$1" file
   local -a args=(--ros-args -r "__node:=$node")
-  # The robot's physical limits live in the sim's file (its /** section) and reach every node.
-  [ "$node" != sim ] && args+=(--params-file "$ROBOT_YAML")
-  # The approximate-simulation design is shared by the interface and the MPC.
-  [ "$node" = mpc ] && args+=(--params-file "$ASIM_ROOT/src/asim_interface/config/interface.yaml")
-  [ -f "$ASIM_ROOT/src/$pkg/config/$node.yaml" ] && args+=(--params-file "$ASIM_ROOT/src/$pkg/config/$node.yaml")
+  IFS=$'\t' read -r -a files <<< "${NODE_FILES[$node]}"
+  for file in "${files[@]}"; do [ -f "$file" ] && args+=(--params-file "$file"); done
   args+=(--params-file "$OVERRIDES")
   printf '%s\n' "${args[@]}"
 }
@@ -182,20 +178,10 @@ trap 'stop_all; exit 130' INT
 trap 'stop_all; exit 143' TERM
 trap 'stop_all' EXIT
 
-# The 1 kHz chain: composed, these nodes share one process (asim_sim's container).
-declare -a COMPOSED=()
-if [ "$COMPOSE" = control ]; then
-  for node in "${NODES[@]}"; do
-    case "$node" in sim|interface|wbc) COMPOSED+=("$node") ;; esac
-  done
-fi
-# What each process asks of the OS (asim_sim.process): the chain gets a core of its own and
-# real-time scheduling where permitted, the planner the other cores, the recorder and the
-# markers node those at a lower priority. ASIM_LAUNCHER_PID: every node stops when this script
-# dies, however it dies.
-role_of() {
-  case "$1" in mpc) echo planner ;; recorder|markers) echo background ;; *) echo control ;; esac
-}
+# Each process asks the OS for the CPU share of its role (asim_ros.process): the chain gets a
+# core of its own and real-time scheduling where permitted, the planner the other cores, the
+# recorder and the markers node those at a lower priority. ASIM_LAUNCHER_PID: every node stops
+# when this script dies, however it dies.
 export ASIM_LAUNCHER_PID=$$
 start() {   # start PROC ROLE EXE ARGS...: one process, in its own session, so that a terminal
             # Ctrl-C reaches only this script, which then stops the processes in order
@@ -217,26 +203,29 @@ executable() {
   echo "$exe"
 }
 
+declare -a COMPOSED=()
+for row in "${PROCESSES[@]}"; do
+  IFS=$'\t' read -r -a p <<< "$row"
+  [ "${p[0]}" = control ] && COMPOSED=("${p[@]:4}")
+done
 echo "[run.sh] framework=$FRAMEWORK mode=$MODE duration=${DURATION}s domain=$ROS_DOMAIN_ID nodes: ${NODES[*]}" \
      "(composed: ${COMPOSED[*]:-none})" >&2
-for node in "${NODES[@]}"; do package_of "$node" > /dev/null || exit 2; done
-if [ "${#COMPOSED[@]}" -gt 0 ]; then
-  container_args=()
-  for node in "${COMPOSED[@]}"; do
-    mapfile -t args < <(node_args "$node" "$(package_of "$node")")
-    container_args+=(--node "$node" "${args[@]}")
-  done
-  exe=$(executable asim_sim container) || exit 1
-  start control control "$exe" "${container_args[@]}"
-  for node in "${COMPOSED[@]}"; do record_pid "$node" "${PIDS[control]}"; done
-fi
-for node in "${NODES[@]}"; do
-  [[ " ${COMPOSED[*]} " == *" $node "* ]] && continue
-  pkg=$(package_of "$node")
-  mapfile -t args < <(node_args "$node" "$pkg")
-  exe=$(executable "$pkg" "$node") || exit 1
-  start "$node" "$(role_of "$node")" "$exe" "${args[@]}"
-  record_pid "$node" "${PIDS[$node]}"
+for row in "${PROCESSES[@]}"; do
+  IFS=$'\t' read -r -a p <<< "$row"    # key role package executable node...
+  proc="${p[0]}" role="${p[1]}"
+  exe=$(executable "${p[2]}" "${p[3]}") || exit 1
+  members=("${p[@]:4}")
+  if [ "$proc" = control ]; then      # the composed process: each node with its own arguments
+    cmd=()
+    for node in "${members[@]}"; do
+      mapfile -t args < <(node_args "$node")
+      cmd+=(--node "$node" "${args[@]}")
+    done
+  else
+    mapfile -t cmd < <(node_args "$proc")
+  fi
+  start "$proc" "$role" "$exe" "${cmd[@]}"
+  for node in "${members[@]}"; do record_pid "$node" "${PIDS[$proc]}"; done
 done
 [ "$RECORD" = 1 ] && [ -z "$ONLY" ] && echo "[run.sh] recording to $BAG_PATH" >&2
 

@@ -1,247 +1,19 @@
 #!/usr/bin/env python3
-"""Soak run of the asim graph: realtime, recorded, pushed at random times, watched from outside.
-
-  scripts/soak.sh MINUTES [--framework proposed|standard] [--seed N] [--sample S]
-                          [--json FILE] [--md FILE] [--keep-bag DIR]
-
-Every --sample seconds of wall time it reads each node's resident memory (/proc) and the sim's
-counters from /diagnostics (steps, late and missing answers), and prints a line. Pushes come at
-random times (at least 5 s apart, on average one every 20 s) on link3, link4 or link5, in +x or -x, with an impulse
-below the lockstep recovery limits (0.5 to 2 N*s over 0.1 s); a fall, should one happen, is
-counted, marked on the push before it and followed by /asim/reset. At the end the bag is checked: readable, not truncated, every topic
-of one publisher gap-free from its first message, one joint state per control step.
-
-Reported: memory per node over time and its growth after warm-up (the first quarter of the run,
-at least 60 s), the late-step fraction per sample and its first-half/second-half comparison,
-pushes and falls, the bag check. Numbers only: nothing is asserted.
-
-The run's log (and the bag, without --keep-bag) goes to a temporary folder. It is removed when
-the run ended normally with a complete bag, and kept, with its path printed, when it did not.
-"""
+"""Soak run of the asim graph (asim_experiments.soak): realtime, recorded, pushed at random
+times, watched from outside. Usually started as scripts/soak.sh MINUTES [options]."""
 from __future__ import annotations
 
 import argparse
 import json
 import os
-import random
-import shutil
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 import _bootstrap
 
-ROOT = Path(__file__).resolve().parents[1]
-SINGLE_PUBLISHER_TOPICS = ('/clock', '/joint_states', '/asim/robot_state', '/asim/lip_trajectory',
-                           '/asim/momentum_rate', '/asim/certificate', '/asim/joint_torque',
-                           '/asim/push_event')
-
-
-def rss_mb(pid: int) -> float:
-    """Current resident memory (VmRSS) of a process, MB; NaN once it is gone."""
-    try:
-        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
-            if line.startswith('VmRSS:'):
-                return round(int(line.split()[1]) / 1024, 1)
-    except OSError:
-        pass
-    return float('nan')
-
-
-def push_gap(rng) -> float:
-    """Wall seconds to the next push: at least 5 s (the robot settles from the last one), 20 s
-    on average."""
-    return 5.0 + rng.expovariate(1 / 15.0)
-
-
-def latest_status(messages, name: str) -> dict:
-    for msg in reversed(messages):
-        for status in msg.status:
-            if status.name == name:
-                return {kv.key: kv.value for kv in status.values}
-    return {}
-
-
-def check_bag(path: Path) -> dict:
-    """Completeness of a recorded bag: truncation, gaps per single-publisher topic, first
-    sequence numbers, joint states against the sim's steps."""
-    from asim_sim.bag import BagReader
-    from asim_sim.messages import peek_stamp_ns
-
-    reader = BagReader(path)
-    sequences: dict[str, list[int]] = {}
-    stamps = []
-    for m in reader.messages():
-        sequences.setdefault(m.topic, []).append(m.sequence)
-        if m.topic == '/joint_states':
-            stamps.append(peek_stamp_ns(m.data))
-    result = {'bag': str(path), 'truncated': bool(reader.truncated), 'topics': {}}
-    for topic in SINGLE_PUBLISHER_TOPICS:
-        seq = sorted(sequences.get(topic, []))
-        if not seq:
-            continue
-        gaps = (seq[-1] - seq[0] + 1) - len(set(seq))
-        result['topics'][topic] = {'messages': len(seq), 'first_sequence': seq[0], 'gaps': gaps}
-    stamps.sort()
-    steps = len(set(stamps))
-    expected = (stamps[-1] - stamps[0]) // 1_000_000 + 1 if stamps else 0
-    result['joint_states'] = {'distinct_stamps': steps, 'expected': int(expected)}
-    result['complete'] = (not result['truncated'] and steps == expected
-                          and all(t['gaps'] == 0 and t['first_sequence'] == 1
-                                  for t in result['topics'].values()))
-    return result
-
-
-def soak(args) -> dict:
-    """Run the soak in a temporary folder; remove the folder if the run passed, else keep it."""
-    work = Path(tempfile.mkdtemp(prefix='asim-soak-'))
-    try:
-        result = soak_in(args, work)
-    except BaseException:
-        print(f'[soak] stopped; the run log is kept in {work}', file=sys.stderr, flush=True)
-        raise
-    if passed(result):
-        shutil.rmtree(work, ignore_errors=True)
-    else:
-        print(f'[soak] the run failed; its log is kept in {work}', file=sys.stderr, flush=True)
-    return result
-
-
-def passed(result: dict) -> bool:
-    """The run ended normally and its bag is complete."""
-    return bool(result['bag'].get('complete')) and result['graph_exit_status'] == 0
-
-
-def soak_in(args, work: Path) -> dict:
-    from asim_msgs.srv import Push
-    from diagnostic_msgs.msg import DiagnosticArray
-    from std_srvs.srv import Trigger
-
-    from asim_sim.graph import Graph, Probe
-
-    rng = random.Random(args.seed)
-    seconds = args.minutes * 60.0
-    bag_dir = Path(args.keep_bag) if args.keep_bag else work / 'bags'
-    graph = Graph(work, '--framework', args.framework, '--mode', 'realtime', '--bag-dir', str(bag_dir),
-                  '--duration', str(seconds))
-    probe = Probe(graph.domain_id)
-    samples, pushes, falls = [], [], 0
-    try:
-        diags = probe.record(DiagnosticArray, '/diagnostics', depth=200)
-        probe.spin_until(lambda: latest_status(diags, 'sim').get('steps'), 120, 'the graph to run')
-        # One memory figure per process: composed nodes (sim+interface+wbc) share theirs.
-        by_node = graph.node_pids()
-        pids = {'+'.join(n for n, p in by_node.items() if p == pid): pid for pid in dict.fromkeys(by_node.values())}
-        start = time.monotonic()
-        next_sample = start
-        next_push = start + push_gap(rng)
-        previous = None
-        while graph.proc.poll() is None:
-            now = time.monotonic()
-            if now >= next_push:
-                body = rng.choice(['link3', 'link4', 'link5'])
-                impulse = rng.uniform(0.5, 2.0) * rng.choice([1, -1])
-                request = Push.Request()
-                request.body, request.point.z, request.duration = body, 1.0, 0.1
-                request.force.x = impulse / 0.1
-                try:
-                    answer = probe.call(Push, '/asim/push', request, timeout=5.0)
-                    pushes.append({'wall_s': round(now - start, 1), 'body': body,
-                                   'impulse': round(impulse, 2), 'accepted': answer.accepted})
-                except AssertionError:
-                    pushes.append({'wall_s': round(now - start, 1), 'body': body,
-                                   'impulse': round(impulse, 2), 'accepted': False})
-                next_push = now + push_gap(rng)
-            sim = latest_status(diags, 'sim')
-            if sim.get('fallen') == 'True':
-                falls += 1
-                if pushes:
-                    pushes[-1]['fell'] = True
-                probe.call(Trigger, '/asim/reset', Trigger.Request(), timeout=5.0)
-                deadline = time.monotonic() + 10
-                probe.spin_until(lambda: latest_status(diags, 'sim').get('fallen') != 'True'
-                                 or time.monotonic() > deadline, 20, 'the reset')
-            if now >= next_sample and sim:
-                counts = {k: int(float(sim.get(k, 0))) for k in ('steps', 'late', 'missing', 'overruns')}
-                sample = {'wall_s': round(now - start, 1), 'sim_time_s': float(sim.get('sim_time', 'nan')),
-                          'rss_mb': {name: rss_mb(pid) for name, pid in pids.items()}, **counts}
-                if previous is not None and counts['steps'] > previous['steps']:
-                    d_steps = counts['steps'] - previous['steps']
-                    d_late = counts['late'] + counts['missing'] - previous['late'] - previous['missing']
-                    sample['late_fraction'] = round(d_late / d_steps, 4)
-                samples.append(sample)
-                previous = sample
-                rss = ' '.join(f'{n} {v:.0f}' for n, v in sample['rss_mb'].items())
-                print(f'[soak] {sample["wall_s"]:7.1f} s  sim {sample["sim_time_s"]:8.2f} s  '
-                      f'late {sample.get("late_fraction", float("nan")):.3f}  RSS MB: {rss}  '
-                      f'pushes {len(pushes)} falls {falls}', flush=True)
-                next_sample = now + args.sample
-            probe.executor.spin_once(timeout_sec=0.2)
-        returncode = graph.proc.returncode
-    finally:
-        probe.close()
-        graph.stop()
-    bags = sorted(bag_dir.glob('*.mcap'))
-    bag = check_bag(bags[-1]) if bags else {'complete': False, 'problem': 'no bag written'}
-    return summarise(args, samples, pushes, falls, bag, returncode)
-
-
-def summarise(args, samples, pushes, falls, bag, returncode) -> dict:
-    import numpy as np
-
-    warm = max(60.0, 0.25 * args.minutes * 60.0)
-    after = [s for s in samples if s['wall_s'] >= warm]
-    growth = {}
-    if len(after) >= 2:
-        for name in after[0]['rss_mb']:
-            first, last = after[0]['rss_mb'][name], after[-1]['rss_mb'][name]
-            growth[name] = {'after_warmup_mb': first, 'end_mb': last,
-                            'growth_percent': round(100 * (last - first) / first, 2)}
-    late = [s['late_fraction'] for s in samples if 'late_fraction' in s]
-    half = len(late) // 2
-    return {
-        'minutes': args.minutes, 'framework': args.framework, 'seed': args.seed,
-        'graph_exit_status': returncode,
-        'samples': samples,
-        'memory_growth_after_warmup': growth, 'warmup_s': warm,
-        'late_fraction_first_half_median': float(np.median(late[:half])) if half else None,
-        'late_fraction_second_half_median': float(np.median(late[half:])) if half else None,
-        'late_fraction_p99': float(np.percentile(late, 99)) if late else None,
-        'pushes': len(pushes), 'pushes_accepted': sum(p['accepted'] for p in pushes), 'falls': falls,
-        'push_list': pushes, 'bag': bag,
-    }
-
-
-def markdown(result: dict) -> str:
-    lines = [f'Soak: {result["minutes"]} min realtime, {result["framework"]} framework, seed {result["seed"]}; '
-             f'{result["pushes"]} pushes ({result["pushes_accepted"]} accepted), {result["falls"]} falls.', '',
-             '| node | RSS after warm-up (MB) | RSS at the end (MB) | growth |', '|---|---|---|---|']
-    for name, g in result['memory_growth_after_warmup'].items():
-        lines.append(f'| {name} | {g["after_warmup_mb"]:.0f} | {g["end_mb"]:.0f} | {g["growth_percent"]:+.1f}% |')
-    lines += ['', f'Late-step fraction per {result["samples"][1]["wall_s"] - result["samples"][0]["wall_s"]:.0f} s sample: '
-              f'median {result["late_fraction_first_half_median"]:.3f} in the first half, '
-              f'{result["late_fraction_second_half_median"]:.3f} in the second, p99 {result["late_fraction_p99"]:.3f}.'
-              if result['late_fraction_first_half_median'] is not None and len(result['samples']) > 1 else '', '']
-    fell = [p for p in result['push_list'] if p.get('fell')]
-    if fell:
-        lines += ['Falls after: ' + ', '.join(f'{p["body"]} {p["impulse"]:+.2f} N*s' for p in fell) + '.', '']
-    bag = result['bag']
-    lines.append(f'Bag complete: {bag.get("complete")} (truncated: {bag.get("truncated")}; joint states '
-                 f'{bag.get("joint_states", {}).get("distinct_stamps")} of '
-                 f'{bag.get("joint_states", {}).get("expected")} steps; gaps per topic: '
-                 + ', '.join(f'{t} {v["gaps"]}' for t, v in bag.get('topics', {}).items()) + ').')
-    lines += ['', '| wall (s) | sim (s) | late fraction | ' + ' | '.join(f'{n} MB' for n in result['samples'][0]['rss_mb']) + ' |',
-              '|---' * (3 + len(result['samples'][0]['rss_mb'])) + '|']
-    for s in result['samples']:
-        lines.append(f'| {s["wall_s"]:.0f} | {s["sim_time_s"]:.1f} | {s.get("late_fraction", float("nan")):.3f} | '
-                     + ' | '.join(f'{v:.0f}' for v in s['rss_mb'].values()) + ' |')
-    return '\n'.join(lines) + '\n'
-
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('minutes', type=float, help='length of the run in minutes of simulation time')
     parser.add_argument('--framework', default='proposed', choices=['proposed', 'standard'])
     parser.add_argument('--seed', type=int, default=1)
@@ -254,14 +26,16 @@ def main(argv=None) -> int:
         parser.error('MINUTES must be positive and at most a day')
     _bootstrap.ensure_environment(__file__)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    result = soak(args)
-    text = markdown(result)
+    from asim_experiments import soak
+
+    result = soak.soak(args)
+    text = soak.markdown(result)
     print(text)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1) + '\n')
     if args.md:
         Path(args.md).write_text(text)
-    return 0 if passed(result) else 1
+    return 0 if soak.passed(result) else 1
 
 
 if __name__ == '__main__':

@@ -11,5 +11,5 @@ source "$ASIM_ROOT/scripts/env.sh"
 cd "$ASIM_ROOT"
 # A domain of its own for this run unless the caller chose one; tests pick theirs per graph.
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 101 + $$ % 100 ))}"
-exec python -m pytest -p no:cacheprovider -W ignore::DeprecationWarning \
-  src/asim_sim/test src/asim_interface/test src/asim_mpc/test src/asim_wbc/test tests "$@"
+# Each package's unit tests, then the integration tests of the graph.
+exec python -m pytest -p no:cacheprovider -W ignore::DeprecationWarning src/*/test tests "$@"

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from asim_sim.graph import Graph, Probe
+from asim_experiments.harness import Graph, Probe
+
 
 class _Graphs:
     def __init__(self, tmp_path):

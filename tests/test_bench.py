@@ -9,7 +9,6 @@ import sys
 from pathlib import Path
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(ROOT / 'scripts'))     # the closed loop of bench --mpc
 
 
 def test_bench_of_the_controllers_alone_writes_its_figures(tmp_path):
@@ -40,7 +39,7 @@ def test_the_closed_loop_counts_commanded_momentum_rates_outside_the_contact_con
     """At rest the proposed framework commands momentum rates inside the exact CWC; right after
     a 4 N*s push on the trunk the softened first knot lets the command leave it (bench --mpc's
     alone_control_outside_cwc)."""
-    from _closed_loop import ClosedLoop
+    from asim_experiments.closed_loop import ClosedLoop
 
     loop = ClosedLoop('proposed')
     calm = int(round(0.5 / loop.period))

@@ -14,7 +14,7 @@ from sensor_msgs.msg import JointState
 from asim_interface.robot_models import template_and_contact
 from asim_interface.template import capture_impulse_limit
 from asim_sim.balance import RecoveryCriteria
-from asim_sim.messages import ns_from_stamp, stamp_ns
+from asim_ros.messages import ns_from_stamp, stamp_ns
 
 PROBE = f'test_probe_{os.getpid()}'
 TEMPLATE, CONTACT = template_and_contact()
@@ -102,12 +102,9 @@ def test_push_of_half_the_lip_capture_impulse_is_recovered(graph_factory, compos
     pushed = [s for s in states if s.push_active]
     assert pushed, 'the push was never applied'
     push_end = stamp_ns(pushed[-1]) / 1e9 + 0.001
-    t = np.array([stamp_ns(s) / 1e9 for s in states])
-    com_x = np.array([s.com_x for s in states])
-    speed = np.array([s.l_x for s in states]) / TEMPLATE.mass
-    recovered, why = RecoveryCriteria().assess(
-        t, com_x, speed, [s.fallen for s in states], push_end, CONTACT.sole_centre)
+    recovered, why = RecoveryCriteria().assess_states(states, push_end, CONTACT.sole_centre, TEMPLATE.mass)
     assert recovered, why
+    speed = np.array([s.l_x for s in states]) / TEMPLATE.mass
     # The push really moved the robot.
     assert np.max(np.abs(speed)) > 0.1
     assert all(p.converged for p in plans)

@@ -17,9 +17,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from asim_sim.graph import unique_domain_id
-from asim_sim.messages import ns_from_stamp, stamp_from_ns, stamp_ns
-from asim_sim.robot import ACTUATED_JOINTS
+from asim_experiments.harness import unique_domain_id
+from asim_ros.messages import ns_from_stamp, stamp_from_ns, stamp_ns
+from asim_description.robot import ACTUATED_JOINTS
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 
@@ -160,6 +160,7 @@ def test_watchdogs_hold_the_template_damp_the_joints_and_count_missing_answers(g
                      30, 'the interface to report the stale plan')
 
     kill_node(graphs['interface'], 'interface')
+
     # The probe sees the graph a little late: count from the interface's last command (none
     # comes after it is gone), plus the wbc's command_timeout (0.05 s).
     def after_last_command():
@@ -311,7 +312,7 @@ def test_the_parameters_run_sh_writes_pass_its_own_check():
     # run.sh writes some parameters itself (framework, mode, the bag path...); a --set of one
     # of them must not be refused, so the check has to know each.
     import re
-    from asim_sim.params import known_parameters
+    from asim_ros.params import known_parameters
     written = set(re.findall(r'echo "    ([a-z_]+): ', (ROOT / 'scripts' / 'run.sh').read_text()))
     assert {'framework', 'mode', 'duration', 'bag_path'} <= written
     known = set().union(*(known_parameters(n, ROOT)[0] for n in ('sim', 'mpc', 'interface', 'wbc', 'markers', 'recorder')))

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
 import pytest
 from asim_msgs.msg import LipTrajectory, RobotState
 from asim_msgs.srv import Push
@@ -15,7 +14,7 @@ from std_srvs.srv import Trigger
 
 from asim_interface.robot_models import template_and_contact
 from asim_sim.balance import RecoveryCriteria
-from asim_sim.messages import stamp_ns
+from asim_ros.messages import stamp_ns
 
 PROBE = f'test_probe_{os.getpid()}'
 TEMPLATE, CONTACT = template_and_contact()
@@ -49,10 +48,7 @@ def push_after_a_reset(graph_factory, framework: str, body: str, point_z: float,
     end = push_at + int((0.1 + criteria.settle_time + 0.05) * 1e9)
     probe.spin_until(lambda: stamp_ns(states[-1]) > end or states[-1].fallen, 300, 'the push to settle')
     window = [s for s in states if stamp_ns(s) >= push_at]
-    t = np.array([stamp_ns(s) / 1e9 for s in window])
-    recovered, why = criteria.assess(t, [s.com_x - s.foot_x for s in window],
-                                     [s.l_x / TEMPLATE.mass for s in window], [s.fallen for s in window],
-                                     push_at / 1e9 + 0.1, CONTACT.sole_centre)
+    recovered, why = criteria.assess_states(window, push_at / 1e9 + 0.1, CONTACT.sole_centre, TEMPLATE.mass)
     return recovered, why, window, plans
 
 

@@ -14,7 +14,7 @@ import pytest
 from asim_msgs.msg import Certificate, JointTorque, MomentumRate, PushEvent, RobotState
 from rclpy.serialization import deserialize_message, serialize_message
 
-from asim_sim import bag
+from asim_bag import bag
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 PLOT = ROOT / 'scripts' / 'plot.py'

@@ -9,7 +9,7 @@ import time
 import pytest
 from asim_msgs.msg import RobotState
 
-from asim_sim.messages import stamp_ns
+from asim_ros.messages import stamp_ns
 
 
 def alive(pid: int) -> bool:

@@ -83,4 +83,3 @@ def test_a_flat_sole_criterion_counts_rocking_on_the_toe_as_a_failure(tmp_path):
     assert case['max_foot_tilt_deg'] == 0.5
     assert 2.0 <= case['proposed_max_impulse'] < 4.0
     assert [4.0, False] in case['proposed_trials']
-

@@ -19,7 +19,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
-RECORDER = ROOT / 'install' / 'asim_sim' / 'lib' / 'asim_sim' / 'recorder'
+RECORDER = ROOT / 'install' / 'asim_bag' / 'lib' / 'asim_bag' / 'recorder'
+RECORDER_YAML = ROOT / 'src' / 'asim_bag' / 'config' / 'recorder.yaml'
 REPLAY = ROOT / 'scripts' / 'replay.sh'
 WARMUP_SEC = 2_000_000_000          # header stamp seconds that mark a warm-up message
 
@@ -222,7 +223,8 @@ class Proc:
 
 
 def start_recorder(tmp_path, domain, bag_path, *params):
-    cmd = [RECORDER, '--ros-args', '-p', f'bag_path:={bag_path}', '-p', 'framework:=test']
+    cmd = [RECORDER, '--ros-args', '--params-file', RECORDER_YAML, '-p', f'bag_path:={bag_path}',
+           '-p', 'framework:=test']
     for p in params:
         cmd += ['-p', p]
     return Proc(cmd, domain, tmp_path / 'recorder.log')
@@ -235,7 +237,7 @@ def start_publisher(tmp_path, domain, n, rate=1000.0, *best_effort):
 
 def wait_for_bag(path, condition, timeout, what):
     """Polls the bag being written (the recorder flushes it every 0.5 s) until condition(info)."""
-    from asim_sim import bag
+    from asim_bag import bag
     end = time.monotonic() + timeout
     info = None
     while time.monotonic() < end:
@@ -297,7 +299,7 @@ def _record_then_stop(tmp_path, sig, n):
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_recorder_keeps_every_message_until_stopped(tmp_path, sig):
-    from asim_sim import bag
+    from asim_bag import bag
     n = 2000
     bag_path, recorder = _record_then_stop(tmp_path, sig, n)
     info = bag.BagReader(bag_path).info()
@@ -318,7 +320,7 @@ def test_recorder_keeps_every_message_until_stopped(tmp_path, sig):
 
 
 def test_recorder_killed_hard_leaves_a_readable_truncated_bag(tmp_path):
-    from asim_sim import bag
+    from asim_bag import bag
     domain = unique_domain()
     bag_path = tmp_path / 'killed.mcap'
     recorder = start_recorder(tmp_path, domain, bag_path)
@@ -370,7 +372,7 @@ def test_recorder_killed_hard_leaves_a_readable_truncated_bag(tmp_path):
 
 
 def test_recorder_follows_a_best_effort_publisher(tmp_path):
-    from asim_sim import bag
+    from asim_bag import bag
     domain = unique_domain()
     bag_path = tmp_path / 'be.mcap'
     recorder = start_recorder(tmp_path, domain, bag_path)
@@ -415,7 +417,7 @@ def _write_replay_bag(path, n=100, period_ns=10_000_000):
     """/clock, /joint_states and /asim/robot_state every period_ns; returns {topic: [bytes]}."""
     from rclpy.serialization import serialize_message
 
-    from asim_sim import bag
+    from asim_bag import bag
     sent = {'/clock': [], '/joint_states': [], '/asim/robot_state': []}
     t0 = 1_800_000_000_000_000_000
     with bag.BagWriter(path) as w:

@@ -12,8 +12,8 @@ from asim_msgs.msg import JointTorque, LipTrajectory, MomentumRate, RobotState
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from asim_sim.bag import BagReader
-from asim_sim.messages import peek_stamp_ns, stamp_ns
+from asim_bag.bag import BagReader
+from asim_ros.messages import peek_stamp_ns, stamp_ns
 from rosbags_reader import decode_with_rosbags
 
 PROBE = f'test_probe_{os.getpid()}'

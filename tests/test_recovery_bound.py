@@ -12,13 +12,12 @@ import numpy as np
 import pytest
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(ROOT / 'scripts'))
 
-from _recovery_bound import (AnchorModel, Push, RecoveryPlan, plan_recovery, planning_contact, replay,  # noqa: E402
-                             standing_torque)
+from asim_experiments.recovery_bound import (AnchorModel, Push, RecoveryPlan, plan_recovery, planning_contact,  # noqa: E402
+                                             replay, standing_torque)
 from asim_interface import cwc  # noqa: E402
 from asim_interface.robot_models import template_and_contact  # noqa: E402
-from asim_sim import robot  # noqa: E402
+from asim_description import robot  # noqa: E402
 from asim_sim.balance import RecoveryCriteria  # noqa: E402
 from asim_sim.simulation import BalancerSim, SimConfig  # noqa: E402
 
@@ -83,8 +82,8 @@ def test_a_planned_recovery_keeps_its_constraints_and_recovers_on_the_robot(cont
     a_w, b_w = cwc.wrench_rows(planning_contact(contact))
     for k in range(plan.tau.shape[1]):
         force = push.force_x if k < 5 else 0.0
-        tau, wrench, _ = (np.array(x).ravel() for x in anchor.inverse_dynamics(plan.q[:, k], plan.v[:, k],
-                                                                                plan.a[:, k], force))
+        tau, wrench, _ = (np.array(x).ravel()
+                          for x in anchor.inverse_dynamics(plan.q[:, k], plan.v[:, k], plan.a[:, k], force))
         assert tau == pytest.approx(plan.tau[:, k], abs=1e-6)
         assert np.all(a_w @ wrench <= b_w + 1e-5), (k, wrench)
     ok, why, tilt = replay(plan, push, sim, RecoveryCriteria(), 100.0, 20.0, anchor, contact.sole_centre)

@@ -13,8 +13,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from asim_sim import robot
-from asim_sim.graph import ROOT
+from asim_description import robot
+from asim_experiments.harness import ROOT
 
 PERIOD_NS = 1_000_000
 MOVING_JOINTS = list(robot.ACTUATED_JOINTS)

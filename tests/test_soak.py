@@ -6,14 +6,12 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(ROOT / 'scripts'))
+from asim_experiments import soak
 
-import soak  # noqa: E402
+ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 
 
 def test_short_soak_reports_a_complete_bag_and_cleans_up(tmp_path):

@@ -12,7 +12,7 @@ from asim_msgs.srv import Push
 from geometry_msgs.msg import Point, Vector3
 from rosgraph_msgs.msg import Clock
 
-from asim_sim.messages import ns_from_stamp, stamp_ns
+from asim_ros.messages import ns_from_stamp, stamp_ns
 from rosbags_reader import decode_with_rosbags
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -118,7 +118,7 @@ def test_markers_node_survives_malformed_input(graph_factory):
     """Bad states, plans and push events are dropped and counted; good ones are still drawn."""
     from asim_msgs.msg import LipTrajectory, PushEvent, RobotState
     from builtin_interfaces.msg import Time
-    from asim_sim.messages import history_qos
+    from asim_ros.messages import history_qos
     from visualization_msgs.msg import MarkerArray
 
     graph, probe = graph_factory('--only', 'markers')

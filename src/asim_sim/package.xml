@@ -8,6 +8,9 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>asim_ros</exec_depend>
+  <exec_depend>asim_description</exec_depend>
+  <exec_depend>asim_viz</exec_depend>
   <exec_depend>asim_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
@@ -15,8 +18,8 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>mujoco</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

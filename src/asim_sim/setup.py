@@ -8,7 +8,6 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={'asim_sim': ['models/*.xml', 'profiles/*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -23,9 +22,6 @@ setup(
     entry_points={
         'console_scripts': [
             'sim = asim_sim.sim_node:main',
-            'recorder = asim_sim.recorder_node:main',
-            'markers = asim_sim.markers_node:main',
-            'container = asim_sim.container:main',
         ],
     },
 )

@@ -9,7 +9,8 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>asim_msgs</exec_depend>
-  <exec_depend>asim_sim</exec_depend>
+  <exec_depend>asim_description</exec_depend>
+  <exec_depend>asim_ros</exec_depend>
   <exec_depend>asim_interface</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from asim_sim import robot
+from asim_description import robot
 
 # Rows of pinocchio's 6-D centroidal momentum in u_task order: angular y, linear x, linear z.
 PLANAR_MOMENTUM_ROWS = (4, 0, 2)

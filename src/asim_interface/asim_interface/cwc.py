@@ -111,7 +111,7 @@ def default_contact_params(moving_mass: float, fixed_mass: float, x_heel: float,
 
 def contact_wrench(p, ldot, kdot, params: ContactParams) -> tuple:
     """(f_x, f_z, n_O): the ground's wrench on the foot at O, exact Newton-Euler (see module).
-    Plain arithmetic, so that symbolic arguments work too (scripts/_recovery_bound.py)."""
+    Plain arithmetic, so that symbolic arguments work too (asim_experiments.recovery_bound)."""
     px, pz = p[0], p[1]
     lxd, lzd = ldot[0], ldot[1]
     f_x = lxd
@@ -278,4 +278,3 @@ def row_scales(params: ContactParams, g_mat: np.ndarray) -> np.ndarray:
     force everywhere: CoP rows are divided by the sole half length, force rows are kept."""
     moment_rows = np.abs(g_mat[:, ZKDOT]) > 0.0
     return np.where(moment_rows, params.half_length, 1.0)
-

@@ -21,12 +21,12 @@ import numpy as np
 from asim_msgs.msg import Certificate, LipTrajectory, MomentumRate, PushEvent
 from sensor_msgs.msg import JointState
 
-from asim_sim.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
-from asim_sim.messages import (NS, control_qos, PLAN_QOS, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage,
+from asim_ros.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
+from asim_ros.messages import (NS, control_qos, PLAN_QOS, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage,
                                joint_vectors, stamp_from_ns, stamp_ns)
-from asim_sim.node_main import run_node
-from asim_sim.intra_process import Composable
-from asim_sim.params import ParameterError, declare
+from asim_ros.node_main import run_node
+from asim_ros.intra_process import Composable
+from asim_ros.params import ParameterError, declare
 
 from .centroidal import CentroidalModel
 from .certificate import CertifiedBound

@@ -2,7 +2,7 @@
 it (the interface and the proposed MPC), checked before the node starts."""
 from __future__ import annotations
 
-from asim_sim.params import ParameterError, declare
+from asim_ros.params import ParameterError, declare
 
 from .design import DesignCheckError, InterfaceDesign, design_from_parameters
 from .template import LipTemplate

@@ -7,7 +7,7 @@ import time
 import numpy as np
 from asim_msgs.msg import LipTrajectory
 
-from asim_sim.messages import MalformedMessage, stamp_ns
+from asim_ros.messages import MalformedMessage, stamp_ns
 
 from .template import LipTemplate, template_on_plan
 

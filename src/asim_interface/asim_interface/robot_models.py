@@ -16,7 +16,7 @@ def template_and_contact(mu: float = DEFAULT_MU,
     The template uses the moving mass (link2..link5) and its nominal CoM height; the contact
     parameters add the foot and knob as the fixed mass, with the sole read from the foot box.
     """
-    from asim_sim import robot
+    from asim_description import robot
 
     model = pin_fixed if pin_fixed is not None else robot.load_pinocchio_fixed_foot()
     mass = robot.moving_mass(model)

@@ -3,7 +3,7 @@ import numpy as np
 import pinocchio as pin
 
 from asim_interface.centroidal import CentroidalModel
-from asim_sim import robot
+from asim_description import robot
 
 
 def test_maps_do_not_depend_on_what_was_computed_before():

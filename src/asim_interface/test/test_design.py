@@ -155,7 +155,7 @@ def test_negative_moment_weight_rejected(template):
 
 def test_design_from_the_yaml_parameters(template):
     from asim_interface.design import design_from_parameters
-    from asim_sim.params import yaml_parameters
+    from asim_ros.params import yaml_parameters
     params = yaml_parameters('interface')
     d = design_from_parameters(template, params)
     same = design_interface(template, params['design_decay_rate'], params['design_state_weights'],

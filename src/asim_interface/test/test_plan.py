@@ -5,7 +5,7 @@ import pytest
 from asim_msgs.msg import LipTrajectory
 
 from asim_interface.plan import Plan, PlanBook, plan_ready_for
-from asim_sim.messages import MalformedMessage, stamp_from_ns
+from asim_ros.messages import MalformedMessage, stamp_from_ns
 
 
 def plan_message(stamp_ns: int, x0: float = 0.0, n: int = 3) -> LipTrajectory:

@@ -22,12 +22,12 @@ from rclpy.serialization import deserialize_message
 from asim_interface.centroidal import CentroidalModel
 from asim_interface.parameters import declare_design
 from asim_interface.robot_models import template_and_contact
-from asim_sim.diagnostics import OK, WARN, Diagnostics
-from asim_sim.messages import control_qos, PLAN_PUBLISH_QOS, DropCounter, Throttle, peek_stamp_ns, stamp_from_ns
-from asim_sim.node_main import run_node
-from asim_sim.intra_process import Composable
-from asim_sim.robot import ACTUATED_JOINTS
-from asim_sim.params import ParameterError, declare
+from asim_ros.diagnostics import OK, WARN, Diagnostics
+from asim_ros.messages import control_qos, PLAN_PUBLISH_QOS, DropCounter, Throttle, peek_stamp_ns, stamp_from_ns
+from asim_ros.node_main import run_node
+from asim_ros.intra_process import Composable
+from asim_description.robot import ACTUATED_JOINTS
+from asim_ros.params import ParameterError, declare
 
 from .template_mpc import FRAMEWORKS, MpcConfig, MpcPlan, TemplateMpc, template_start
 

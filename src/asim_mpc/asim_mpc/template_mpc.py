@@ -391,8 +391,7 @@ class TemplateMpc:
         q[self._u_col(0):self._u_col(0) + n] = -2.0 * self.lip_r * centre
         if self.proposed:
             # One unit of the slack variable is 1 / slack_unit of the weight (see _task_model).
-            q[self._slack_col(0):self._slack_col(0) + n] = (self.config.slack_weight_linear
-                                                             / self.slack_unit)
+            q[self._slack_col(0):self._slack_col(0) + n] = self.config.slack_weight_linear / self.slack_unit
         return q
 
     # ---- solve --------------------------------------------------------------------------
@@ -574,4 +573,3 @@ def template_start(framework: str, template: LipTemplate, x_task: np.ndarray,
     if framework == 'standard':
         return lip_state(x_task[IX], x_task[ILX], template.com_height)
     return previous.template_at(template, elapsed)[0]
-

@@ -80,8 +80,8 @@ def test_task_prediction_matches_the_continuous_interface(template, design, cont
 
 
 def test_template_at_is_exact_between_knots(template, design, contact):
-    plan = make(template, design, contact).solve(lip_state(0.05, 0.1, template.com_height),
-                                                lip_state(0.05, 0.1, template.com_height), 0.0)
+    start = lip_state(0.05, 0.1, template.com_height)
+    plan = make(template, design, contact).solve(start, start, 0.0)
     lips = plan.lip_states()
     for i in (0, 3, 10):
         x, u = plan.template_at(template, plan.t[i])
@@ -230,7 +230,7 @@ def test_plan_after_a_hard_push_keeps_the_template_cop_on_the_sole(template, des
 
 def test_config_from_the_yaml_parameters():
     from asim_mpc.template_mpc import MpcConfig
-    from asim_sim.params import yaml_parameters
+    from asim_ros.params import yaml_parameters
     params = yaml_parameters('mpc')
     lockstep = MpcConfig.from_parameters(params, realtime=False)
     assert lockstep.dt == params['knot_dt'] and lockstep.horizon_steps == params['horizon_steps']

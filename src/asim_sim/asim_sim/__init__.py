@@ -1,1 +1,3 @@
-"""asim_sim: the robot description, the MuJoCo simulation of the balancer and its node."""
+"""asim_sim: the MuJoCo simulation of the balancer (physics, time, pushes, balance and fall rules),
+its node, viewer and push client.
+"""

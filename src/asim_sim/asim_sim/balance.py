@@ -59,6 +59,13 @@ class RecoveryCriteria:
                            [g.l[0] / moving_mass for g in truths], [g.fallen for g in truths],
                            push_end, centre, [g.foot[2] for g in truths])
 
+    def assess_states(self, states, push_end: float, centre: float, moving_mass: float) -> tuple[bool, str]:
+        """`assess` on the sim's /asim/robot_state messages: the CoM relative to the foot, its
+        speed from the linear momentum, the foot's tilt."""
+        return self.assess([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in states],
+                           [s.com_x - s.foot_x for s in states], [s.l_x / moving_mass for s in states],
+                           [s.fallen for s in states], push_end, centre, [s.foot_pitch for s in states])
+
     def assess(self, t, com_x, com_speed, fallen, push_end: float, centre: float = 0.0,
                foot_tilt=None) -> tuple[bool, str]:
         """(recovered, why) from a run's samples: time t (s), CoM x (m) and speed (m/s), the

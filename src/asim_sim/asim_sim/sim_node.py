@@ -20,13 +20,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from . import robot
-from .diagnostics import ERROR, OK, WARN, Diagnostics
-from .node_main import run_node
-from .intra_process import Composable
-from .messages import (NS, control_qos, PUBLISH_QOS, MalformedMessage, Throttle, joint_order, ns_from_stamp,
-                       stamp_from_ns)
-from .params import ParameterError, declare
+from asim_description import robot
+from asim_ros.diagnostics import ERROR, OK, WARN, Diagnostics
+from asim_ros.node_main import run_node
+from asim_ros.intra_process import Composable
+from asim_ros.messages import (NS, control_qos, PUBLISH_QOS, MalformedMessage, Throttle, joint_order, ns_from_stamp,
+                               stamp_from_ns)
+from asim_ros.params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
 from .viewer import open_viewer
 
@@ -300,7 +300,7 @@ class SimNode(Composable):
             for old in sorted(self.published_at)[:100]:
                 del self.published_at[old]
         self.robot_state_due = True
-        # Composed, the chain answers within this publish (asim_sim.intra_process).
+        # Composed, the chain answers within this publish (asim_ros.intra_process).
         self.published_at[ns] = time.monotonic()
         self.joint_pub.publish(js)
 

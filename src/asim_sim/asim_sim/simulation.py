@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from . import robot
+from asim_description import robot
 from .balance import FallThresholds
 
 # s; a push may be scheduled at most this far ahead of the simulation time.
@@ -320,7 +320,7 @@ class BalancerSim:
         foot_vel = d.qvel[self._foot_dof].copy()
         com = d.subtree_com[self._moving_root][[0, 2]].copy()
         com_total = d.subtree_com[self._foot_body][[0, 2]].copy()
-        l = self.moving_mass * d.subtree_linvel[self._moving_root][[0, 2]]
+        l = self.moving_mass * d.subtree_linvel[self._moving_root][[0, 2]]  # noqa: E741 (the paper's l)
         l_total = self.total_mass * d.subtree_linvel[self._foot_body][[0, 2]]
         k = float(d.subtree_angmom[self._moving_root][1])
         force, moment, touching = self.contact_wrench()

@@ -16,7 +16,7 @@ import os
 import time
 from typing import Optional, Tuple
 
-from . import markers as mk
+from asim_viz import markers as mk
 
 
 def display_problem() -> str:
@@ -50,7 +50,7 @@ class LiveViewer:
         if not self.handle.is_running():
             self.closed = True        # the user closed the window; the sim goes on
             return
-        from .render import SceneMarkers
+        from asim_viz.render import SceneMarkers
 
         specs = [mk.MarkerSpec('com', 0, mk.SPHERE, (float(gt.com[0]), 0.0, float(gt.com[1])),
                                scale=(2 * self.style.com_radius,) * 3, colour=mk.COM_COLOUR)]
@@ -100,7 +100,7 @@ def open_viewer(model, data) -> Tuple[Optional[LiveViewer], str]:
         handle = mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)
     except Exception as exc:   # noqa: BLE001  (no GL on the display, glfw missing, ...)
         return None, f'could not open the MuJoCo viewer ({exc}); running without it'
-    from .render import View
+    from asim_viz.render import View
 
     view = View()
     with handle.lock():     # the side view of the rendered videos; the mouse can change it

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from asim_sim import robot
+from asim_description import robot
 from asim_sim.balance import FallThresholds, RecoveryCriteria
 from asim_sim.simulation import BalancerSim, SimConfig
 

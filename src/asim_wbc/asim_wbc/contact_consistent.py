@@ -51,7 +51,7 @@ from asim_interface import cwc
 from asim_interface.cwc import ContactParams
 from asim_interface.design import InterfaceDesign
 from asim_interface.template import IX, IZ
-from asim_sim import robot
+from asim_description import robot
 
 from .feedback_linearization import (
     DEFAULT_KD_POSTURE,

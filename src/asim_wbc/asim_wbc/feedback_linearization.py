@@ -44,7 +44,7 @@ import pinocchio as pin
 from scipy.optimize import lsq_linear
 
 from asim_interface.centroidal import CentroidalModel
-from asim_sim import robot
+from asim_description import robot
 
 # Posture task gains (1/s^2, 1/s): critically damped at 10 rad/s. Only the null-space
 # component acts, so they shape internal motion (arm counter-rotation), never the momentum.

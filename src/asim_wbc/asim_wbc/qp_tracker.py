@@ -55,7 +55,7 @@ import scipy.sparse as sp
 from asim_interface import cwc
 from asim_interface.cwc import ContactParams
 from asim_interface.template import IK, ILX, ILZ, IX, IZ
-from asim_sim import robot
+from asim_description import robot
 
 from .feedback_linearization import (
     DEFAULT_KD_POSTURE,
@@ -274,8 +274,7 @@ class QpTracker:
         # paid linearly (exact penalty: the answer is the hard one whenever that exists) plus a
         # small quadratic part that keeps the problem strictly convex.
         slack_cols = sp.csc_matrix(
-            (np.tile([-1.0, 1.0], nc), np.ravel(np.column_stack([np.arange(nc),
-                                                                  m + np.arange(nc)])),
+            (np.tile([-1.0, 1.0], nc), np.ravel(np.column_stack([np.arange(nc), m + np.arange(nc)])),
              np.arange(0, 2 * nc + 1, 2)), shape=(m + nc, nc))
         relaxed_a = sp.hstack([sp.vstack([dense, sp.csc_matrix((nc, n))]), slack_cols],
                               format='csc')

@@ -17,12 +17,12 @@ from asim_msgs.msg import JointTorque, LipTrajectory, MomentumRate
 import numpy as np
 from sensor_msgs.msg import JointState
 
-from asim_sim import robot
-from asim_sim.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
-from asim_sim.messages import control_qos, PLAN_QOS, PUBLISH_QOS, DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
-from asim_sim.node_main import run_node
-from asim_sim.intra_process import Composable
-from asim_sim.params import declare
+from asim_description import robot
+from asim_ros.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
+from asim_ros.messages import control_qos, PLAN_QOS, PUBLISH_QOS, DropCounter, MalformedMessage, finite, joint_vectors, stamp_ns
+from asim_ros.node_main import run_node
+from asim_ros.intra_process import Composable
+from asim_ros.params import declare
 
 from asim_interface.plan import Plan, PlanBook, plan_ready_for
 from asim_interface.robot_models import template_and_contact

@@ -11,7 +11,7 @@ from asim_interface import cwc
 from asim_interface.design import design_interface
 from asim_interface.robot_models import template_and_contact
 from asim_interface.template import IX, IZ
-from asim_sim import robot
+from asim_description import robot
 from asim_wbc.contact_consistent import STAGES, AnchorResult, ContactConsistentAnchor
 from asim_wbc.feedback_linearization import FeedbackLinearization
 

@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from asim_sim import robot
+from asim_description import robot
 from asim_wbc.feedback_linearization import (
     FeedbackLinearization,
     DEFAULT_SATURATION_POSTURE_WEIGHT,

@@ -14,7 +14,7 @@ from scipy.optimize import linprog
 from asim_interface import cwc
 from asim_interface.centroidal import CentroidalModel
 from asim_interface.robot_models import template_and_contact
-from asim_sim import robot
+from asim_description import robot
 from asim_wbc.feedback_linearization import FeedbackLinearization
 from asim_wbc.qp_tracker import QpTracker, QpTrackerResult
 
@@ -288,7 +288,7 @@ def test_friction_binds_first_in_a_larger_push(tracker):
 
 
 def test_controllers_from_the_yaml_parameters():
-    from asim_sim.params import yaml_parameters
+    from asim_ros.params import yaml_parameters
     params = yaml_parameters('wbc')
     fl = FeedbackLinearization.from_parameters(params)
     np.testing.assert_array_equal(fl.torque_limit, params['torque_limit'])

@@ -1,0 +1,64 @@
+"""The one robot description, as MuJoCo and pinocchio read it."""
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from asim_description import robot
+
+
+@pytest.fixture(scope='module')
+def models():
+    mj = robot.load_mujoco()
+    return mj, mujoco.MjData(mj), robot.load_pinocchio_full(), robot.load_pinocchio_fixed_foot()
+
+
+def nominal_mujoco(mj, data):
+    data.qpos[:] = 0.0
+    for name, angle in zip(robot.ACTUATED_JOINTS, robot.NOMINAL_POSTURE):
+        data.qpos[mj.joint(name).qposadr[0]] = angle
+    mujoco.mj_forward(mj, data)
+
+
+def test_bodies_and_joint_order_agree(models):
+    mj, _, full, fixed = models
+    assert [mj.body(i).name for i in range(1, mj.nbody)] == list(robot.BODIES)
+    mj_joints = [mj.joint(i).name for i in range(mj.njnt)]
+    assert mj_joints == list(robot.FOOT_JOINTS) + list(robot.ACTUATED_JOINTS)
+    assert list(full.names)[2:] == list(robot.ACTUATED_JOINTS)
+    assert list(fixed.names)[1:] == list(robot.ACTUATED_JOINTS)
+    assert [mj.actuator(i).name for i in range(mj.nu)] == list(robot.ACTUATED_JOINTS)
+
+
+def test_total_mass_and_com_agree_at_nominal(models):
+    mj, data, full, fixed = models
+    nominal_mujoco(mj, data)
+    foot = mj.body('foot').id
+    mj_mass = float(mj.body_subtreemass[foot])
+    q_full = pin.neutral(full)
+    q_full[-4:] = robot.NOMINAL_POSTURE
+    pin_data = full.createData()
+    pin_com = pin.centerOfMass(full, pin_data, q_full)
+    assert mj_mass == pytest.approx(pin.computeTotalMass(full), abs=1e-9)
+    assert mj_mass == pytest.approx(4.4)
+    assert np.allclose(data.subtree_com[foot], pin_com, atol=1e-9)
+
+
+def test_fixed_foot_model_gives_the_moving_bodies(models):
+    mj, data, _, fixed = models
+    nominal_mujoco(mj, data)
+    moving = mj.body(robot.MOVING_ROOT).id
+    assert robot.moving_mass(fixed) == pytest.approx(float(mj.body_subtreemass[moving]))
+    assert robot.moving_mass(fixed) == pytest.approx(4.0)
+    com = pin.centerOfMass(fixed, fixed.createData(), np.array(robot.NOMINAL_POSTURE))
+    assert np.allclose(com, data.subtree_com[moving], atol=1e-9)
+    assert robot.nominal_com_height(fixed) == pytest.approx(float(data.subtree_com[moving][2]))
+    fixed_mass, fixed_com = robot.fixed_mass_and_com(fixed)
+    assert fixed_mass == pytest.approx(0.4)
+    assert fixed_com[0] == pytest.approx(0.0)   # welded parts centred over O: no moment at O
+
+
+def test_sole_geometry_is_read_from_the_description():
+    sole = robot.sole_geometry()
+    assert (sole.x_heel, sole.x_toe) == pytest.approx((-0.5, 0.5))
+    assert sole.half_length == pytest.approx(0.5) and sole.centre == pytest.approx(0.0)

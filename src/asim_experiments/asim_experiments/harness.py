@@ -1,0 +1,128 @@
+"""Starting the asim graph from Python as a user would (through scripts/run.sh) and watching it
+from a probe node: shared by the integration tests, the benchmarks and the push sweep.
+
+Each graph runs in its own ROS domain and its own process group; `stop()` always tears every
+process down, hard if it has to.
+"""
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from asim_ros.messages import history_qos
+
+ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[3]))
+_domains = itertools.count()
+
+
+def unique_domain_id() -> int:
+    """A ROS domain no other test run (nor a developer's graph on domain 0) is using."""
+    return 101 + (os.getpid() * 13 + next(_domains)) % 100
+
+
+def _default_sigint():
+    # A runner started in the background (`cmd &` in a script) ignores SIGINT, its children
+    # inherit that, and bash cannot trap a signal ignored on entry: run.sh would not stop on
+    # Ctrl-C (stop()) and its nodes would be killed without their summaries.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+class Graph:
+    """scripts/run.sh in its own process group, with its output kept in a log file."""
+
+    def __init__(self, tmp_path: Path, *args: str, domain_id: int | None = None):
+        self.domain_id = domain_id if domain_id is not None else unique_domain_id()
+        self.log_path = tmp_path / f'run_{self.domain_id}.log'
+        self.pid_file = tmp_path / f'pids_{self.domain_id}.txt'
+        env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ASIM_PID_FILE=str(self.pid_file),
+                   ASIM_PARENT_PID=str(os.getpid()))
+        self._log = open(self.log_path, 'w')
+        self.proc = subprocess.Popen([str(ROOT / 'scripts' / 'run.sh'), *args], stdout=self._log,
+                                     stderr=subprocess.STDOUT, env=env, start_new_session=True,
+                                     preexec_fn=_default_sigint)
+
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text()
+
+    def wait(self, timeout: float) -> int:
+        return self.proc.wait(timeout=timeout)
+
+    def stop(self, sig=signal.SIGINT, timeout: float = 30.0) -> int | None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, sig) if sig != signal.SIGINT else self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                pass
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(timeout=10)
+        self._kill_leftover_nodes()
+        self._log.close()
+        return self.proc.returncode
+
+    def node_pids(self) -> dict[str, int]:
+        if not self.pid_file.exists():
+            return {}
+        pairs = (line.split() for line in self.pid_file.read_text().splitlines() if line.strip())
+        return {name: int(pid) for name, pid in pairs}
+
+    def _kill_leftover_nodes(self):
+        # run.sh stops its nodes itself; this only matters if run.sh was killed hard.
+        for pid in self.node_pids().values():
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+class Probe:
+    """A test-side node in the graph's domain that records topics and calls services."""
+
+    def __init__(self, domain_id: int):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(f'test_probe_{os.getpid()}', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.received: dict[str, list] = {}
+
+    def record(self, msg_type, topic: str, depth: int = 1000, history: bool = True):
+        """Keeps every message of `topic`. With `history` the reader is transient local, like
+        the graph's publishers: what they sent before the probe matched them still arrives."""
+        self.received[topic] = []
+        qos = history_qos(depth) if history else QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(msg_type, topic, self.received[topic].append, qos)
+        return self.received[topic]
+
+    def spin_until(self, predicate, timeout: float, what: str = 'condition'):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            self.executor.spin_once(timeout_sec=0.05)
+        if not predicate():
+            raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+
+    def call(self, srv_type, name: str, request, timeout: float = 10.0):
+        client = self.node.create_client(srv_type, name)
+        self.spin_until(lambda: client.service_is_ready(), timeout, f'service {name}')
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout, f'answer from {name}')
+        self.node.destroy_client(client)
+        return future.result()
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)

@@ -1,0 +1,334 @@
+"""Largest recovered push, by bisection, for each framework: the push-recovery comparison.
+
+For every case (body, point, direction, duration) and framework, pushes of growing impulse are
+applied from rest at the nominal posture, with /asim/reset between trials, in lockstep mode, each
+push scheduled PUSH_DELAY s of simulation time into its trial's episode (so each trial is
+deterministic). A trial is recovered by the criteria of asim_sim.balance.RecoveryCriteria; the
+largest recovered impulse is found to the requested resolution. One graph per framework runs in
+parallel, each in its own ROS domain. Single-process trials run the same modules without ROS
+(asim_experiments.closed_loop), each on freshly built controllers: a tool to explore parameters
+before measuring them in the graph (the results are not the graph's).
+
+scripts/push_sweep.py is the command line; its --help describes the outputs.
+"""
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from asim_experiments.harness import ROOT
+
+# s of simulation time from the start of a trial's episode (its reset) to the push.
+PUSH_DELAY = 0.5
+# Resets of a trial whose push call was served too late (after its start time) before giving up.
+MAX_PUSH_ATTEMPTS = 3
+
+# Default cases: the top of the trunk (link3, at the arms' joint) and the tip of an arm (link4).
+DEFAULT_CASES = (('link3', (0.0, 0.0, 1.0)), ('link4', (0.0, 0.0, 1.05)))
+
+
+def cases_from(args) -> list[dict]:
+    if args.body:
+        bodies = [(args.body, tuple(args.point or (0.0, 0.0, 0.0)))]
+    else:
+        bodies = list(DEFAULT_CASES)
+    return [dict(body=b, point=list(p), direction=d, duration=args.duration)
+            for b, p in bodies for d in args.directions]
+
+
+def case_error(sim, cases) -> str:
+    """Why `sim` would refuse the push of one of the cases ('' when it takes them all)."""
+    for c in cases:
+        reason = sim.validate_push(c['body'], [1.0, 0.0, 0.0], c['point'], c['duration'])
+        if reason:
+            return reason
+    return ''
+
+
+class Trials:
+    """One running graph of one framework; each trial resets, pushes and watches the robot."""
+
+    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str]):
+        from asim_msgs.msg import RobotState
+
+        from asim_interface.robot_models import template_and_contact
+        from asim_experiments.harness import Graph, Probe
+
+        self.framework = framework
+        self.criteria = criteria
+        self.template, self.contact = template_and_contact()     # to judge the trials
+        extra = [x for s in sets for x in ('--set', s)]
+        # Nothing is recorded or watched: no markers either (they would only cost CPU).
+        self.graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--no-record',
+                           '--no-markers', '--wait-for', f'test_probe_{os.getpid()}', *extra)
+        self.probe = Probe(self.graph.domain_id)
+        self.states = self.probe.record(RobotState, '/asim/robot_state', depth=2000)
+        try:
+            self.probe.spin_until(lambda: len(self.states) > 10, 180, f'the {framework} graph to start')
+        except AssertionError as exc:
+            tail = '\n'.join(self.graph.log().splitlines()[-40:])
+            self.close()
+            raise RuntimeError(f'{exc} (domain {self.graph.domain_id}); the end of its log:\n{tail}') from None
+
+    def close(self):
+        self.probe.close()
+        self.graph.stop()
+
+    def now(self) -> float:
+        s = self.states[-1].header.stamp
+        return s.sec + s.nanosec * 1e-9
+
+    def run_until(self, t_end: float, stop=lambda s: False):
+        self.probe.spin_until(lambda: self.now() >= t_end or stop(self.states[-1]), 600,
+                              f'sim time {t_end:.2f} s')
+
+    def trial(self, case: dict, impulse: float) -> tuple[bool, str]:
+        from asim_msgs.srv import Push
+        from std_srvs.srv import Trigger
+
+        request = Push.Request()
+        request.body = case['body']
+        request.point.x, request.point.y, request.point.z = case['point']
+        request.duration = case['duration']
+        request.force.x = (1.0 if case['direction'] == '+x' else -1.0) * impulse / case['duration']
+        for _ in range(MAX_PUSH_ATTEMPTS):
+            episode = self.states[-1].episode
+            answer = self.probe.call(Trigger, '/asim/reset', Trigger.Request())
+            if not answer.success:
+                raise RuntimeError(f'reset refused: {answer.message}')
+            self.probe.spin_until(lambda: self.states[-1].episode > episode, 60, 'the reset')
+            reset_at = next(s for s in self.states if s.episode == self.states[-1].episode).header.stamp
+            # The push starts a fixed time into the new episode (the controllers have
+            # re-initialised and the robot is at rest): every trial starts from the same state, at
+            # the same phase of the replanning period, so a sweep gives the same answer each time.
+            push_at = reset_at.sec + reset_at.nanosec * 1e-9 + PUSH_DELAY
+            request.start_time = push_at
+            start = len(self.states)
+            answer = self.probe.call(Push, '/asim/push', request)
+            if answer.accepted:
+                break
+            if 'has passed' not in answer.message:
+                raise RuntimeError(f'push refused: {answer.message}')
+            # A loaded machine served the call after the push instant: the trial starts again.
+            print(f'  (the push call came after its start time; trial repeated: {answer.message})', flush=True)
+        else:
+            raise RuntimeError(f'push refused {MAX_PUSH_ATTEMPTS} times: {answer.message}')
+        push_end = push_at + case['duration']
+        self.run_until(push_end + self.criteria.settle_time + 0.01, stop=lambda s: s.fallen)
+        window = [s for s in self.states[start:] if s.episode == self.states[-1].episode]
+        if not window:
+            return False, 'no robot state received after the push'
+        return self.criteria.assess_states(window, push_end, self.contact.sole_centre, self.template.mass)
+
+
+class InProcessTrials:
+    """The trials of `Trials` without ROS (asim_experiments.closed_loop), on a closed loop built
+    afresh for every trial (so no trial depends on the one before)."""
+
+    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str]):
+        self.framework, self.criteria, self.sets = framework, criteria, sets
+
+    def close(self):
+        pass
+
+    def trial(self, case: dict, impulse: float) -> tuple[bool, str]:
+        from asim_experiments.closed_loop import ClosedLoop
+
+        loop = ClosedLoop(self.framework, self.sets)
+        push_step = int(round(PUSH_DELAY / loop.period))
+        steps = push_step + int(round((case['duration'] + self.criteria.settle_time + 0.01) / loop.period))
+        force = (1.0 if case['direction'] == '+x' else -1.0) * impulse / case['duration']
+        push_end = loop.sim.time + push_step * loop.period + case['duration']
+        push = (case['body'], [force, 0.0, 0.0], case['point'], case['duration'])
+        truths = loop.run(steps, {push_step: push})
+        return self.criteria.assess_ground_truth(truths, push_end, loop.contact.sole_centre, loop.template.mass)
+
+
+def bisect(trials: Trials, case: dict, resolution: float, upper: float, log) -> tuple[float, list]:
+    """Largest recovered impulse (N*s) to `resolution`, and every trial (impulse, recovered)."""
+    history = []
+
+    def attempt(j):
+        ok, why = trials.trial(case, j)
+        history.append((j, ok))
+        log(f'{trials.framework:8s} {case["body"]} {case["direction"]} {j:6.2f} N*s: '
+            f'{"recovered" if ok else "FAILED"} ({why})')
+        return ok
+
+    lo, hi = 0.0, None
+    probe_j = 2.0
+    while probe_j <= upper:          # grow until a failure brackets the limit
+        if attempt(probe_j):
+            lo = probe_j
+            probe_j *= 2.0
+        else:
+            hi = probe_j
+            break
+    if hi is None:
+        return lo, history
+    while hi - lo > resolution:
+        mid = 0.5 * (lo + hi)
+        if attempt(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, history
+
+
+def sweep_framework(framework: str, cases: list[dict], args_dict: dict, queue) -> dict:
+    """Run in a child process: all cases for one framework on one graph."""
+    from asim_sim.balance import RecoveryCriteria
+
+    stop_on_sigterm()
+    with tempfile.TemporaryDirectory(prefix=f'asim-sweep-{framework}-') as tmp:
+        make = InProcessTrials if args_dict['single_process'] else Trials
+        criteria = RecoveryCriteria(settle_time=args_dict['settle'], max_foot_tilt_deg=args_dict['max_tilt'])
+        trials = make(framework, Path(tmp), criteria, args_dict['sets'])
+        try:
+            out = []
+            for case in cases:
+                best, history = bisect(trials, case, args_dict['resolution'], args_dict['max_impulse'],
+                                       lambda line: queue.put(line))
+                out.append(dict(best=best, history=history))
+            return {framework: out}
+        finally:
+            trials.close()
+
+
+def write_outputs(cases, results, args, j_lip, j_lip_at_points):
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for i, case in enumerate(cases):
+        row = dict(body=case['body'], point=case['point'], direction=case['direction'],
+                   duration=case['duration'], j_lip=round(j_lip, 3),
+                   j_lip_at_point=round(j_lip_at_points[i], 3), resolution=args.resolution,
+                   max_foot_tilt_deg=args.max_tilt)
+        for fw in ('proposed', 'standard'):
+            row[f'{fw}_max_impulse'] = results[fw][i]['best'] if fw in results else None
+            row[f'{fw}_trials'] = results[fw][i]['history'] if fw in results else []
+        rows.append(row)
+    json_path = args.json or args.out / 'push_sweep.json'
+    how = {'single_process': bool(args.single_process), 'overrides': list(args.set)}
+    json_path.write_text(json.dumps({'cases': rows, 'settings': how}, indent=2) + '\n')
+
+    lines = ['| body | point (m, body frame) | direction | duration (s) | proposed (N·s) | standard (N·s) '
+             '| proposed / standard | J_LIP (N·s) | J_LIP at the push height (N·s) |',
+             '|---|---|---|---|---|---|---|---|---|']
+    for r in rows:
+        p, s = r['proposed_max_impulse'], r['standard_max_impulse']
+        ratio = f'{p / s:.2f}' if p is not None and s else 'n/a'
+        fmt = lambda v: 'n/a' if v is None else f'{v:.2f}'  # noqa: E731
+        lines.append(f'| {r["body"]} | {tuple(r["point"])} | {r["direction"]} | {r["duration"]} | '
+                     f'{fmt(p)} | {fmt(s)} | {ratio} | {r["j_lip"]:.2f} | {r["j_lip_at_point"]:.2f} |')
+    lines.append('')
+    flat = '' if args.max_tilt is None else f', the sole never tilted more than {args.max_tilt}°'
+    lines.append(f'Resolution {args.resolution} N·s; recovered = not fallen{flat} and back at rest '
+                 f'{args.settle} s after the push. J_LIP at the push height = J_LIP h / H: the impulse at '
+                 f'the push point (height H at the nominal posture) that brings the robot as much '
+                 f'angular momentum about the ground as J_LIP at the CoM height h.')
+    if args.single_process:
+        lines.append('')
+        lines.append('Single-process trials (`--single-process`: the same controllers without ROS).')
+    if args.set:
+        lines.append('')
+        lines.append('Parameters changed from the packages\' YAML: '
+                     + ', '.join(f'`{item}`' for item in args.set) + '.')
+    (args.out / 'push_sweep.md').write_text('\n'.join(lines) + '\n')
+
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(len(rows), 1, figsize=(9, 1.6 + 1.3 * len(rows)), sharex=True, squeeze=False)
+    for ax, r in zip(axes[:, 0], rows):
+        for k, (fw, colour) in enumerate((('proposed', 'tab:blue'), ('standard', 'tab:orange'))):
+            for j, ok in r[f'{fw}_trials']:
+                ax.plot(j, k, 'o' if ok else 'x', color=colour if ok else 'tab:red', ms=7)
+            best = r[f'{fw}_max_impulse']
+            if best is not None:
+                ax.plot([best], [k], '|', color=colour, ms=22, mew=3)
+        ax.axvline(r['j_lip'], color='k', ls='--', lw=1, label='J_LIP')
+        ax.axvline(r['j_lip_at_point'], color='k', ls=':', lw=1, label='J_LIP at the push height')
+        ax.set_yticks([0, 1], ['proposed', 'standard'])
+        ax.set_ylim(-0.6, 1.6)
+        ax.set_title(f'{r["body"]} at {tuple(r["point"])}, {r["direction"]}, {r["duration"]} s', fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc='upper right', fontsize=8)
+    axes[-1, 0].set_xlabel('push impulse (N·s)   o recovered, x failed, | largest recovered')
+    fig.tight_layout()
+    fig.savefig(args.out / 'push_sweep.png', dpi=110)
+    return rows, json_path
+
+
+def stop_on_sigterm():
+    """SIGTERM unwinds like Ctrl-C, so that every graph is torn down on the way out (the pool
+    sends it to its workers when the parent stops)."""
+    def interrupt(*_):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, interrupt)
+
+
+def run(args) -> int:
+    """The sweep of the command line `args` (scripts/push_sweep.py): bisect every case for every
+    framework, one worker process per framework, then write the reports; the exit status."""
+    stop_on_sigterm()
+    from asim_interface.robot_models import template_and_contact
+    from asim_interface.template import capture_impulse_at_height, capture_impulse_limit
+    from asim_sim.simulation import BalancerSim
+    from asim_sim.balance import RecoveryCriteria
+    from asim_ros.params import override_errors
+
+    errors = override_errors(args.set, ROOT)
+    if errors:
+        print('\n'.join(f'push_sweep.py: error: {e}' for e in errors), file=sys.stderr)
+        return 2
+    if args.settle is None:
+        args.settle = RecoveryCriteria().settle_time
+
+    template, contact = template_and_contact()
+    j_lip = capture_impulse_limit(template, contact.half_length)
+    cases = cases_from(args)
+    nominal = BalancerSim()
+    reason = case_error(nominal, cases)
+    if reason:
+        print(f'push_sweep.py: error: {reason}', file=sys.stderr)
+        return 2
+    j_lip_at_points = [capture_impulse_at_height(template, contact.half_length,
+                                                 float(nominal.point_position(c['body'], c['point'])[2]))
+                       for c in cases]
+    print(f'{len(cases)} case(s) x {len(args.frameworks)} framework(s); J_LIP = {j_lip:.2f} N*s', flush=True)
+    started = time.monotonic()
+    ctx = multiprocessing.get_context('spawn')
+    # Both as context managers: on Ctrl-C or SIGTERM the workers (and their graphs) and the
+    # manager's server process are stopped too.
+    with ctx.Manager() as manager:
+        queue = manager.Queue()
+        settings = dict(settle=args.settle, max_tilt=args.max_tilt, resolution=args.resolution,
+                        max_impulse=args.max_impulse, sets=args.set,
+                        single_process=args.single_process)
+        results = {}
+        with ctx.Pool(len(args.frameworks)) as pool:
+            pending = [pool.apply_async(sweep_framework, (fw, cases, settings, queue)) for fw in args.frameworks]
+            while pending:
+                while not queue.empty():
+                    print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
+                for job in [j for j in pending if j.ready()]:
+                    results.update(job.get())
+                    pending.remove(job)
+                time.sleep(0.2)
+            # Let the idle workers exit on their own: leaving the block terminates the pool
+            # (SIGTERM), which in a worker still shutting down printed a KeyboardInterrupt.
+            pool.close()
+            pool.join()
+            while not queue.empty():
+                print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
+    rows, json_path = write_outputs(cases, results, args, j_lip, j_lip_at_points)
+    print((args.out / 'push_sweep.md').read_text())
+    print(f'wrote {json_path}, {args.out / "push_sweep.md"}, {args.out / "push_sweep.png"} '
+          f'in {time.monotonic() - started:.0f} s')
+    return 0

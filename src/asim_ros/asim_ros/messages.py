@@ -1,0 +1,137 @@
+"""Small helpers every node uses on messages: stamps as integer nanoseconds, validated joint
+states, and a counter of dropped messages by reason (a node never crashes on bad input)."""
+from __future__ import annotations
+
+import math
+import struct
+import time
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from asim_description import robot
+
+NS = 1_000_000_000
+
+
+def stamp_from_ns(ns: int) -> Time:
+    return Time(sec=ns // NS, nanosec=ns % NS)
+
+
+def ns_from_stamp(stamp: Time) -> int:
+    return stamp.sec * NS + stamp.nanosec
+
+
+def stamp_ns(msg) -> int:
+    """Header stamp of a message in integer nanoseconds (exact, so stamps can be matched)."""
+    return ns_from_stamp(msg.header.stamp)
+
+
+class MalformedMessage(ValueError):
+    """A message that must be dropped; the text is the reason."""
+
+
+def joint_order(names, joint_names=robot.ACTUATED_JOINTS) -> list[int] | None:
+    """Where each of `joint_names` stands in a message's `names`: None when they are already in
+    that order (what asim's own nodes send: no reordering, no sorting, on every message),
+    MalformedMessage when they are not the same joints."""
+    if tuple(names) == tuple(joint_names):
+        return None
+    if sorted(names) != sorted(joint_names):
+        raise MalformedMessage(f'joint names {list(names)} are not {list(joint_names)}')
+    return [list(names).index(n) for n in joint_names]
+
+
+def joint_vectors(msg, joint_names=robot.ACTUATED_JOINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(q, v) of a sensor_msgs/JointState in `joint_names` order, or MalformedMessage."""
+    names = msg.name
+    if len(msg.position) != len(names) or len(msg.velocity) != len(names):
+        raise MalformedMessage('joint state lengths differ from its names')
+    q = np.asarray(msg.position, dtype=float)
+    v = np.asarray(msg.velocity, dtype=float)
+    index = joint_order(names, joint_names)
+    if index is not None:
+        q, v = q[index], v[index]
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        raise MalformedMessage('joint state has non-finite values')
+    return q, v
+
+
+def finite(*values: float) -> bool:
+    return all(math.isfinite(x) for x in values)
+
+
+class Throttle:
+    """True at most once per `period` s of wall time. rclpy's own log throttling inspects the
+    caller's frame on every call, which costs more than a control step; this costs nothing."""
+
+    def __init__(self, period: float = 2.0):
+        self.period = period
+        self._next = 0.0
+
+    def __call__(self) -> bool:
+        now = time.monotonic()
+        if now < self._next:
+            return False
+        self._next = now + self.period
+        return True
+
+
+class DropCounter:
+    """Counts dropped messages per reason and logs them at most every few seconds."""
+
+    def __init__(self, logger, period: float = 2.0):
+        self.logger = logger
+        self.counts: dict[str, int] = {}
+        self._throttle = Throttle(period)
+
+    def drop(self, topic: str, reason: str):
+        key = f'{topic}: {reason}'
+        self.counts[key] = self.counts.get(key, 0) + 1
+        if self._throttle():
+            self.logger.warn(f'dropped a message on {key} ({self.counts[key]} so far)')
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+
+def peek_stamp_ns(raw: bytes) -> int:
+    """Header stamp of a serialized (CDR) message that starts with a std_msgs/Header, read
+    without deserializing it: a node that needs one message in ten skips the rest cheaply."""
+    if len(raw) < 12:
+        raise MalformedMessage('serialized message too short for a header')
+    little = raw[1] & 0x01   # CDR encapsulation: 0x0001 little endian, 0x0000 big endian
+    sec, nanosec = struct.unpack_from('<iI' if little else '>iI', raw, 4)
+    return sec * NS + nanosec
+
+
+# Subscriptions of the control loop. In realtime they keep only the newest sample: a node that
+# falls behind skips to the present instead of answering a backlog of states nobody waits for
+# any more (a state pushed out by a foreign message costs one late step, which is counted). In
+# lockstep there is one state in flight, so there is no backlog to skip, and a few samples keep
+# a burst of foreign (or malformed) messages from pushing out the state the sim waits for.
+def control_qos(mode: str) -> QoSProfile:
+    return QoSProfile(depth=1 if mode == 'realtime' else 4, reliability=ReliabilityPolicy.RELIABLE)
+
+
+# Events where every one counts (pushes).
+STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+# Plans come ten times less often and each one matters to the states of its period: keep a few.
+PLAN_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Every publisher of the graph keeps its last seconds of messages for late readers: discovery
+# between two given processes sometimes takes seconds here, and a recorder (or a probe) that
+# matches a publisher late still receives what it missed. Volatile readers (the controllers)
+# are compatible with it and get nothing old.
+
+
+def history_qos(depth: int) -> QoSProfile:
+    """Reliable, transient local, KEEP_LAST(depth): a publisher that keeps its last `depth`
+    messages for late readers, or a reader that asks for them."""
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+PUBLISH_QOS = history_qos(5000)         # 5 s of a 1 kHz topic
+PLAN_PUBLISH_QOS = history_qos(500)     # plans (100 Hz, a few kB each): the same 5 s

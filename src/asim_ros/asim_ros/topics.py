@@ -1,0 +1,34 @@
+"""The names and types of the graph's topics and services: the public contract, in one place.
+
+Nodes, tools and tests name topics through these constants; the recorder's default list
+(config/recorder.yaml of asim_bag) is checked against them by its tests.
+"""
+from __future__ import annotations
+
+CLOCK = '/clock'
+JOINT_STATES = '/joint_states'
+ROBOT_STATE = '/asim/robot_state'
+PUSH_EVENT = '/asim/push_event'
+LIP_TRAJECTORY = '/asim/lip_trajectory'
+MOMENTUM_RATE = '/asim/momentum_rate'
+CERTIFICATE = '/asim/certificate'
+JOINT_TORQUE = '/asim/joint_torque'
+DIAGNOSTICS = '/diagnostics'
+MARKERS = '/asim/markers'
+
+PUSH_SERVICE = '/asim/push'
+RESET_SERVICE = '/asim/reset'
+
+# topic -> message type, in the order a bag lists them
+TYPES = {
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
+    ROBOT_STATE: 'asim_msgs/msg/RobotState',
+    PUSH_EVENT: 'asim_msgs/msg/PushEvent',
+    LIP_TRAJECTORY: 'asim_msgs/msg/LipTrajectory',
+    MOMENTUM_RATE: 'asim_msgs/msg/MomentumRate',
+    CERTIFICATE: 'asim_msgs/msg/Certificate',
+    JOINT_TORQUE: 'asim_msgs/msg/JointTorque',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    MARKERS: 'visualization_msgs/msg/MarkerArray',
+}
