@@ -1,6 +1,6 @@
 """The recorder node and scripts/replay.sh, each in its own processes and its own ROS domain.
 
-A publisher process (this file run as a script) sends messages of several SPEC types at 1 kHz;
+A publisher process (this file run as a script) sends messages of several contract types at 1 kHz;
 the recorder process writes them; the bag is then checked message by message with rosbags.
 Every wait is on a condition (a line from a process, a message in the bag) with a timeout.
 """

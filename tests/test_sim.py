@@ -15,13 +15,10 @@ from std_srvs.srv import Trigger
 
 from asim_description import robot
 from asim_experiments.harness import ROOT
+from asim_ros.messages import ns_from_stamp, stamp_ns
 
 PERIOD_NS = 1_000_000
 MOVING_JOINTS = list(robot.ACTUATED_JOINTS)
-
-
-def stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 def push_request(body='link3', fx=0.0, fy=0.0, fz=0.0, px=0.0, py=0.0, pz=0.0, duration=0.1,
@@ -54,7 +51,7 @@ def test_clock_advances_and_joint_states_every_control_period(standing):
     graph, probe, topics = standing
     start = len(topics['joints'])
     probe.spin_until(lambda: len(topics['joints']) > start + 500, 30, '500 joint states')
-    clocks = [c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in topics['clock']]
+    clocks = [ns_from_stamp(c.clock) for c in topics['clock']]
     assert clocks[-1] > clocks[0]
     stamps = np.array([stamp_ns(m) for m in topics['joints'][start:]])
     # Reliable transport: every control period appears exactly once, in order.
@@ -124,7 +121,7 @@ def test_push_changes_momentum_by_impulse_plus_contact_and_gravity(standing):
     assert response.accepted, response.message
     probe.spin_until(lambda: len(topics['push']) >= 1, 10, 'the push event')
     event = topics['push'][-1]
-    start = event.start.sec * 1_000_000_000 + event.start.nanosec
+    start = ns_from_stamp(event.start)
     end = start + int(round(event.duration * 1e9))
     probe.spin_until(lambda: stamp_ns(topics['state'][-1]) > end + 10 * PERIOD_NS, 10, 'the end of the push')
     states = {stamp_ns(s): s for s in topics['state'][n0:]}

@@ -14,7 +14,7 @@ metadata as YAML) and the MCAP summary (statistics, channels, schemas). rosbag2 
 ``metadata.yaml`` only when it is given a *directory*, which is how ``ros2 bag record`` lays out
 bags that may be split into several files. For that case ``layout='directory'`` writes
 ``<name>/<name>_0.mcap`` plus ``<name>/metadata.yaml`` as ``ros2 bag record -s mcap`` would. The
-single file is the default because it is what the SPEC promises users, it cannot lose its
+single file is the default because it is what users are promised (one .mcap per run), it cannot lose its
 metadata file, and after a kill -9 it is still one file that :class:`BagReader` reads up to the
 cut, whereas rosbag2 refuses a bag directory whose metadata.yaml was never written ("Could not
 find metadata in bag directory"). Both layouts are read by rosbag2, by the ``rosbags`` library

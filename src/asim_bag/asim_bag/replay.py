@@ -23,8 +23,9 @@ import time
 from typing import Dict, List, Optional
 
 from asim_bag import bag
+from asim_ros.topics import CLOCK
 
-CLOCK_TOPIC = '/clock'
+CLOCK_TOPIC = CLOCK
 
 
 def build_parser() -> argparse.ArgumentParser:

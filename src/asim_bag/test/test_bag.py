@@ -48,7 +48,7 @@ def cdr(msg) -> bytes:
     return raw[:lo]
 
 
-# -- messages of every SPEC type with values that exercise the encoding ------------------------
+# -- messages of every asim message type with values that exercise the encoding ------------------------
 
 def _stamp(msg, k):
     msg.header.stamp.sec = k // 1000
@@ -162,7 +162,7 @@ def assert_same(ros_msg, decoded, where='msg'):
 
 
 def write_sample_bag(path, n=120, layout='file', compression='zstd', flush_every=None):
-    """n messages of every SPEC type, interleaved at 1 kHz; returns what was written, in order."""
+    """n messages of every asim message type, interleaved at 1 kHz; returns what was written, in order."""
     written = []
     with bag.BagWriter(path, layout=layout, compression=compression,
                        custom_data={'framework': 'proposed'}) as w:

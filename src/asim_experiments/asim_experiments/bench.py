@@ -10,7 +10,9 @@ import os
 import time
 from pathlib import Path
 
-from asim_ros.messages import stamp_ns
+from asim_ros.messages import ns_from_stamp, stamp_ns
+from asim_ros.messages import seconds as stamp_seconds
+from asim_ros.topics import CLOCK, DIAGNOSTICS, JOINT_STATES, JOINT_TORQUE, LIP_TRAJECTORY, ROBOT_STATE
 
 
 def bench_sim(seconds: float, log_dir: Path) -> dict:
@@ -26,7 +28,7 @@ def bench_sim(seconds: float, log_dir: Path) -> dict:
     graph = Graph(log_dir, '--only', 'sim', '--mode', 'lockstep')
     probe = Probe(graph.domain_id)
     try:
-        pub = probe.node.create_publisher(JointTorque, '/asim/joint_torque', 100)
+        pub = probe.node.create_publisher(JointTorque, JOINT_TORQUE, 100)
         seen = []
 
         def answer(js):
@@ -37,7 +39,7 @@ def bench_sim(seconds: float, log_dir: Path) -> dict:
             pub.publish(msg)
             seen.append((time.monotonic(), stamp_ns(js)))
 
-        probe.node.create_subscription(JointState, '/joint_states', answer, 100)
+        probe.node.create_subscription(JointState, JOINT_STATES, answer, 100)
         probe.spin_until(lambda: len(seen) > 200, 120, 'lockstep to start')
         t0 = time.monotonic()
         probe.spin_until(lambda: time.monotonic() - t0 > seconds, seconds + 5, 'the measurement')
@@ -56,7 +58,7 @@ def bench_sim(seconds: float, log_dir: Path) -> dict:
     try:
         ticks = []
         probe.node.create_subscription(
-            Clock, '/clock', lambda c: ticks.append((time.monotonic(), c.clock.sec * 1e9 + c.clock.nanosec)), 100)
+            Clock, CLOCK, lambda c: ticks.append((time.monotonic(), ns_from_stamp(c.clock))), 100)
         probe.spin_until(lambda: len(ticks) > 200, 120, 'realtime to start')
         t0 = time.monotonic()
         probe.spin_until(lambda: time.monotonic() - t0 > seconds, seconds + 5, 'the measurement')
@@ -109,23 +111,23 @@ def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, ex
                   '--compose', compose, '--bag-dir', str(log_dir))
     probe = Probe(graph.domain_id)
     try:
-        plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=1000)
-        diags = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
+        plans = probe.record(LipTrajectory, LIP_TRAJECTORY, depth=1000)
+        diags = probe.record(DiagnosticArray, DIAGNOSTICS, depth=1000)
         ticks = []
         probe.node.create_subscription(
-            Clock, '/clock', lambda c: ticks.append((time.monotonic(), c.clock.sec + c.clock.nanosec * 1e-9)), 100)
+            Clock, CLOCK, lambda c: ticks.append((time.monotonic(), stamp_seconds(c.clock))), 100)
         fallen = []
         if extra_subscriber:
-            counts = {'/joint_states': 0, '/asim/robot_state': 0}
+            counts = {JOINT_STATES: 0, ROBOT_STATE: 0}
 
             def count(topic):
                 def take(msg):
                     counts[topic] += 1
-                    if topic == '/asim/robot_state' and msg.fallen:
+                    if topic == ROBOT_STATE and msg.fallen:
                         fallen.append(msg)
                 return take
-            probe.node.create_subscription(JointState, '/joint_states', count('/joint_states'), 1000)
-            probe.node.create_subscription(RobotState, '/asim/robot_state', count('/asim/robot_state'), 1000)
+            probe.node.create_subscription(JointState, JOINT_STATES, count(JOINT_STATES), 1000)
+            probe.node.create_subscription(RobotState, ROBOT_STATE, count(ROBOT_STATE), 1000)
         probe.spin_until(lambda: len(ticks) > 10, 120, 'the realtime run to start')
         probe.spin_until(lambda: ticks[-1][1] >= seconds - 0.5, seconds * 3 + 30, 'the end of the realtime run')
         rss = {name: peak_rss_mb(pid) for name, pid in graph.node_pids().items()}
@@ -174,7 +176,7 @@ def lockstep_run(log_dir: Path, framework: str, compose: str, seconds: float) ->
     try:
         ticks = []
         probe.node.create_subscription(
-            Clock, '/clock', lambda c: ticks.append((time.monotonic(), c.clock.sec + c.clock.nanosec * 1e-9)), 100)
+            Clock, CLOCK, lambda c: ticks.append((time.monotonic(), stamp_seconds(c.clock))), 100)
         probe.spin_until(lambda: graph.proc.poll() is not None, seconds * 20 + 60, 'the lockstep run')
         t = np.array(ticks)
         return {'rtf_lockstep': round(float((t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0])), 3)}

@@ -23,6 +23,8 @@ import time
 from pathlib import Path
 
 from asim_experiments.harness import ROOT
+from asim_ros.messages import seconds
+from asim_ros.topics import PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE
 
 # s of simulation time from the start of a trial's episode (its reset) to the push.
 PUSH_DELAY = 0.5
@@ -68,7 +70,7 @@ class Trials:
         self.graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--no-record',
                            '--no-markers', '--wait-for', f'test_probe_{os.getpid()}', *extra)
         self.probe = Probe(self.graph.domain_id)
-        self.states = self.probe.record(RobotState, '/asim/robot_state', depth=2000)
+        self.states = self.probe.record(RobotState, ROBOT_STATE, depth=2000)
         try:
             self.probe.spin_until(lambda: len(self.states) > 10, 180, f'the {framework} graph to start')
         except AssertionError as exc:
@@ -82,7 +84,7 @@ class Trials:
 
     def now(self) -> float:
         s = self.states[-1].header.stamp
-        return s.sec + s.nanosec * 1e-9
+        return seconds(s)
 
     def run_until(self, t_end: float, stop=lambda s: False):
         self.probe.spin_until(lambda: self.now() >= t_end or stop(self.states[-1]), 600,
@@ -99,7 +101,7 @@ class Trials:
         request.force.x = (1.0 if case['direction'] == '+x' else -1.0) * impulse / case['duration']
         for _ in range(MAX_PUSH_ATTEMPTS):
             episode = self.states[-1].episode
-            answer = self.probe.call(Trigger, '/asim/reset', Trigger.Request())
+            answer = self.probe.call(Trigger, RESET_SERVICE, Trigger.Request())
             if not answer.success:
                 raise RuntimeError(f'reset refused: {answer.message}')
             self.probe.spin_until(lambda: self.states[-1].episode > episode, 60, 'the reset')
@@ -107,10 +109,10 @@ class Trials:
             # The push starts a fixed time into the new episode (the controllers have
             # re-initialised and the robot is at rest): every trial starts from the same state, at
             # the same phase of the replanning period, so a sweep gives the same answer each time.
-            push_at = reset_at.sec + reset_at.nanosec * 1e-9 + PUSH_DELAY
+            push_at = seconds(reset_at) + PUSH_DELAY
             request.start_time = push_at
             start = len(self.states)
-            answer = self.probe.call(Push, '/asim/push', request)
+            answer = self.probe.call(Push, PUSH_SERVICE, request)
             if answer.accepted:
                 break
             if 'has passed' not in answer.message:

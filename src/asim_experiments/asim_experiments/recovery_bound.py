@@ -1,7 +1,7 @@
 """What any controller could recover: a push-recovery trajectory of the anchor itself.
 
 The push sweeps measure two controllers. This asks the robot: is there *any* motion of the
-fixed-foot rigid-body model (the anchor of SPEC section 2) that takes the push and comes back to
+fixed-foot rigid-body model (the anchor) that takes the push and comes back to
 rest, within the robot's torque limit and the exact contact wrench cone of the flat sole? It is
 found by direct transcription and IPOPT (CasADi), then replayed on the free-foot MuJoCo robot
 with feedforward torque plus a joint PD, and judged there by the same recovery criteria as the

@@ -26,6 +26,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from asim_ros.topics import DIAGNOSTICS, PUSH_SERVICE, RESET_SERVICE
 
 
 def rss_mb(pid: int) -> float:
@@ -90,7 +91,7 @@ def soak_in(args, work: Path) -> dict:
     probe = Probe(graph.domain_id)
     samples, pushes, falls = [], [], 0
     try:
-        diags = probe.record(DiagnosticArray, '/diagnostics', depth=200)
+        diags = probe.record(DiagnosticArray, DIAGNOSTICS, depth=200)
         probe.spin_until(lambda: latest_status(diags, 'sim').get('steps'), 120, 'the graph to run')
         # One memory figure per process: composed nodes (sim+interface+wbc) share theirs.
         by_node = graph.node_pids()
@@ -108,7 +109,7 @@ def soak_in(args, work: Path) -> dict:
                 request.body, request.point.z, request.duration = body, 1.0, 0.1
                 request.force.x = impulse / 0.1
                 try:
-                    answer = probe.call(Push, '/asim/push', request, timeout=5.0)
+                    answer = probe.call(Push, PUSH_SERVICE, request, timeout=5.0)
                     pushes.append({'wall_s': round(now - start, 1), 'body': body,
                                    'impulse': round(impulse, 2), 'accepted': answer.accepted})
                 except AssertionError:
@@ -120,7 +121,7 @@ def soak_in(args, work: Path) -> dict:
                 falls += 1
                 if pushes:
                     pushes[-1]['fell'] = True
-                probe.call(Trigger, '/asim/reset', Trigger.Request(), timeout=5.0)
+                probe.call(Trigger, RESET_SERVICE, Trigger.Request(), timeout=5.0)
                 deadline = time.monotonic() + 10
                 probe.spin_until(lambda: latest_status(diags, 'sim').get('fallen') != 'True'
                                  or time.monotonic() > deadline, 20, 'the reset')

@@ -32,9 +32,8 @@ DEFAULT_INPUT_WEIGHTS = (1.0, 1.0, 1.0)
 # the CoM moves the centre of pressure by h l_x_dot / weight on top. A positive weight makes
 # the LQR spend k_dot against h l_x_dot, so that the feedback brakes the CoM harder while the
 # centre of pressure moves less (the hip strategy; angular momentum is stored for a while and
-# returned later). 0.3 lifted the largest recovered push on link3 from about 4 to 4.5 N*s in a
-# closed loop with the MPC (single-process, MuJoCo); 1 and above tipped the foot sooner (k_dot
-# chatter and the arms running into their aligned, singular posture).
+# returned later). Its value is design_moment_weight in config/interface.yaml; the experiment
+# log (results/push_recovery.md) has what other values do.
 DEFAULT_MOMENT_WEIGHT = 0.3
 # Certify this fraction of the slowest closed-loop decay rate: strictly below it, so that the
 # shifted closed loop stays Hurwitz and M is well conditioned.

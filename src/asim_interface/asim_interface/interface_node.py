@@ -35,6 +35,7 @@ from .parameters import declare_design
 from .plan import Plan, PlanBook, plan_ready_for
 from .robot_models import template_and_contact
 from .template import IX, lip_state
+from asim_ros.topics import CERTIFICATE, JOINT_STATES, LIP_TRAJECTORY, MOMENTUM_RATE, PUSH_EVENT
 
 
 class InterfaceNode(Composable):
@@ -68,11 +69,11 @@ class InterfaceNode(Composable):
         self.step_timer = StepTimer()
         self.diagnostics = Diagnostics(self, self.report)
         self.to_certify: deque = deque()
-        self.command_pub = self.create_publisher(MomentumRate, '/asim/momentum_rate', PUBLISH_QOS)
-        self.certificate_pub = self.create_publisher(Certificate, '/asim/certificate', PUBLISH_QOS)
-        self.create_subscription(JointState, '/joint_states', self.on_joint_state, control_qos(self.mode))
-        self.create_subscription(LipTrajectory, '/asim/lip_trajectory', self.on_plan, PLAN_QOS)
-        self.create_subscription(PushEvent, '/asim/push_event', self.on_push, STATE_QOS)
+        self.command_pub = self.create_publisher(MomentumRate, MOMENTUM_RATE, PUBLISH_QOS)
+        self.certificate_pub = self.create_publisher(Certificate, CERTIFICATE, PUBLISH_QOS)
+        self.create_subscription(JointState, JOINT_STATES, self.on_joint_state, control_qos(self.mode))
+        self.create_subscription(LipTrajectory, LIP_TRAJECTORY, self.on_plan, PLAN_QOS)
+        self.create_subscription(PushEvent, PUSH_EVENT, self.on_push, STATE_QOS)
         self.get_logger().info(
             f'interface ready: lambda={self.design.lam:.3f} 1/s, gamma gain {self.design.gamma_gain:.1e}, '
             f'K row l_x_dot = {np.array2string(self.design.K[1], precision=2)}')
@@ -82,11 +83,11 @@ class InterfaceNode(Composable):
         try:
             plan = Plan(msg)
         except MalformedMessage as exc:
-            self.drops.drop('/asim/lip_trajectory', str(exc))
+            self.drops.drop(LIP_TRAJECTORY, str(exc))
             return
         reason = self.plans.add(plan)
         if reason:
-            self.drops.drop('/asim/lip_trajectory', reason)
+            self.drops.drop(LIP_TRAJECTORY, reason)
             return
         self.process_pending()
 
@@ -94,7 +95,7 @@ class InterfaceNode(Composable):
         try:
             q, v = joint_vectors(msg)
         except MalformedMessage as exc:
-            self.drops.drop('/joint_states', str(exc))
+            self.drops.drop(JOINT_STATES, str(exc))
             return
         t = stamp_ns(msg)
         if t == self.latest_ns and self.last_command is not None and stamp_ns(self.last_command) == t:
@@ -102,7 +103,7 @@ class InterfaceNode(Composable):
             self.command_pub.publish(self.last_command)
             return
         if t <= self.latest_ns:
-            self.drops.drop('/joint_states', 'stamp not newer than the last state')
+            self.drops.drop(JOINT_STATES, 'stamp not newer than the last state')
             return
         self.latest_ns = t
         self.pending[t] = (self.centroidal.task_state(q, v), time.monotonic())
@@ -110,7 +111,7 @@ class InterfaceNode(Composable):
 
     def on_push(self, msg: PushEvent):
         if not (np.isfinite(msg.duration) and msg.duration > 0):
-            self.drops.drop('/asim/push_event', 'push duration is not a positive number')
+            self.drops.drop(PUSH_EVENT, 'push duration is not a positive number')
             return
         start = stamp_ns(msg)
         self.pushes = [p for p in self.pushes if p[1] > self.latest_ns] + [(start, start + int(msg.duration * 1e9))]

@@ -30,6 +30,7 @@ from asim_description.robot import ACTUATED_JOINTS
 from asim_ros.params import ParameterError, declare
 
 from .template_mpc import FRAMEWORKS, MpcConfig, MpcPlan, TemplateMpc, template_start
+from asim_ros.topics import LIP_TRAJECTORY, ROBOT_STATE
 
 
 # s of wall time without a robot state after which the mpc reports the sim as missing.
@@ -82,9 +83,9 @@ class MpcNode(Composable):
         self.last_state_wall = time.monotonic()
         self.solve_ms: deque[float] = deque(maxlen=20000)
         self.diagnostics = Diagnostics(self, self.report)
-        self.plan_pub = self.create_publisher(LipTrajectory, '/asim/lip_trajectory', PLAN_PUBLISH_QOS)
+        self.plan_pub = self.create_publisher(LipTrajectory, LIP_TRAJECTORY, PLAN_PUBLISH_QOS)
         # Raw: only one state in `replan_period` is needed, the others are skipped unparsed.
-        self.create_subscription(RobotState, '/asim/robot_state', self.on_robot_state, control_qos(self.mode), raw=True)
+        self.create_subscription(RobotState, ROBOT_STATE, self.on_robot_state, control_qos(self.mode), raw=True)
         self.get_logger().info(
             f'mpc ready: framework={self.framework}, horizon {self.mpc.config.horizon:.2f} s '
             f'({config.horizon_steps} knots), replan every {self.replan_ns / 1e6:.0f} ms, '
@@ -112,10 +113,10 @@ class MpcNode(Composable):
             self.drops.drop('/asim/robot_state', f'joint state is not {self.joint_count} positions and velocities')
             return
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            self.drops.drop('/asim/robot_state', 'non-finite joint state')
+            self.drops.drop(ROBOT_STATE, 'non-finite joint state')
             return
         if t <= self.plan_stamp_ns:
-            self.drops.drop('/asim/robot_state', 'stamp not newer than the last plan')
+            self.drops.drop(ROBOT_STATE, 'stamp not newer than the last plan')
             return
         if self.mode == 'realtime' and self.get_clock().now().nanoseconds - t > self.replan_ns:
             self.counts['skipped_stale'] += 1   # a newer trigger is already waiting

@@ -315,9 +315,9 @@ class TemplateMpc:
         # The slack variable is the violation (fraction of the weight) times
         # SLACK_VARIABLE_SCALE. OSQP's primal tolerance is relative to the largest entry of
         # A z (an infinity norm over all rows), so the slack must stay of the order of the
-        # other rows: scaled by the linear penalty (1e4), as it once was, a violation of a
-        # fraction of the weight after a push made that tolerance tens of units wide and OSQP
-        # reported "solved" for plans with the template CoP metres outside the sole. The
+        # other rows: scaled by the linear penalty (1e4) instead, a violation of a fraction of
+        # the weight after a push makes that tolerance tens of units wide and OSQP reports
+        # "solved" for plans with the template CoP metres outside the sole. The
         # cost gradient (linear penalty / scale = 50) loosens the dual tolerance less; 200
         # keeps calm plans within 0.5 mm of the exact ones and pushed ones within the sole.
         self.slack_unit = SLACK_VARIABLE_SCALE

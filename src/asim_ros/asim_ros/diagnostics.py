@@ -10,6 +10,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from asim_ros.messages import history_qos
+from asim_ros.topics import DIAGNOSTICS
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -43,7 +44,7 @@ class Diagnostics:
         self.report = report          # () -> (level, message, {key: value})
         self.period = period
         # Transient local like every publisher of the graph: a late recorder still gets it.
-        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', history_qos(100))
+        self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, history_qos(100))
         self._next = time.monotonic() + period
 
     def maybe_publish(self, stamp=None):

@@ -23,6 +23,11 @@ def ns_from_stamp(stamp: Time) -> int:
     return stamp.sec * NS + stamp.nanosec
 
 
+def seconds(stamp: Time) -> float:
+    """A stamp (or any sec/nanosec pair, e.g. Clock.clock) in seconds, for figures and reports."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
 def stamp_ns(msg) -> int:
     """Header stamp of a message in integer nanoseconds (exact, so stamps can be matched)."""
     return ns_from_stamp(msg.header.stamp)

@@ -62,7 +62,9 @@ class RecoveryCriteria:
     def assess_states(self, states, push_end: float, centre: float, moving_mass: float) -> tuple[bool, str]:
         """`assess` on the sim's /asim/robot_state messages: the CoM relative to the foot, its
         speed from the linear momentum, the foot's tilt."""
-        return self.assess([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in states],
+        from asim_ros.messages import seconds
+
+        return self.assess([seconds(s.header.stamp) for s in states],
                            [s.com_x - s.foot_x for s in states], [s.l_x / moving_mass for s in states],
                            [s.fallen for s in states], push_end, centre, [s.foot_pitch for s in states])
 

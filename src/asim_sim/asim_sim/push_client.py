@@ -7,6 +7,7 @@ import sys
 import rclpy
 from asim_msgs.srv import Push
 from std_srvs.srv import Trigger
+from asim_ros.topics import PUSH_SERVICE, RESET_SERVICE
 
 
 def parse(argv=None):
@@ -41,7 +42,7 @@ def main(argv=None) -> int:
     node = rclpy.create_node('asim_push_client')
     try:
         if args.reset:
-            response = call(node, Trigger, '/asim/reset', Trigger.Request(), args.timeout)
+            response = call(node, Trigger, RESET_SERVICE, Trigger.Request(), args.timeout)
             if response is None:
                 print(f'no answer from /asim/reset within {args.timeout} s: is the graph running?')
                 return 2
@@ -53,7 +54,7 @@ def main(argv=None) -> int:
         request.point.x, request.point.y, request.point.z = args.px, args.py, args.pz
         request.duration = args.duration
         request.start_time = args.at
-        response = call(node, Push, '/asim/push', request, args.timeout)
+        response = call(node, Push, PUSH_SERVICE, request, args.timeout)
         if response is None:
             print(f'no answer from /asim/push within {args.timeout} s: is the graph running?')
             return 2

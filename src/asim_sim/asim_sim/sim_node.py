@@ -29,6 +29,7 @@ from asim_ros.messages import (NS, control_qos, PUBLISH_QOS, MalformedMessage, T
 from asim_ros.params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
 from .viewer import open_viewer
+from asim_ros.topics import CLOCK, JOINT_STATES, JOINT_TORQUE, PUSH_EVENT, PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE
 
 # s of wall time the realtime loop may fall behind before it gives the time up.
 MAX_LAG = 0.005
@@ -145,13 +146,13 @@ class SimNode(Composable):
         self._q = self._v = [0.0] * len(robot.ACTUATED_JOINTS)
         self.robot_state_due = False
         self._fall_logged = False
-        self.clock_pub = self.create_publisher(Clock, '/clock', PUBLISH_QOS)
-        self.joint_pub = self.create_publisher(JointState, '/joint_states', PUBLISH_QOS)
-        self.state_pub = self.create_publisher(RobotState, '/asim/robot_state', PUBLISH_QOS)
-        self.push_pub = self.create_publisher(PushEvent, '/asim/push_event', PUBLISH_QOS)
-        self.torque_sub = self.create_subscription(JointTorque, '/asim/joint_torque', self.on_torque, control_qos(self.mode))
-        self.create_service(Push, '/asim/push', self.on_push)
-        self.create_service(Trigger, '/asim/reset', self.on_reset)
+        self.clock_pub = self.create_publisher(Clock, CLOCK, PUBLISH_QOS)
+        self.joint_pub = self.create_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
+        self.state_pub = self.create_publisher(RobotState, ROBOT_STATE, PUBLISH_QOS)
+        self.push_pub = self.create_publisher(PushEvent, PUSH_EVENT, PUBLISH_QOS)
+        self.torque_sub = self.create_subscription(JointTorque, JOINT_TORQUE, self.on_torque, control_qos(self.mode))
+        self.create_service(Push, PUSH_SERVICE, self.on_push)
+        self.create_service(Trigger, RESET_SERVICE, self.on_reset)
         self.get_logger().info(
             f'sim ready: mode={self.mode}, physics {config.physics_dt * 1e3:.1f} ms, control '
             f'{config.control_period * 1e3:.1f} ms, friction {config.friction}, torque limit '
@@ -433,7 +434,7 @@ class SimNode(Composable):
         wanted = {name for name in self.lockstep_nodes if name}
 
         def ready() -> bool:
-            subscribers = {info.node_name for topic in ('/joint_states', '/asim/robot_state')
+            subscribers = {info.node_name for topic in (JOINT_STATES, ROBOT_STATE)
                            for info in self.get_subscriptions_info_by_topic(topic)}
             if self.mode == 'realtime':
                 return wanted <= subscribers

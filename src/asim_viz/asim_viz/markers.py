@@ -28,8 +28,9 @@ from typing import Iterable, List, Optional, Sequence, Tuple
 import numpy as np
 
 from asim_description import robot
+from asim_interface.template import IX, LipTemplate, template_on_plan
+from asim_ros.messages import NS, ns_from_stamp
 
-NS = 1_000_000_000
 FRAME = 'world'
 
 # Marker kinds (the names of visualization_msgs/Marker types they map to).
@@ -74,10 +75,6 @@ def _finite(*xs: float) -> bool:
     return all(math.isfinite(x) for x in xs)
 
 
-def _stamp_ns(stamp) -> int:
-    return int(stamp.sec) * NS + int(stamp.nanosec)
-
-
 @dataclass
 class StateView:
     """The part of a RobotState the pictures need."""
@@ -100,7 +97,7 @@ class StateView:
             raise ValueError(f'{len(joints)} joint positions, expected {len(robot.ACTUATED_JOINTS)}')
         if not _finite(*joints, *foot, *com):
             raise ValueError('robot state with non-finite pose or CoM')
-        return cls(stamp_ns=_stamp_ns(msg.header.stamp), foot=foot, joints=joints, com=com,
+        return cls(stamp_ns=ns_from_stamp(msg.header.stamp), foot=foot, joints=joints, com=com,
                    cop_x=float(msg.cop_x), in_contact=bool(msg.in_contact),
                    fallen=bool(msg.fallen), episode=int(msg.episode))
 
@@ -136,7 +133,7 @@ class PlanView:
             raise ValueError('plan with non-finite values')
         if mass <= 0 or h <= 0 or omega <= 0 or np.any(np.diff(t) <= 0):
             raise ValueError('plan with non-positive mass, height, omega or knot steps')
-        return cls(stamp_ns=_stamp_ns(msg.header.stamp), t=t, lip_x=lip_x, lip_l_x=lip_l_x,
+        return cls(stamp_ns=ns_from_stamp(msg.header.stamp), t=t, lip_x=lip_x, lip_l_x=lip_l_x,
                    u_lip=u, mass=mass, com_height=h, omega=omega, episode=int(msg.episode),
                    framework=str(getattr(msg, 'framework', '')))
 
@@ -148,12 +145,9 @@ class PlanView:
             return float(self.lip_x[0]), float(self.u_lip[0])
         if tau >= self.t[-1]:
             return float(self.lip_x[-1]), float(self.u_lip[-1])
-        i = int(np.searchsorted(self.t, tau, side='right')) - 1
-        s = tau - self.t[i]
-        u = float(self.u_lip[i])
-        x0, v0 = float(self.lip_x[i]), float(self.lip_l_x[i]) / self.mass
-        w = self.omega
-        return u + (x0 - u) * math.cosh(w * s) + v0 / w * math.sinh(w * s), u
+        template = LipTemplate(self.mass, self.com_height, g=self.omega ** 2 * self.com_height)
+        x_lip, u = template_on_plan(template, self.t, self.lip_x, self.lip_l_x, self.u_lip, tau)
+        return float(x_lip[IX]), u
 
 
 @dataclass
@@ -176,7 +170,7 @@ class PushView:
         if str(msg.body) not in robot.BODIES:
             raise ValueError(f'push event on unknown body {msg.body!r}')
         impulse = float(np.linalg.norm(force)) * duration
-        return cls(body=str(msg.body), force=force, point=point, start_ns=_stamp_ns(msg.start),
+        return cls(body=str(msg.body), force=force, point=point, start_ns=ns_from_stamp(msg.start),
                    duration=duration, impulse=impulse)
 
     def shown_at(self, t_ns: int, hold: float) -> bool:

@@ -34,6 +34,7 @@ from asim_ros.diagnostics import OK, Diagnostics
 from asim_ros.messages import PLAN_QOS, control_qos, history_qos, DropCounter, MalformedMessage, peek_stamp_ns, stamp_from_ns
 from asim_ros.params import ParameterError, declare
 from asim_ros.process import prepare
+from asim_ros.topics import LIP_TRAJECTORY, MARKERS, PUSH_EVENT, ROBOT_STATE
 
 # Plans kept unparsed until a state at or after their stamp is drawn (the mpc sends 100 a
 # second, the node draws 30 pictures: a few suffice).
@@ -90,16 +91,16 @@ class MarkersNode:
                               lambda v: 0.0 <= v <= 10.0),
             push_scale=declare(node, 'push_arrow_m_per_n', float, 'm of arrow per N', lambda v: v > 0))
         self.kin = mk.RobotKinematics()
-        self.state_sub = node.create_subscription(RobotState, '/asim/robot_state', _never_called,
+        self.state_sub = node.create_subscription(RobotState, ROBOT_STATE, _never_called,
                                                   control_qos('realtime'), raw=True)   # the newest only
         # Transient local: a markers node that matches the mpc late still gets its newest plans.
-        self.plan_sub = node.create_subscription(LipTrajectory, '/asim/lip_trajectory', _never_called,
+        self.plan_sub = node.create_subscription(LipTrajectory, LIP_TRAJECTORY, _never_called,
                                                  history_qos(PLAN_QOS.depth), raw=True)
-        self.push_sub = node.create_subscription(PushEvent, '/asim/push_event', _never_called,
+        self.push_sub = node.create_subscription(PushEvent, PUSH_EVENT, _never_called,
                                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
                                                  raw=True)
         # Transient local like every publisher of the graph (5 s of history for a late recorder).
-        self.pub = node.create_publisher(MarkerArray, '/asim/markers', history_qos(150))
+        self.pub = node.create_publisher(MarkerArray, MARKERS, history_qos(150))
         self.drops = DropCounter(node.get_logger())
         self.period_ns = int(round(self.period * 1e9))
         self.next_due = None
@@ -133,12 +134,12 @@ class MarkersNode:
                 self.pushes.append(mk.PushView.from_msg(deserialize_message(raw, PushEvent)))
                 self.pushes = self.pushes[-20:]
             except Exception as exc:   # noqa: BLE001  (bad CDR raises plain runtime errors)
-                self.drops.drop('/asim/push_event', str(exc))
+                self.drops.drop(PUSH_EVENT, str(exc))
         for raw_plan in self._take_all(self.plan_sub, LipTrajectory):
             try:
                 self.plan_raws.append((peek_stamp_ns(raw_plan), raw_plan))
             except MalformedMessage as exc:
-                self.drops.drop('/asim/lip_trajectory', str(exc))
+                self.drops.drop(LIP_TRAJECTORY, str(exc))
         self.plan_raws = self.plan_raws[-PENDING_PLANS:]
         if not states:
             return False
@@ -146,7 +147,7 @@ class MarkersNode:
         try:
             stamp = peek_stamp_ns(raw)
         except MalformedMessage as exc:
-            self.drops.drop('/asim/robot_state', str(exc))
+            self.drops.drop(ROBOT_STATE, str(exc))
             return False
         if self.next_due is not None and stamp < self.next_due - self.period_ns:
             self.next_due = None          # time went backwards: a new run (or a replay) began
@@ -163,7 +164,7 @@ class MarkersNode:
             try:
                 self.plan = mk.PlanView.from_msg(deserialize_message(raw_plan, LipTrajectory))
             except Exception as exc:   # noqa: BLE001
-                self.drops.drop('/asim/lip_trajectory', str(exc))
+                self.drops.drop(LIP_TRAJECTORY, str(exc))
         try:
             state = mk.StateView.from_msg(deserialize_message(raw, RobotState))
             plan = self.plan if self.plan is not None and self.plan.episode == state.episode \
@@ -172,7 +173,7 @@ class MarkersNode:
                                        state.fallen) if self.show_caption else '')
             specs = mk.build_markers(self.kin, state, plan, self.pushes, self.style, caption)
         except Exception as exc:   # noqa: BLE001  (never crash on a bad state)
-            self.drops.drop('/asim/robot_state', str(exc))
+            self.drops.drop(ROBOT_STATE, str(exc))
             return False
         self.pub.publish(marker_array(specs, stamp_from_ns(stamp)))
         self.published += 1

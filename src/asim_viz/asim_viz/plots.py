@@ -12,6 +12,7 @@ from pathlib import Path
 
 from asim_bag import series
 from asim_ros import topics
+from asim_ros.messages import seconds
 
 PROG = 'plot.py'
 
@@ -37,10 +38,6 @@ def default_output_dir(bag_path: Path) -> Path:
 
 
 # -- reading --------------------------------------------------------------------------------------
-
-def _seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
 
 def _finite_or_none(x):
     return float(x) if x is not None and math.isfinite(x) else None
@@ -76,7 +73,7 @@ class Run:
 
     # one method per topic, given the deserialized message
     def robot_state(self, m):
-        t = _seconds(m.header.stamp)
+        t = seconds(m.header.stamp)
         self.rs_t.append(t)
         self.foot_x.append(m.foot_x)
         self.com_x.append(m.com_x)
@@ -92,21 +89,21 @@ class Run:
                 self.fallen_reason = m.fallen_reason
 
     def certificate(self, m):
-        self.c_t.append(_seconds(m.header.stamp))
+        self.c_t.append(seconds(m.header.stamp))
         self.c_error.append(m.error)
         self.c_v.append(m.v)
         self.c_bound.append(m.bound)
         self.c_holds.append(bool(m.holds))
-        t0 = _seconds(m.bound_start)
+        t0 = seconds(m.bound_start)
         if not self.restarts or self.restarts[-1][0] != t0:
             self.restarts.append((t0, m.restart_reason))
 
     def momentum_rate(self, m):
-        self.mr_t.append(_seconds(m.header.stamp))
+        self.mr_t.append(seconds(m.header.stamp))
         self.lip_x.append(float(m.x_lip[0]))
 
     def joint_torque(self, m):
-        t = _seconds(m.header.stamp)
+        t = seconds(m.header.stamp)
         self.jt_t.append(t)
         for name, effort in zip(m.name, m.effort):
             times, values = self.torque.setdefault(name, ([], []))
@@ -116,7 +113,7 @@ class Run:
     def push_event(self, m):
         self.pushes.append({
             'body': m.body,
-            'start': _seconds(m.start),
+            'start': seconds(m.start),
             'duration': float(m.duration),
             'impulse': {'x': m.impulse.x, 'y': m.impulse.y, 'z': m.impulse.z},
             'force': {'x': m.force.x, 'y': m.force.y, 'z': m.force.z},

@@ -24,8 +24,8 @@ When that torque exceeds a limit, the null space is spent on the limits first: t
 that realise u_task exactly form the line tau + n s (n spanning the null space of A M^-1), and
 the posture cost grows with s^2 along it, so the s nearest 0 that brings every joint within
 its limit keeps u_task exact and changes the answer continuously as a limit starts to bind.
-(Switching straight to the compromise below made the torque jump by up to 50 N*m in one period
-when a limit was first reached after an arm-tip push, and the light foot lifted its heel.)
+(Switching straight to the compromise below would make the torque jump by up to 50 N*m in one
+period when a limit is first reached after an arm-tip push, enough to lift the light foot's heel.)
 Only when no point of the line is within the limits is u_task given up. Clipping each joint on
 its own solves neither task: after a push on an arm tip the clipped torque spins the fast arm
 up further, both arm joints stay at their limit and the sole unloads within 0.1 s. Instead the
