@@ -14,7 +14,7 @@
 # With localhost rmw_fastrtps uses transports of its own (shared memory and UDP to 127.0.0.1
 # only) and nothing here changes: neither ROS_STATIC_PEERS, nor FASTDDS_BUILTIN_TRANSPORTS, nor a
 # DDS profile is set. Beyond the host every process gets the profile
-# asim_sim/profiles/network_participant.xml (faster repair of what a link lost) and non-blocking
+# asim_ros/profiles/network_participant.xml (faster repair of what a link lost) and non-blocking
 # sends; a FASTDDS_BUILTIN_TRANSPORTS or FASTRTPS_DEFAULT_PROFILES_FILE of the caller's is kept
 # (a profile of one's own turns the composed process's intra-process delivery off).
 
@@ -55,7 +55,7 @@ asim_network() {
   # Heartbeats every 50 ms instead of 3 s: what a link lost is repaired at once when it is back.
   # (A composed process takes the same profile with its own endpoints ignored: intra_process.)
   if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ]; then
-    export FASTRTPS_DEFAULT_PROFILES_FILE="$ASIM_ROOT/src/asim_sim/asim_sim/profiles/network_participant.xml"
+    export FASTRTPS_DEFAULT_PROFILES_FILE="$ASIM_ROOT/src/asim_ros/asim_ros/profiles/network_participant.xml"
   fi
   return 0
 }
