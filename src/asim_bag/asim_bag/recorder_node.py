@@ -61,7 +61,7 @@ import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from asim_bag import bag
+from asim_bag import bag, gaps as recording_gaps
 from asim_ros.diagnostics import OK, WARN, Diagnostics
 from asim_ros.params import declare
 from asim_ros.process import prepare
@@ -109,7 +109,7 @@ def import_message(type_name: str):
 
 class _Topic:
     __slots__ = ('topic', 'type_name', 'msg_type', 'sub', 'reliability', 'durability', 'channel_id',
-                 'count', 'warned', 'publishers', 'last_seq', 'gaps')
+                 'count', 'warned', 'publishers', 'last_seq', 'gaps', 'stamped')
 
     def __init__(self, topic, type_name, msg_type):
         self.topic = topic
@@ -124,14 +124,18 @@ class _Topic:
         self.publishers = 0       # matching publishers at the last look at the graph
         self.last_seq = 0
         self.gaps = 0             # messages missing between publisher sequence numbers
+        # messages starting with a header (or a clock): stamps for the gap records
+        self.stamped = next(iter(msg_type.get_fields_and_field_types()), '') in ('header', 'clock')
 
 
 class Recorder:
     """Raw subscriptions of a node drained into a :class:`asim_bag.bag.BagWriter`."""
 
     def __init__(self, node, writer: bag.BagWriter, topics: List[Tuple[str, str]],
-                 queue_depth: int = 5000):
+                 queue_depth: int = 5000, gap_threshold: float = 0.5):
         self.node = node
+        self.gap_tracker = recording_gaps.GapTracker(gap_threshold)
+        self._gap_channel: Optional[int] = None
         self.writer = writer
         self.queue_depth = queue_depth
         self.log = node.get_logger()
@@ -209,10 +213,29 @@ class Recorder:
             # sent: a jump is a message the middleware lost (e.g. the publisher's history
             # overflowed before this reader acknowledged). With several, they interleave.
             last = entry.last_seq
+            lost = 0
             if seq > last:
                 if last and seq > last + 1 and entry.publishers == 1:
-                    entry.gaps += seq - last - 1
+                    lost = seq - last - 1
+                    entry.gaps += lost
                 entry.last_seq = seq
+            if entry.publishers == 1:
+                for gap in self.gap_tracker.observe(entry.topic, entry.stamped, recv, sent, lost, data):
+                    self._write_gap(gap)
+
+    def _write_gap(self, gap: recording_gaps.Gap) -> None:
+        """A record of what could not be recorded as it happened, into the bag (asim_bag.gaps)."""
+        from rclpy.serialization import serialize_message
+        if self._gap_channel is None:
+            self._gap_channel = self.writer.add_topic(recording_gaps.TOPIC, recording_gaps.TYPE)
+        now = time.time_ns()
+        self.writer.write(self._gap_channel, serialize_message(recording_gaps.to_message(gap)), now, now,
+                          len(self.gap_tracker.written))
+        self.log.warning(f'recording gap: {gap.describe()}')
+
+    def finish_gaps(self) -> None:
+        for gap in self.gap_tracker.finish():
+            self._write_gap(gap)
 
     # -- topics and the graph ----------------------------------------------------------------
     def _register(self, entry: _Topic) -> int:
@@ -266,7 +289,12 @@ class Recorder:
     def report(self):
         """Status for /diagnostics: the bag, the messages written, and any publisher gaps."""
         counts, gaps = self.counts(), self.gaps()
-        values = {'messages': sum(counts.values()), 'topics': len(counts), 'missing': sum(gaps.values())}
+        lagging = self.gap_tracker.lagging()
+        values = {'messages': sum(counts.values()), 'topics': len(counts), 'missing': sum(gaps.values()),
+                  'gap_records': len(self.gap_tracker.written), 'behind_s': round(max(lagging.values(), default=0.0), 3)}
+        if lagging:
+            return WARN, (f'writing {self.writer.bag_path}; behind by up to {values["behind_s"]:.1f} s on '
+                          f'{", ".join(sorted(lagging))}'), values
         if gaps:
             return WARN, f'writing {self.writer.bag_path}; messages lost on {", ".join(sorted(gaps))}', values
         return OK, f'writing {self.writer.bag_path}', values
@@ -289,8 +317,9 @@ def _declare_parameters(node) -> SimpleNamespace:
     """Every recorder parameter, from config/recorder.yaml (run.sh passes it, with bag_path)."""
     kinds = {'framework': str, 'layout': str, 'bag_path': str, 'bag_dir': str, 'topics': 'strings',
              'queue_depth': int, 'compression': str, 'chunk_size': int, 'flush_period': float,
-             'poll_period': float, 'graph_period': float, 'linger_idle': float, 'linger_max': float}
-    positive = {'queue_depth', 'chunk_size', 'flush_period', 'poll_period', 'graph_period'}
+             'poll_period': float, 'graph_period': float, 'linger_idle': float, 'linger_max': float,
+             'gap_threshold': float}
+    positive = {'queue_depth', 'chunk_size', 'flush_period', 'poll_period', 'graph_period', 'gap_threshold'}
     return SimpleNamespace(**{name: declare(node, name, kind, check=(lambda v: v > 0) if name in positive else None,
                                             why='must be positive')
                               for name, kind in kinds.items()})
@@ -322,7 +351,7 @@ def main(args=None) -> int:
                                chunk_size=p.chunk_size,
                                custom_data={'framework': p.framework,
                                             'recorded_by': 'asim recorder'})
-        recorder = Recorder(node, writer, topics, queue_depth=p.queue_depth)
+        recorder = Recorder(node, writer, topics, queue_depth=p.queue_depth, gap_threshold=p.gap_threshold)
         diagnostics = Diagnostics(node, recorder.report)
         log.info(f'writing {writer.bag_path} ({len(recorder.topics)} topics)')
         print(f'recorder: writing {writer.bag_path}', flush=True)
@@ -354,6 +383,7 @@ def main(args=None) -> int:
                 break
             time.sleep(0.002)
         recorder.flush_held()
+        recorder.finish_gaps()
         wall, cpu = time.monotonic() - wall0, time.process_time() - cpu0
         counts = recorder.counts()
         writer.close()
@@ -367,6 +397,9 @@ def main(args=None) -> int:
             lost = f' ({gaps[topic]} missing by publisher sequence numbers)' \
                 if topic in gaps else ''
             log.info(f'  {topic}: {n}{lost}')
+        marked = recorder.gap_tracker.written
+        if marked:
+            log.warning(f'{len(marked)} recording gap(s) marked on {recording_gaps.TOPIC} in the bag')
         if gaps:
             log.warning(f'messages were lost before reaching the recorder on '
                         f'{", ".join(sorted(gaps))}: deepen those publishers\' history '

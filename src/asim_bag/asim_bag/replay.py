@@ -22,7 +22,7 @@ import sys
 import time
 from typing import Dict, List, Optional
 
-from asim_bag import bag
+from asim_bag import bag, gaps as recording_gaps
 from asim_ros.topics import CLOCK
 
 CLOCK_TOPIC = CLOCK
@@ -85,6 +85,12 @@ def replay(args: argparse.Namespace) -> int:
     if not info.channels or info.message_count == 0:
         _say(f'{args.bag} holds no messages')
         return 1
+    if recording_gaps.TOPIC in info.channels:
+        # The recorder marked stretches it got late or not at all: replayed as they were recorded.
+        marked = recording_gaps.read(args.bag)
+        _say(f'the bag marks {len(marked)} recording gap(s), replayed as recorded:')
+        for gap in marked:
+            _say(f'  {gap.describe()}')
 
     if args.topics is None:
         selected = [t for t in info.channels if not (args.no_clock and t == CLOCK_TOPIC)]

@@ -24,3 +24,5 @@ recorder:
     graph_period: 1.0           # s between looks at the graph (new publishers, their QoS)
     linger_idle: 0.25           # s without a message after a stop signal before the bag is closed
     linger_max: 3.0             # s at most of lingering
+    gap_threshold: 0.5          # s a message may arrive later than its topic usually does before the
+                                # bag marks it late (/asim/recording_gaps, asim_bag.gaps)

@@ -15,6 +15,9 @@ CERTIFICATE = '/asim/certificate'
 JOINT_TORQUE = '/asim/joint_torque'
 DIAGNOSTICS = '/diagnostics'
 MARKERS = '/asim/markers'
+# Written by the recorder into its bag, never published: what it could not record as it
+# happened (asim_bag.gaps).
+RECORDING_GAPS = '/asim/recording_gaps'
 
 PUSH_SERVICE = '/asim/push'
 RESET_SERVICE = '/asim/reset'
@@ -31,4 +34,5 @@ TYPES = {
     JOINT_TORQUE: 'asim_msgs/msg/JointTorque',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     MARKERS: 'visualization_msgs/msg/MarkerArray',
+    RECORDING_GAPS: 'diagnostic_msgs/msg/DiagnosticArray',
 }

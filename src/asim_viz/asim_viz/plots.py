@@ -1,6 +1,7 @@
 """Figures and a summary of one recorded run (scripts/plot.py is the command line and lists
 what each figure shows). After a fall the figures end AFTER_FALL_S past it, with the axes of the
-standing part; pushes are shaded on every figure; time is simulation time (header stamps).
+standing part; pushes are shaded on every figure, and so are the stretches the recorder marked
+as recorded late or lost (asim_bag.gaps); time is simulation time (header stamps).
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from asim_bag import series
+from asim_bag import gaps as recording_gaps, series
 from asim_ros import topics
 from asim_ros.messages import seconds
 
@@ -70,6 +71,8 @@ class Run:
         self.torque = {}            # joint name -> (times, efforts)
         # /asim/push_event
         self.pushes = []
+        # /asim/recording_gaps: what the recorder marked as recorded late or lost
+        self.gaps = []
 
     # one method per topic, given the deserialized message
     def robot_state(self, m):
@@ -120,13 +123,16 @@ class Run:
             'point': {'x': m.point.x, 'y': m.point.y, 'z': m.point.z},
         })
 
+    def recording_gaps(self, m):
+        self.gaps.extend(recording_gaps.from_message(m))
+
 
 def read_run(bag_path: Path) -> tuple[Run, series.BagReport]:
     """One pass over the bag; raises bag.BagReadError when it is not a bag."""
     run = Run()
     report = series.read(bag_path, {T_ROBOT_STATE: run.robot_state, T_CERTIFICATE: run.certificate,
                                     T_MOMENTUM_RATE: run.momentum_rate, T_JOINT_TORQUE: run.joint_torque,
-                                    T_PUSH_EVENT: run.push_event})
+                                    T_PUSH_EVENT: run.push_event, recording_gaps.TOPIC: run.recording_gaps})
     run.counts = report.counts
     run.log_start, run.log_end = report.log_start, report.log_end
     run.undecodable, run.wrong_type, run.truncated = report.undecodable, report.wrong_type, report.truncated
@@ -148,6 +154,14 @@ def _mark_events(ax, run: Run) -> None:
         start = push['start']
         ax.axvspan(start, start + max(push['duration'], 1e-4), color=f'C{(i + 5) % 10}',
                    alpha=0.25, label=_impulse_text(push), zorder=0)
+    labelled = set()
+    for gap in run.gaps:
+        if gap.from_stamp_ns is None or gap.to_stamp_ns is None:
+            continue
+        label = f'recorded {gap.kind}' if gap.kind not in labelled else None
+        labelled.add(gap.kind)
+        ax.axvspan(gap.from_stamp_ns / 1e9, max(gap.to_stamp_ns, gap.from_stamp_ns + 1_000_000) / 1e9,
+                   color='grey' if gap.kind == 'late' else 'black', alpha=0.15, hatch='//', label=label, zorder=0)
     if run.fallen_at is not None:
         ax.axvline(run.fallen_at, color='red', lw=1.5, ls='-.',
                    label=f'fallen: {run.fallen_reason or "(no reason given)"}')
@@ -361,6 +375,7 @@ def summarize(run: Run, bag_path: Path, out_dir: Path, truncated: bool, problem,
     else:
         summary['min_cop_margin'] = summary['min_cop_margin_at_s'] = None
     summary['pushes'] = run.pushes
+    summary['recording_gaps'] = [dict(vars(g), text=g.describe()) for g in run.gaps]
     if run.rs_t:
         summary['fallen'] = run.fallen_any
         summary['fallen_reason'] = run.fallen_reason if run.fallen_any else ''
