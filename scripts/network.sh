@@ -52,7 +52,7 @@ asim_network() {
   elif [ -z "${FASTDDS_BUILTIN_TRANSPORTS:-}" ]; then
     export FASTDDS_BUILTIN_TRANSPORTS='DEFAULT?non_blocking=true'
   fi
-  # Heartbeats every 50 ms instead of 3 s: what a link lost is repaired at once when it is back.
+  # Heartbeats every 100 ms instead of 3 s: what a link lost is repaired at once when it is back.
   # (A composed process takes the same profile with its own endpoints ignored: intra_process.)
   if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ]; then
     export FASTRTPS_DEFAULT_PROFILES_FILE="$ASIM_ROOT/src/asim_ros/asim_ros/profiles/network_participant.xml"

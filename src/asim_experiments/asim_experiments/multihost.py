@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[3]))
 PREFIX = 'asimmh'
 SUBNET = '169.254.21.'          # the /30: .1 host A, .2 host B
 CLONE_NEWNET = 0x40000000
@@ -240,8 +241,354 @@ class HostPair:
         return out
 
 
+# -- the graph split across the two hosts ---------------------------------------------------------
+
 def network_args(pair: HostPair, host: str) -> list[str]:
     """run.sh's (and push.sh's) options for a node on `host`: discovery beyond the host, the
     other host as a static peer, UDP only."""
     other = 'b' if host == 'a' else 'a'
     return ['--network', 'subnet', '--peer', pair.address[other], '--transport', 'udp']
+
+
+def network_environment(pair: HostPair, host: str) -> dict[str, str]:
+    """The DDS variables run.sh sets on `host` with network_args (computed by scripts/network.sh
+    itself, so that a probe of this process joins the graph exactly as the nodes do)."""
+    names = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS', 'FASTDDS_BUILTIN_TRANSPORTS',
+             'FASTRTPS_DEFAULT_PROFILES_FILE')
+    script = (f'ASIM_ROOT={ROOT}; source {ROOT}/scripts/network.sh; '
+              f'asim_network subnet {pair.address["b" if host == "a" else "a"]} udp >&2; '
+              + '; '.join(f'echo "{n}=${{{n}:-}}"' for n in names))
+    out = subprocess.run(['bash', '-c', script], capture_output=True, text=True, check=True, timeout=30).stdout
+    return dict(line.split('=', 1) for line in out.splitlines() if '=' in line)
+
+
+@contextlib.contextmanager
+def probe_on(pair: HostPair, host: str, domain_id: int):
+    """A test probe (asim_experiments.harness.Probe) on `host`: made inside its namespace, with
+    its network settings; this process's environment is restored at once (probes made later in
+    this process, in other tests, stay on the loopback)."""
+    from .harness import Probe
+
+    saved = dict(os.environ)
+    try:
+        os.environ.update(network_environment(pair, host))
+        with pair.entered(host):
+            probe = Probe(domain_id)
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    try:
+        yield probe
+    finally:
+        probe.close()
+
+
+class ReceptionTimes:
+    """A reader whose messages are taken with their DDS timestamps (source and reception, both
+    wall clock): the one-way delay of each. Its node is not spun: `take()` drains it."""
+
+    def __init__(self, probe, msg_type, topic: str, depth: int = 2000):
+        import rclpy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        self.msg_type = msg_type
+        self.node = rclpy.create_node(f'reception_{os.getpid()}_{topic.strip("/").replace("/", "_")}',
+                                      context=probe.context, start_parameter_services=False)
+        self.sub = self.node.create_subscription(msg_type, topic, lambda *_: None,
+                                                 QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE),
+                                                 raw=True)
+        self.samples: list[tuple[int, int, int]] = []      # (header stamp, source ns, reception ns)
+
+    def take(self):
+        from asim_ros.messages import peek_stamp_ns
+        handle = self.sub.handle
+        with handle:
+            while True:
+                got = handle.take_message(self.msg_type, True)
+                if got is None:
+                    return
+                data, info = got
+                self.samples.append((peek_stamp_ns(data), info.get('source_timestamp') or 0,
+                                     info.get('received_timestamp') or time.time_ns()))
+
+    def close(self):
+        self.node.destroy_node()
+
+
+# push.sh on host B takes a few seconds to start and find the sim's service across the link: its
+# push is scheduled this far ahead (s of simulation time), so that it starts when asked.
+PUSH_LEAD_S = 5.0
+
+
+@dataclass
+class Event:
+    """Something done to the run once the simulation reaches `at` s: 'push' (scripts/push.sh on
+    host B, scheduled PUSH_LEAD_S later in simulation time), 'cut' (the link down for `seconds` of wall
+    time), 'thin' (the link limited to `rate` for `seconds`) or 'mark' (only the time and the
+    link's counters, e.g. for a steady-state rate)."""
+    kind: str
+    at: float
+    seconds: float = 0.0
+    rate: str = ''
+    push: tuple = ('--body', 'link3', '--fx', '30', '--pz', '1.0', '--duration', '0.1')
+    # filled in as it happens
+    wall_start_ns: int = 0
+    wall_end_ns: int = 0
+    sim_start: float = 0.0
+    sim_end: float = 0.0
+    during: Counters | None = None          # what crossed the link meanwhile (host A's end)
+    counters: Counters | None = None        # host A's end when it happened
+    qdisc: dict | None = None
+    outcome: str = ''
+
+
+@dataclass
+class SplitRun:
+    """What a run of the graph split across hosts A and B left: host B's bag, the logs, what the
+    probe on host A saw live, the link's counters."""
+    mode: str
+    duration: float
+    bag: Path | None = None
+    logs: dict = None
+    events: list = None
+    diagnostics: list = None                # (wall ns, node, level, message, values) seen on host A
+    plans_at_a: list = None                 # (stamp, source ns, reception ns) of plans received on host A
+    link: dict = None                       # host -> Counters over the run
+    wall_s: float = 0.0
+
+
+def run_split(pair: HostPair, tmp: Path, mode: str = 'realtime', duration: float = 20.0,
+              events: list[Event] = (), extra_a: tuple = (), timeout: float = 240.0) -> SplitRun:
+    """Host A runs the control process (sim, interface, wbc, composed), host B the mpc and the
+    recorder, both through scripts/run.sh in one ROS domain; a probe on host A follows /clock and
+    /diagnostics and times the plans' arrival; `events` happen at their simulation times. Both
+    graphs are stopped whatever happens (host B's once host A's has finished, so that the bag is
+    closed with everything that arrived)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rosgraph_msgs.msg import Clock
+    from asim_msgs.msg import LipTrajectory
+
+    from .harness import Graph, unique_domain_id
+
+    tmp.mkdir(parents=True, exist_ok=True)
+    domain = unique_domain_id()
+    bags = tmp / f'bags_{domain}'         # this run's bag alone
+    result = SplitRun(mode, duration, events=list(events), diagnostics=[], logs={})
+    graphs: list = []
+    pushes: list = []
+    try:
+        a = Graph(tmp, '--only', 'sim,interface,wbc', '--mode', mode, '--duration', f'{duration:g}',
+                  '--wait-for', 'mpc', '--wait-for', 'recorder', *network_args(pair, 'a'), *extra_a,
+                  domain_id=domain, prefix=tuple(pair.prefix('a')), name='_host_a')
+        graphs.append(a)
+        b = Graph(tmp, '--only', 'mpc,recorder', '--mode', mode, '--bag-dir', str(bags), *network_args(pair, 'b'),
+                  domain_id=domain, prefix=tuple(pair.prefix('b')), name='_host_b')
+        graphs.append(b)
+        with probe_on(pair, 'a', domain) as probe:
+            clock = probe.record(Clock, '/clock', depth=10, history=False)
+            diagnostics = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
+            plans = ReceptionTimes(probe, LipTrajectory, '/asim/lip_trajectory')
+            try:
+                def sim_time():
+                    return clock[-1].clock.sec + clock[-1].clock.nanosec * 1e-9 if clock else -1.0
+
+                def ended():
+                    plans.take()
+                    return a.proc.poll() is not None
+
+                def wait_sim(t, what):
+                    probe.spin_until(lambda: sim_time() >= t or ended(), timeout, what)
+
+                def pause(seconds):
+                    deadline = time.monotonic() + seconds
+                    probe.spin_until(lambda: (plans.take() or True) and time.monotonic() >= deadline,
+                                     seconds + 10, 'the event')
+
+                start_counters = {h: pair.counters(h) for h in 'ab'}
+                t0 = time.monotonic()
+                for event in sorted(result.events, key=lambda e: e.at):
+                    wait_sim(event.at, f'{event.at} s of simulation for the {event.kind}')
+                    if a.proc.poll() is not None:
+                        event.outcome = 'run ended first'
+                        continue
+                    event.sim_start = sim_time()
+                    event.wall_start_ns = time.time_ns()
+                    before = event.counters = pair.counters('a')
+                    if event.kind == 'mark':
+                        pass
+                    elif event.kind == 'push':
+                        cmd = [*pair.prefix('b'), str(ROOT / 'scripts' / 'push.sh'), *network_args(pair, 'b'),
+                               *event.push, '--at', f'{round(event.sim_start + PUSH_LEAD_S, 2):.2f}']
+                        env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+                        pushes.append((event, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                                               text=True, env=env)))
+                    elif event.kind == 'cut':
+                        pair.link(False)
+                        try:
+                            down = pair.counters('a')
+                            pause(event.seconds)
+                            event.during = pair.counters('a') - down
+                        finally:
+                            pair.link(True)
+                        pair.wait_link_up()
+                    elif event.kind == 'thin':
+                        pair.limit(event.rate)
+                        try:
+                            pause(event.seconds)
+                            event.qdisc = {h: pair.qdisc_stats(h) for h in 'ab'}
+                        finally:
+                            pair.unlimit()
+                        event.during = pair.counters('a') - before
+                    else:
+                        raise ValueError(f'unknown event {event.kind!r}')
+                    event.wall_end_ns = time.time_ns()
+                    event.sim_end = sim_time()
+                probe.spin_until(ended, timeout, f'the {duration:g} s run to end on host A')
+                result.wall_s = time.monotonic() - t0
+                result.link = {h: pair.counters(h) - start_counters[h] for h in 'ab'}
+                plans.take()
+                result.plans_at_a = plans.samples
+                for array in diagnostics:
+                    for status in array.status:
+                        level = int.from_bytes(status.level, 'little') if isinstance(status.level, bytes) \
+                            else int(status.level)
+                        result.diagnostics.append((status.name, level, status.message,
+                                                   {kv.key: kv.value for kv in status.values}))
+            finally:
+                plans.close()
+        for event, proc in pushes:
+            out, _ = proc.communicate(timeout=60)
+            event.outcome = f'push.sh exit {proc.returncode}: {out.strip()[-300:]}'
+    finally:
+        for g in graphs:                 # host A's first: host B's recorder then closes the bag
+            g.stop()
+        for proc in (p for _, p in pushes):
+            if proc.poll() is None:
+                proc.kill()
+        result.logs = {name: g.log_path.read_text() if g.log_path.exists() else '' for name, g in
+                       zip(('a', 'b'), graphs)}
+    found = sorted(bags.glob('*.mcap'))
+    result.bag = found[0] if found else None
+    return result
+
+
+# -- what a run says ------------------------------------------------------------------------------
+
+def _percentiles(values, scale=1.0) -> dict:
+    import numpy as np
+    if not len(values):
+        return {}
+    a = np.asarray(values, dtype=float) * scale
+    return {'p50': round(float(np.percentile(a, 50)), 3), 'p99': round(float(np.percentile(a, 99)), 3),
+            'max': round(float(a.max()), 3)}
+
+
+def _sim_statuses(run: SplitRun) -> list[dict]:
+    return [dict(values, message=message) for name, _, message, values in run.diagnostics if name == 'sim']
+
+
+def figures(run: SplitRun) -> dict:
+    """The figures of one split run, from host B's bag and the probe on host A: completeness,
+    bytes per second by topic, delays from host A to host B's recorder, plan latency from host B
+    to host A, plan age at use, staleness, the gaps the recorder marked, and per event what
+    changed."""
+    from rclpy.serialization import deserialize_message
+    from asim_msgs.msg import MomentumRate, RobotState
+
+    from asim_bag import gaps as recording_gaps
+    from asim_bag.bag import BagReader
+    from asim_bag.check import completeness
+    from asim_ros import topics
+    from asim_ros.messages import peek_stamp_ns
+
+    out: dict = {'mode': run.mode, 'duration_s': run.duration, 'wall_s': round(run.wall_s, 1)}
+    if run.bag is None:
+        out['bag'] = None
+        return out
+    check = completeness(run.bag, 0.001)
+    out['complete'] = check['complete']
+    out['topic_gaps'] = {t: v['gaps'] for t, v in check['topics'].items() if v['gaps']}
+    out['joint_states'] = check['joint_states']
+    per_topic: dict = {}
+    state_sent: dict[int, int] = {}         # robot state stamp -> published on host A (wall ns)
+    commands = []                           # (stamp, plan stamp, stale, published wall ns)
+    fallen, com = False, []
+    for m in BagReader(run.bag).messages():
+        t = per_topic.setdefault(m.topic, {'messages': 0, 'bytes': 0, 'delay_ms': []})
+        t['messages'] += 1
+        t['bytes'] += len(m.data)
+        t['delay_ms'].append((m.log_time - m.publish_time) / 1e6)
+        if m.topic == topics.ROBOT_STATE:
+            state_sent[peek_stamp_ns(m.data)] = m.publish_time
+            if len(state_sent) % 10 == 1:      # one state in ten is enough for these two
+                s = deserialize_message(m.data, RobotState)
+                fallen |= bool(s.fallen)
+                com.append(s.com_x)
+        elif m.topic == topics.MOMENTUM_RATE:
+            c = deserialize_message(m.data, MomentumRate)
+            commands.append((peek_stamp_ns(m.data), c.plan_stamp.sec * 1_000_000_000 + c.plan_stamp.nanosec,
+                             bool(c.plan_stale), m.publish_time))
+    seconds = run.duration or 1.0
+    out['topics'] = {topic: {'messages': v['messages'], 'kB_per_s': round(v['bytes'] / seconds / 1e3, 1),
+                             'delay_ms': _percentiles(v['delay_ms'])}
+                     for topic, v in sorted(per_topic.items()) if topic != recording_gaps.TOPIC}
+    out['recording_kB_per_s'] = round(sum(v['bytes'] for t, v in per_topic.items()
+                                          if t != recording_gaps.TOPIC) / seconds / 1e3, 1)
+    marks = [e for e in run.events if e.kind == 'mark']
+    if len(marks) >= 2:
+        (m0, m1), wall = marks[:2], (marks[1].wall_start_ns - marks[0].wall_start_ns) / 1e9
+        d = m1.counters - m0.counters
+        out['link_a_to_b_kB_per_s'] = round(d.tx_bytes / wall / 1e3, 1)
+        out['link_b_to_a_kB_per_s'] = round(d.rx_bytes / wall / 1e3, 1)
+        out['link_a_to_b_packets_per_s'] = round(d.tx_packets / wall)
+    commands.sort()
+    ages = [(t - p) / 1e6 for t, p, _, _ in commands]
+    out['plan_age_at_use_ms'] = _percentiles(ages)
+    out['stale_steps'] = sum(1 for c in commands if c[2])
+    latency = [(r - s) / 1e6 for _, s, r in run.plans_at_a or [] if s]
+    out['plan_latency_b_to_a_ms'] = _percentiles(latency)
+    round_trip = [(r - state_sent[t]) / 1e6 for t, _, r in run.plans_at_a or [] if t in state_sent]
+    out['state_to_plan_at_a_ms'] = _percentiles(round_trip)
+    out['fallen'] = fallen
+    out['com_x_range_mm'] = round(1e3 * (max(com) - min(com)), 1) if com else None
+    marked = recording_gaps.read(run.bag)
+    out['recording_gaps'] = [g.describe() for g in marked]
+    sims = _sim_statuses(run)
+    if sims:
+        last = sims[-1]
+        out['sim'] = {k: last.get(k) for k in ('steps', 'late', 'missing', 'overruns', 'late_fraction')}
+    recorder = [values for name, _, _, values in run.diagnostics if name == 'recorder']
+    events = []
+    for e in run.events:
+        if e.kind == 'mark':
+            continue
+        item = {'kind': e.kind, 'at_sim_s': round(e.sim_start, 2), 'until_sim_s': round(e.sim_end, 2),
+                'wall_s': round((e.wall_end_ns - e.wall_start_ns) / 1e9, 2), 'outcome': e.outcome}
+        if e.kind in ('cut', 'thin'):
+            window = [c for c in commands if c[0] >= e.sim_start * 1e9]
+            stale = [c for c in window if c[2]]
+            item['stale_steps'] = len(stale)
+            if stale:
+                item['stale_from_s'], item['stale_to_s'] = stale[0][0] / 1e9, stale[-1][0] / 1e9
+            back = [c for c in window if not c[2] and c[1] > e.sim_start * 1e9 and c[3] >= e.wall_end_ns]
+            item['plans_used_again_after_s'] = round((back[0][3] - e.wall_end_ns) / 1e9, 3) if back else None
+            item['link_during'] = vars(e.during) if e.during else None
+            if e.qdisc:
+                item['qdisc'] = e.qdisc
+            during = [s for s in sims if e.sim_start <= float(s.get('sim_time', 0)) <= e.sim_end + 1.0]
+            if len(during) >= 2:
+                item['sim_overruns'] = int(during[-1]['overruns']) - int(during[0]['overruns'])
+                item['sim_late'] = int(during[-1]['late']) - int(during[0]['late'])
+                item['sim_rtf_min'] = min(float(s['rtf']) for s in during)
+            delays = {}
+            for m in BagReader(run.bag).messages(topics=[topics.JOINT_STATES, topics.ROBOT_STATE, topics.CLOCK,
+                                                         topics.LIP_TRAJECTORY, topics.CERTIFICATE]):
+                if m.publish_time >= e.wall_start_ns - 1_000_000_000:
+                    d = delays.setdefault(m.topic, 0.0)
+                    delays[m.topic] = max(d, (m.log_time - m.publish_time) / 1e9)
+            item['max_delay_at_recorder_s'] = {t: round(v, 2) for t, v in sorted(delays.items())}
+            item['recorder_behind_s_max'] = max((float(v.get('behind_s', 0)) for v in recorder), default=0.0)
+            item['recorder_missing'] = max((int(v.get('missing', 0)) for v in recorder), default=0)
+        events.append(item)
+    out['events'] = events
+    return out

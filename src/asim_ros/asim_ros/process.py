@@ -106,6 +106,8 @@ class Role:
             # repair and the interface holds the template (stale plans, measured).
             others = [int(tid) for tid in os.listdir('/proc/self/task') if int(tid) != threading.get_native_id()]
             for tid in others:
+                if _stays_normal(tid):
+                    continue
                 try:
                     os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(DDS_FIFO_PRIORITY))
                 except OSError:
@@ -116,6 +118,21 @@ class Role:
             notes.append(f'control: real-time scheduling not permitted here ({exc}); '
                          'running at normal priority')
         return notes
+
+
+def _stays_normal(tid: int, environ=os.environ) -> bool:
+    """In a graph across hosts (asim_ros.network: discovery beyond the loopback), Fast DDS's
+    asynchronous sender thread (dds.asyn.*), which sends the repairs a remote reader asks for,
+    keeps normal priority: after a cut link it may send for seconds, and at real-time priority it
+    would take the other core from everything else there, the readers it is repairing included
+    (measured on one machine: the control process stalled for good)."""
+    if environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST') == 'LOCALHOST':
+        return False
+    try:
+        with open(f'/proc/self/task/{tid}/comm') as f:
+            return f.read().startswith('dds.asyn')
+    except OSError:
+        return False
 
 
 def role_from_environment(environ=os.environ) -> Role:

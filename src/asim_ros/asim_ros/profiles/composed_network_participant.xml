@@ -19,7 +19,7 @@
       <times>
         <heartbeatPeriod>
           <sec>0</sec>
-          <nanosec>50000000</nanosec>
+          <nanosec>100000000</nanosec>
         </heartbeatPeriod>
       </times>
     </data_writer>

@@ -3,7 +3,7 @@
      or --peer; docs/multihost.md). A reliable reader that missed samples (a cut or thin link, a
      full socket buffer) gets them only after the writer's next heartbeat, and receives nothing
      newer meanwhile: Fast DDS's default of one heartbeat every 3 s held the plans of a rejoined
-     mpc back for up to 3 s. Every 50 ms here, against the interface's plan_timeout of 0.1 s.
+     mpc back for up to 3 s. Every 100 ms here, the interface's plan_timeout.
      Transports come from FASTDDS_BUILTIN_TRANSPORTS (run.sh sets it: non-blocking sends, so
      that a thin link never holds up a publisher of the control loop). -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -12,7 +12,7 @@
       <times>
         <heartbeatPeriod>
           <sec>0</sec>
-          <nanosec>50000000</nanosec>
+          <nanosec>100000000</nanosec>
         </heartbeatPeriod>
       </times>
     </data_writer>
