@@ -570,8 +570,11 @@ def figures(run: SplitRun) -> dict:
             item['stale_steps'] = len(stale)
             if stale:
                 item['stale_from_s'], item['stale_to_s'] = stale[0][0] / 1e9, stale[-1][0] / 1e9
-            back = [c for c in window if not c[2] and c[1] > e.sim_start * 1e9 and c[3] >= e.wall_end_ns]
-            item['plans_used_again_after_s'] = round((back[0][3] - e.wall_end_ns) / 1e9, 3) if back else None
+            # Fresh plans again: the first command on a plan made after the event began, once no
+            # command is stale any more (its publication on host A, against the link's return).
+            last_stale = stale[-1][0] if stale else 0
+            back = [c for c in window if not c[2] and c[0] > last_stale and c[1] > e.sim_start * 1e9]
+            item['plans_fresh_again_after_s'] = round((back[0][3] - e.wall_end_ns) / 1e9, 3) if back else None
             item['link_during'] = vars(e.during) if e.during else None
             if e.qdisc:
                 item['qdisc'] = e.qdisc

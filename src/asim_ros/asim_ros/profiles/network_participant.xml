@@ -14,6 +14,10 @@
           <sec>0</sec>
           <nanosec>100000000</nanosec>
         </heartbeatPeriod>
+        <nackSupressionDuration>
+          <sec>0</sec>
+          <nanosec>500000000</nanosec>
+        </nackSupressionDuration>
       </times>
     </data_writer>
   </profiles>
