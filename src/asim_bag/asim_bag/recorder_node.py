@@ -62,6 +62,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from asim_bag import bag, gaps as recording_gaps
+from asim_ros import topics as names
 from asim_ros.diagnostics import OK, WARN, Diagnostics
 from asim_ros.params import declare
 from asim_ros.process import prepare
@@ -109,7 +110,7 @@ def import_message(type_name: str):
 
 class _Topic:
     __slots__ = ('topic', 'type_name', 'msg_type', 'sub', 'reliability', 'durability', 'channel_id',
-                 'count', 'warned', 'publishers', 'last_seq', 'gaps', 'stamped')
+                 'count', 'warned', 'publishers', 'last_seq', 'gaps', 'stamped', 'judged')
 
     def __init__(self, topic, type_name, msg_type):
         self.topic = topic
@@ -126,6 +127,9 @@ class _Topic:
         self.gaps = 0             # messages missing between publisher sequence numbers
         # messages starting with a header (or a clock): stamps for the gap records
         self.stamped = next(iter(msg_type.get_fields_and_field_types()), '') in ('header', 'clock')
+        # judged for late delivery: a topic of one publisher (/diagnostics has one per node, and
+        # one that ever had several is left alone: their clocks and sequences interleave)
+        self.judged = topic != names.DIAGNOSTICS
 
 
 class Recorder:
@@ -219,7 +223,7 @@ class Recorder:
                     lost = seq - last - 1
                     entry.gaps += lost
                 entry.last_seq = seq
-            if entry.publishers == 1:
+            if entry.judged and entry.publishers == 1:
                 for gap in self.gap_tracker.observe(entry.topic, entry.stamped, recv, sent, lost, data):
                     self._write_gap(gap)
 
@@ -258,6 +262,7 @@ class Recorder:
         for entry in self.topics:
             infos = self.node.get_publishers_info_by_topic(entry.topic)
             entry.publishers = sum(1 for i in infos if i.topic_type == entry.type_name)
+            entry.judged = entry.judged and entry.publishers <= 1
             for info in infos:
                 if info.topic_type != entry.type_name and info.topic_type not in entry.warned:
                     entry.warned.add(info.topic_type)

@@ -474,6 +474,11 @@ def run_split(pair: HostPair, tmp: Path, mode: str = 'realtime', duration: float
 
 # -- what a run says ------------------------------------------------------------------------------
 
+def recording_gaps_of(run: SplitRun) -> list:
+    from asim_bag import gaps
+    return gaps.read(run.bag) if run.bag else []
+
+
 def _percentiles(values, scale=1.0) -> dict:
     import numpy as np
     if not len(values):
@@ -565,15 +570,17 @@ def figures(run: SplitRun) -> dict:
         item = {'kind': e.kind, 'at_sim_s': round(e.sim_start, 2), 'until_sim_s': round(e.sim_end, 2),
                 'wall_s': round((e.wall_end_ns - e.wall_start_ns) / 1e9, 2), 'outcome': e.outcome}
         if e.kind in ('cut', 'thin'):
-            window = [c for c in commands if c[0] >= e.sim_start * 1e9]
-            stale = [c for c in window if c[2]]
+            # Stale commands from the event's start to 2 s after its end, and afterwards (the graph
+            # as before?); fresh plans again: the first command on a plan made from a state after
+            # the link was back (its publication on host A, from the link's return).
+            start, settled = e.sim_start * 1e9, (e.sim_end + 2.0) * 1e9
+            stale = [c for c in commands if c[2] and start <= c[0] <= settled]
             item['stale_steps'] = len(stale)
+            item['stale_steps_later'] = sum(1 for c in commands if c[2] and c[0] > settled)
+            item['steps_later'] = sum(1 for c in commands if c[0] > settled)
             if stale:
                 item['stale_from_s'], item['stale_to_s'] = stale[0][0] / 1e9, stale[-1][0] / 1e9
-            # Fresh plans again: the first command on a plan made after the event began, once no
-            # command is stale any more (its publication on host A, against the link's return).
-            last_stale = stale[-1][0] if stale else 0
-            back = [c for c in window if not c[2] and c[0] > last_stale and c[1] > e.sim_start * 1e9]
+            back = [c for c in commands if not c[2] and c[1] >= e.sim_end * 1e9]
             item['plans_fresh_again_after_s'] = round((back[0][3] - e.wall_end_ns) / 1e9, 3) if back else None
             item['link_during'] = vars(e.during) if e.during else None
             if e.qdisc:
