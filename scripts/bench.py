@@ -17,6 +17,10 @@
                                     the same with a parameter of the packages' YAML changed
   scripts/bench.py --step           where the time of one control step goes in the composed
                                     process (cProfile of its loop, per step)
+  scripts/bench.py --multihost      the graph across two hosts made of network namespaces (needs
+                                    root and iproute2; asim_experiments.multihost): the bytes per
+                                    second of the recording and on the link, plan latency from
+                                    host B to host A, plan age at use; a 2 s cut and a 4 s thin link
   scripts/bench.py ... --json FILE  also write the figures as JSON
 
 The measurements are asim_experiments.bench. This machine is shared and noisy: rerun and
@@ -39,6 +43,7 @@ def main():
     parser.add_argument('--mpc', action='store_true', help='benchmark the controllers alone, without ROS')
     parser.add_argument('--step', action='store_true',
                         help='where the time of one control step goes in the composed process (cProfile)')
+    parser.add_argument('--multihost', action='store_true', help='the graph across two hosts (network namespaces)')
     parser.add_argument('--framework', choices=('proposed', 'standard'), default='proposed')
     parser.add_argument('--compose', default='control,none', metavar='LIST',
                         help='--graph: the deployments to measure, in order (run.sh --compose values; '
@@ -53,8 +58,8 @@ def main():
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                         help='--mpc only: override a parameter of the packages\' YAML (repeatable)')
     args = parser.parse_args()
-    if not (args.sim or args.graph or args.mpc or args.step):
-        parser.error('choose what to benchmark: --sim, --graph, --mpc and/or --step')
+    if not (args.sim or args.graph or args.mpc or args.step or args.multihost):
+        parser.error('choose what to benchmark: --sim, --graph, --mpc, --step and/or --multihost')
     if args.set and (args.sim or args.graph):
         parser.error('--set applies to --mpc only')
     deployments = args.compose.split(',')
@@ -78,6 +83,9 @@ def main():
         if args.graph:
             results.update(bench.bench_graph(args.seconds or 60.0, args.lockstep_seconds, args.framework,
                                              deployments, Path(tmp)))
+        if args.multihost:
+            from asim_experiments import multihost
+            results.update(multihost.bench(Path(tmp), args.seconds or 20.0))
     flat = bench.flatten(results)
     width = max(len(k) for k in flat)
     for key, value in flat.items():

@@ -204,9 +204,8 @@ class HostPair:
     def limit(self, rate: str, burst: str = '16kb', latency: str = '100ms', hosts: str = 'ab'):
         """A thin link: a token bucket (tc tbf) on the egress of each end in `hosts`."""
         for host in hosts:
-            _ip_tc = ['tc', 'qdisc', 'replace', 'dev', self.link_name[host], 'root', 'tbf',
-                      'rate', rate, 'burst', burst, 'latency', latency]
-            self.run(host, _ip_tc)
+            self.run(host, ['tc', 'qdisc', 'replace', 'dev', self.link_name[host], 'root', 'tbf',
+                            'rate', rate, 'burst', burst, 'latency', latency])
 
     def unlimit(self):
         for host in 'ab':
@@ -217,8 +216,8 @@ class HostPair:
         out = self.run(host, ['tc', '-s', '-j', 'qdisc', 'show', 'dev', self.link_name[host]]).stdout
         for q in json.loads(out or '[]'):
             if q.get('root'):
-                return {k: q.get(k) for k in ('kind', 'bytes', 'packets', 'drops', 'overlimits',
-                                               'backlog', 'qlen')}
+                keys = ('kind', 'bytes', 'packets', 'drops', 'overlimits', 'backlog', 'qlen')
+                return {k: q.get(k) for k in keys}
         return {}
 
     def _link_json(self, host: str, stats: bool = False) -> dict:
@@ -601,4 +600,28 @@ def figures(run: SplitRun) -> dict:
             item['recorder_missing'] = max((int(v.get('missing', 0)) for v in recorder), default=0)
         events.append(item)
     out['events'] = events
+    return out
+
+
+def bench(tmp: Path, seconds: float = 20.0) -> dict:
+    """`scripts/bench.py --multihost`: the cross-host figures, on two namespaces of this machine.
+    A realtime run of `seconds` (the link's steady rate between 4 s and `seconds` - 4 s of
+    simulation), a 2 s cut link and a 4 s thin link (4 Mbit/s each way), each a run of its own."""
+    reason = unavailable()
+    if reason:
+        raise RuntimeError(f'--multihost: two test hosts cannot be made here: {reason}')
+    out = {}
+    with HostPair() as pair:
+        steady = figures(run_split(pair, tmp / 'steady', 'realtime', seconds,
+                                   [Event('mark', 4.0), Event('mark', seconds - 4.0)]))
+        out['multihost_steady'] = {k: steady.get(k) for k in (
+            'complete', 'recording_kB_per_s', 'link_a_to_b_kB_per_s', 'link_b_to_a_kB_per_s',
+            'link_a_to_b_packets_per_s', 'plan_latency_b_to_a_ms', 'state_to_plan_at_a_ms', 'plan_age_at_use_ms',
+            'stale_steps', 'sim')}
+        out['multihost_steady']['kB_per_s_by_topic'] = {t: v['kB_per_s'] for t, v in steady['topics'].items()}
+        for name, event, duration in (('cut', Event('cut', 4.0, seconds=2.0), 12.0),
+                                      ('thin', Event('thin', 4.0, seconds=4.0, rate='4mbit'), 14.0)):
+            f = figures(run_split(pair, tmp / name, 'realtime', duration, [event]))
+            out[f'multihost_{name}'] = dict(f['events'][0], complete=f['complete'], fallen=f['fallen'],
+                                            recording_gaps=f['recording_gaps'])
     return out
