@@ -62,7 +62,7 @@ def main():
         parser.error(f'--compose: unknown deployment in {args.compose!r} (control, none)')
     _bootstrap.ensure_environment(__file__)
     from asim_experiments import bench
-    from asim_ros.params import override_errors
+    from asim_ros.config import override_errors
 
     errors = override_errors(args.set, _bootstrap.ROOT)
     if errors:

@@ -39,18 +39,14 @@ import sys
 from pathlib import Path
 
 import _bootstrap
+from _cli import add_push_case_arguments
 
 ROOT = _bootstrap.ROOT
 
 
 def parse():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--body', help='push this body only (default: the default cases)')
-    p.add_argument('--point', type=float, nargs=3, metavar=('X', 'Y', 'Z'),
-                   help='point of application in the body frame, m (with --body)')
-    p.add_argument('--duration', type=float, default=0.1, help='push duration, s (default 0.1)')
-    p.add_argument('--directions', nargs='+', default=['+x', '-x'], choices=['+x', '-x'],
-                   help='push directions (default both; write a single -x as --directions=-x)')
+    add_push_case_arguments(p)
     p.add_argument('--frameworks', nargs='+', default=['proposed', 'standard'], choices=['proposed', 'standard'])
     p.add_argument('--resolution', type=float, default=0.25, help='bisection resolution, N*s (default 0.25)')
     p.add_argument('--max-impulse', type=float, default=16.0, help='upper end of the search, N*s (default 16)')

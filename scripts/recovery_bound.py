@@ -38,6 +38,7 @@ import time
 from pathlib import Path
 
 import _bootstrap
+from _cli import add_push_case_arguments
 
 ROOT = _bootstrap.ROOT
 DEFAULT_IMPULSES = (3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0)
@@ -45,12 +46,7 @@ DEFAULT_IMPULSES = (3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0)
 
 def parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--body', help='push this body only (default: the default cases of push_sweep.py)')
-    p.add_argument('--point', type=float, nargs=3, metavar=('X', 'Y', 'Z'),
-                   help='point of application in the body frame, m (with --body)')
-    p.add_argument('--duration', type=float, default=0.1, help='push duration, s (default 0.1)')
-    p.add_argument('--directions', nargs='+', default=['+x', '-x'], choices=['+x', '-x'],
-                   help='push directions (default both; write a single -x as --directions=-x)')
+    add_push_case_arguments(p, 'the default cases of push_sweep.py')
     p.add_argument('--impulses', type=float, nargs='+', default=list(DEFAULT_IMPULSES),
                    help='impulses to try, N*s (default 3 to 7 in steps of 0.5)')
     p.add_argument('--dt', type=float, default=0.01, help='knot spacing of the trajectory, s (default 0.01)')
@@ -88,10 +84,11 @@ def main(argv=None) -> int:
     _bootstrap.ensure_environment(__file__)
     from asim_experiments.push_sweep import case_error, cases_from
     from asim_experiments.witness import run_case, write_outputs
-    from asim_sim.simulation import BalancerSim
+    from asim_ros.config import yaml_parameters
+    from asim_sim.simulation import BalancerSim, SimConfig
 
     cases = cases_from(args)
-    reason = case_error(BalancerSim(), cases)
+    reason = case_error(BalancerSim(SimConfig.from_parameters(yaml_parameters('sim'))), cases)
     if reason:
         print(f'recovery_bound.py: error: {reason}', file=sys.stderr)
         return 2

@@ -77,7 +77,7 @@ source "$ASIM_ROOT/scripts/env.sh"
 # A node ignores a parameter it does not declare: a misspelt --set would leave the run at its
 # defaults without a word, so each is checked against the YAML files first.
 if [ "${#SETS[@]}" -gt 0 ]; then
-  python3 -m asim_ros.params --root "$ASIM_ROOT" "${SETS[@]}" || { echo "run.sh: see the --set errors above (try --help)" >&2; exit 2; }
+  python3 -m asim_ros.config --root "$ASIM_ROOT" "${SETS[@]}" || { echo "run.sh: see the --set errors above (try --help)" >&2; exit 2; }
 fi
 
 # What to start comes from the graph's one table (asim_ros.graph): the nodes of the framework,

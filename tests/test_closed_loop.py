@@ -12,12 +12,13 @@ from asim_msgs.srv import Push
 from sensor_msgs.msg import JointState
 
 from asim_interface.robot_models import template_and_contact
+from asim_ros.config import yaml_parameters
 from asim_interface.template import capture_impulse_limit
 from asim_sim.balance import RecoveryCriteria
 from asim_ros.messages import ns_from_stamp, stamp_ns
 
 PROBE = f'test_probe_{os.getpid()}'
-TEMPLATE, CONTACT = template_and_contact()
+TEMPLATE, CONTACT = template_and_contact(yaml_parameters('sim')['friction'])
 
 
 def start(graph_factory, mode: str, seconds: float, *extra: str, record=()):

@@ -18,6 +18,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from asim_experiments.harness import unique_domain_id
+from asim_ros.diagnostics import latest_statuses
 from asim_ros.messages import ns_from_stamp, stamp_from_ns, stamp_ns
 from asim_description.robot import ACTUATED_JOINTS
 
@@ -25,18 +26,6 @@ ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 
 PROBE = f'test_probe_{os.getpid()}'
 NODES = ('sim', 'mpc', 'interface', 'wbc')
-
-
-def latest_diagnostics(messages) -> dict[str, dict]:
-    """node name -> {'level', 'message', key: value} of its newest status."""
-    out = {}
-    for array in messages:
-        for status in array.status:
-            values = {kv.key: kv.value for kv in status.values}
-            out[status.name] = dict(values, level=int.from_bytes(status.level, 'little')
-                                    if isinstance(status.level, bytes) else int(status.level),
-                                    message=status.message)
-    return out
 
 
 def pause(probe, seconds: float):
@@ -158,8 +147,8 @@ def test_watchdogs_hold_the_template_damp_the_joints_and_count_missing_answers(g
     # Without plans the interface holds the template at rest and says so.
     kill_node(graphs['mpc'], 'mpc')
     probe.spin_until(lambda: commands and commands[-1].plan_stale, 60, 'commands on a held template')
-    probe.spin_until(lambda: 'stale' in latest_diagnostics(diagnostics).get('interface', {}).get('message', '')
-                     and int(latest_diagnostics(diagnostics)['interface']['stale_plan']) > 0,
+    probe.spin_until(lambda: 'stale' in latest_statuses(diagnostics).get('interface', {}).get('message', '')
+                     and int(latest_statuses(diagnostics)['interface']['stale_plan']) > 0,
                      30, 'the interface to report the stale plan')
 
     kill_node(graphs['interface'], 'interface')
@@ -177,15 +166,15 @@ def test_watchdogs_hold_the_template_damp_the_joints_and_count_missing_answers(g
     assert len(damped) > 100
     for m in damped:
         assert np.allclose(m.effort, -damping * velocity[stamp_ns(m)], atol=1e-9), stamp_ns(m)
-    probe.spin_until(lambda: 'stale' in latest_diagnostics(diagnostics).get('wbc', {}).get('message', '')
-                     and int(latest_diagnostics(diagnostics)['wbc']['watchdog']) > 100,
+    probe.spin_until(lambda: 'stale' in latest_statuses(diagnostics).get('wbc', {}).get('message', '')
+                     and int(latest_statuses(diagnostics)['wbc']['watchdog']) > 100,
                      30, 'the wbc to report stale commands and count its damping answers')
 
     # Without the wbc no answer comes: the sim counts every step as missing and goes on.
     kill_node(graphs['wbc'], 'wbc')
     gone_at = stamp_ns(states[-1])
     probe.spin_until(lambda: stamp_ns(states[-1]) > gone_at + 0.02e9, 60, 'steps without answers')
-    probe.spin_until(lambda: int(latest_diagnostics(diagnostics).get('sim', {}).get('missing', 0)) > 10,
+    probe.spin_until(lambda: int(latest_statuses(diagnostics).get('sim', {}).get('missing', 0)) > 10,
                      30, 'the sim to count missing answers')
     assert graphs['sim'].proc.poll() is None
 
@@ -284,7 +273,7 @@ def test_malformed_messages_on_every_topic_are_dropped_and_counted(graph_factory
     never_fell(states)
     assert stamp_ns(states[-1]) >= 3.99e9
     assert max(abs(m.com_x - states[0].com_x) for m in states) < 0.02
-    diag = latest_diagnostics(diagnostics)
+    diag = latest_statuses(diagnostics)
     # Every node counted what it dropped (one torque per round; the last diagnostics may
     # predate the last rounds, and one in ten robot states is read by the mpc).
     assert int(diag['sim']['dropped_torques']) > rounds // 2
@@ -315,7 +304,7 @@ def test_the_parameters_run_sh_writes_pass_its_own_check():
     # run.sh writes some parameters itself (framework, mode, the bag path...); a --set of one
     # of them must not be refused, so the check has to know each.
     import re
-    from asim_ros.params import known_parameters
+    from asim_ros.config import known_parameters
     written = set(re.findall(r'echo "    ([a-z_]+): ', (ROOT / 'scripts' / 'run.sh').read_text()))
     assert {'framework', 'mode', 'duration', 'bag_path'} <= written
     known = set().union(*(known_parameters(n, ROOT)[0] for n in ('sim', 'mpc', 'interface', 'wbc', 'markers', 'recorder')))
@@ -346,9 +335,9 @@ def test_a_killed_control_process_is_reported_and_a_restarted_one_rejoins(graph_
     pids = control.node_pids()
     assert pids['sim'] == pids['interface'] == pids['wbc'], pids
     kill_node(control, 'sim')
-    probe.spin_until(lambda: 'no robot state' in latest_diagnostics(diagnostics).get('mpc', {}).get('message', ''),
+    probe.spin_until(lambda: 'no robot state' in latest_statuses(diagnostics).get('mpc', {}).get('message', ''),
                      30, 'the mpc to report that the control process is gone')
-    assert latest_diagnostics(diagnostics)['mpc']['level'] == 1     # WARN
+    assert latest_statuses(diagnostics)['mpc']['level'] == 1     # WARN
 
     before, plans_before = len(states), len(plans)
     restarted, _ = graph_factory('--only', 'sim,interface,wbc', '--mode', 'realtime',
@@ -361,6 +350,6 @@ def test_a_killed_control_process_is_reported_and_a_restarted_one_rejoins(graph_
     assert max(abs(m.com_x - new[0].com_x) for m in new) < 0.05
     new_plans = plans[plans_before:]
     assert new_plans and new_plans[0].template_reset, 'the mpc did not plan anew from the new sim'
-    probe.spin_until(lambda: int(latest_diagnostics(diagnostics).get('mpc', {}).get('sim_restarts', 0)) >= 1,
+    probe.spin_until(lambda: int(latest_statuses(diagnostics).get('mpc', {}).get('sim_restarts', 0)) >= 1,
                      30, 'the mpc to count the restart')
     assert planner.proc.poll() is None and restarted.proc.poll() is None

@@ -13,11 +13,12 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from asim_interface.robot_models import template_and_contact
+from asim_ros.config import yaml_parameters
 from asim_sim.balance import RecoveryCriteria
 from asim_ros.messages import stamp_ns
 
 PROBE = f'test_probe_{os.getpid()}'
-TEMPLATE, CONTACT = template_and_contact()
+TEMPLATE, CONTACT = template_and_contact(yaml_parameters('sim')['friction'])
 
 
 def push_after_a_reset(graph_factory, framework: str, body: str, point_z: float, impulse_x: float):

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from asim_msgs.msg import Certificate, JointTorque, MomentumRate, PushEvent, RobotState
-from rclpy.serialization import deserialize_message, serialize_message
 
 from asim_bag import bag
 
@@ -42,22 +41,6 @@ TOPICS = {
     '/asim/joint_torque': 'asim_msgs/msg/JointTorque',
     '/asim/push_event': 'asim_msgs/msg/PushEvent',
 }
-
-
-def cdr(msg) -> bytes:
-    """``serialize_message`` trimmed to the CDR payload (see src/asim_sim/test/test_bag.py: with
-    rmw_fastrtps_cpp the buffer can carry unused bytes after the payload; the recorder stores
-    only the payload, the shortest prefix that rclpy deserializes)."""
-    raw = serialize_message(msg)
-    lo, hi = 5, len(raw)
-    while lo < hi:
-        mid = (lo + hi) // 2
-        try:
-            deserialize_message(raw[:mid], type(msg))
-            hi = mid
-        except Exception:   # noqa: BLE001
-            lo = mid + 1
-    return raw[:lo]
 
 
 def _stamp(stamp, t: float) -> None:
@@ -142,10 +125,10 @@ def write_bag(path: Path, topics=TOPICS, flush_every=None, **replaced) -> dict:
             log = T0 + round(k * DT * 1e9)
             for i, (topic, make) in enumerate(makers.items()):
                 if topic in cids:
-                    w.write(cids[topic], cdr(make(k)), log_time=log + 1000 * i, sequence=k + 1)
+                    w.write(cids[topic], bag.cdr(make(k)), log_time=log + 1000 * i, sequence=k + 1)
                     counts[topic] += 1
             if k in pushes and '/asim/push_event' in cids:
-                w.write(cids['/asim/push_event'], cdr(push_event(*pushes[k])), log_time=log + 9000)
+                w.write(cids['/asim/push_event'], bag.cdr(push_event(*pushes[k])), log_time=log + 9000)
                 counts['/asim/push_event'] += 1
             if flush_every and (k + 1) % flush_every == 0:
                 w.flush()

@@ -274,6 +274,14 @@ def decode_bag(path):
 pytestmark = pytest.mark.skipif(not RECORDER.exists(), reason='workspace not built')
 
 
+def _stop_after_run(recorder, publisher, sig):
+    """Signal the recorder right after the publisher's last message; both must exit cleanly."""
+    recorder.proc.send_signal(sig)
+    assert recorder.wait(60) == 0, recorder.text()
+    publisher.send('exit')
+    assert publisher.wait(30) == 0, publisher.text()
+
+
 def _record_then_stop(tmp_path, sig, n):
     domain = unique_domain()
     bag_path = tmp_path / 'run.mcap'
@@ -286,10 +294,7 @@ def _record_then_stop(tmp_path, sig, n):
         publisher.send('go')
         done = publisher.wait_line('done', 120)
         assert 'acked=True' in done, done
-        recorder.proc.send_signal(sig)           # right after the last message
-        assert recorder.wait(60) == 0, recorder.text()
-        publisher.send('exit')
-        assert publisher.wait(30) == 0, publisher.text()
+        _stop_after_run(recorder, publisher, sig)
     finally:
         recorder.stop()
         publisher.stop()
@@ -384,10 +389,7 @@ def test_recorder_follows_a_best_effort_publisher(tmp_path):
         wait_for_bag(bag_path, all_topics_seen, 60, 'warm-up messages on every topic')
         publisher.send('go')
         publisher.wait_line('done', 60)
-        recorder.proc.send_signal(signal.SIGINT)
-        assert recorder.wait(60) == 0, recorder.text()
-        publisher.send('exit')
-        assert publisher.wait(30) == 0, publisher.text()
+        _stop_after_run(recorder, publisher, signal.SIGINT)
     finally:
         recorder.stop()
         publisher.stop()

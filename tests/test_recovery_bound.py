@@ -20,6 +20,10 @@ from asim_interface.robot_models import template_and_contact  # noqa: E402
 from asim_description import robot  # noqa: E402
 from asim_sim.balance import RecoveryCriteria  # noqa: E402
 from asim_sim.simulation import BalancerSim, SimConfig  # noqa: E402
+from asim_ros.config import yaml_parameters  # noqa: E402
+
+# The sim node's settings from config/sim.yaml; a test changes what it is about.
+SIM_CONFIG = SimConfig.from_parameters(yaml_parameters('sim'))
 
 SCRIPT = ROOT / 'scripts' / 'recovery_bound.py'
 TRUNK = ('link3', (0.0, 0.0, 1.0))
@@ -27,7 +31,7 @@ TRUNK = ('link3', (0.0, 0.0, 1.0))
 
 @pytest.fixture(scope='module')
 def contact():
-    return template_and_contact()[1]
+    return template_and_contact(SIM_CONFIG.friction)[1]
 
 
 def test_symbolic_anchor_matches_pinocchio(contact):
@@ -64,7 +68,7 @@ def test_reference_interpolates_and_holds_after_the_horizon():
 
 
 def test_a_planned_recovery_keeps_its_constraints_and_recovers_on_the_robot(contact):
-    config = SimConfig()
+    config = SIM_CONFIG
     sim = BalancerSim(config)
     push = Push(*TRUNK, 20.0, 0.1)          # 2 N*s, well inside what both controllers recover
     anchor = AnchorModel(push, contact)

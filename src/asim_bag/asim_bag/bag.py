@@ -481,6 +481,31 @@ class BagWriter:
 # Reading
 # --------------------------------------------------------------------------------------------
 
+def cdr(msg) -> bytes:
+    """The CDR bytes of `msg` as the recorder stores them: ``serialize_message`` trimmed to the
+    payload (for writing bags from Python messages).
+
+    With rmw_fastrtps_cpp (these wheels), rmw_serialize reports the *estimated* (maximum) size
+    as the buffer length, so ``serialize_message`` returns the payload followed by unused bytes
+    whenever the estimate is generous (empty float64 sequences, for instance); what goes over
+    the wire, and what the recorder stores, is only the payload. Strict decoders such as rosbags
+    reject the extra bytes, so cut them: the payload is the shortest prefix that rclpy itself
+    deserializes.
+    """
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    raw = serialize_message(msg)
+    lo, hi = 5, len(raw)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        try:
+            deserialize_message(raw[:mid], type(msg))
+            hi = mid
+        except Exception:   # noqa: BLE001  (rclpy raises a plain RuntimeError-like error)
+            lo = mid + 1
+    return raw[:lo]
+
+
 class BagReadError(Exception):
     """The path is not a readable bag (missing, not MCAP, not the ros2 profile, ...)."""
 

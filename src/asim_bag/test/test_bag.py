@@ -12,7 +12,6 @@ import pytest
 import yaml
 from asim_msgs.msg import (Certificate, JointTorque, LipTrajectory, MomentumRate, PushEvent,
                            RobotState)
-from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -24,28 +23,6 @@ from asim_bag import bag
 SEP = '=' * 80
 T0 = 1_700_000_000_000_000_000      # ns, log time of the first message
 STEP = 1_000_000                    # 1 kHz
-
-
-def cdr(msg) -> bytes:
-    """``serialize_message`` trimmed to the CDR payload.
-
-    With rmw_fastrtps_cpp (these wheels), rmw_serialize reports the *estimated* (maximum) size
-    as the buffer length, so ``serialize_message`` returns the payload followed by unused bytes
-    whenever the estimate is generous (empty float64 sequences, for instance); what goes over
-    the wire, and what the recorder stores, is only the payload. Strict decoders such as rosbags
-    reject the extra bytes, so cut them: the payload is the shortest prefix that rclpy itself
-    deserializes.
-    """
-    raw = serialize_message(msg)
-    lo, hi = 5, len(raw)
-    while lo < hi:
-        mid = (lo + hi) // 2
-        try:
-            deserialize_message(raw[:mid], type(msg))
-            hi = mid
-        except Exception:   # noqa: BLE001  (rclpy raises a plain RuntimeError-like error)
-            lo = mid + 1
-    return raw[:lo]
 
 
 # -- messages of every asim message type with values that exercise the encoding ------------------------
@@ -172,7 +149,7 @@ def write_sample_bag(path, n=120, layout='file', compression='zstd', flush_every
         for k in range(n):
             for topic, type_name in TOPICS.items():
                 msg = make_message(type_name, k)
-                data = cdr(msg)
+                data = bag.cdr(msg)
                 w.write(cids[topic], data, log_time=t, publish_time=t - 50_000, sequence=k + 1)
                 written.append((topic, type_name, t, k, msg, data))
                 t += STEP // len(TOPICS)
@@ -456,7 +433,7 @@ def test_extreme_values_survive(tmp_path, asim_typestore):
     path = tmp_path / 'edge.mcap'
     with bag.BagWriter(path) as w:
         cid = w.add_topic('/asim/robot_state', 'asim_msgs/msg/RobotState')
-        w.write(cid, cdr(m), T0)
+        w.write(cid, bag.cdr(m), T0)
     _, got = bag.read_bag(path)
     d = asim_typestore.deserialize_cdr(got[0].data, 'asim_msgs/msg/RobotState')
     assert d.com_x == float('inf') and np.signbit(d.com_z) and d.k == 5e-324

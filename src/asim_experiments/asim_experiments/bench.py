@@ -10,6 +10,7 @@ import os
 import time
 from pathlib import Path
 
+from asim_ros.diagnostics import latest_status
 from asim_ros.messages import ns_from_stamp, stamp_ns
 from asim_ros.messages import seconds as stamp_seconds
 from asim_ros.topics import CLOCK, DIAGNOSTICS, JOINT_STATES, JOINT_TORQUE, LIP_TRAJECTORY, ROBOT_STATE
@@ -75,15 +76,6 @@ def bench_sim(seconds: float, log_dir: Path) -> dict:
     return results
 
 
-def diagnostics_values(messages, name: str) -> dict:
-    """Key/values of the last /diagnostics status of node `name`."""
-    for msg in reversed(messages):
-        for status in msg.status:
-            if status.name == name:
-                return {kv.key: kv.value for kv in status.values}
-    return {}
-
-
 def peak_rss_mb(pid: int) -> float:
     """Peak resident memory (VmHWM) of a running process, MB."""
     for line in Path(f'/proc/{pid}/status').read_text().splitlines():
@@ -140,16 +132,16 @@ def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, ex
         results['mpc_solve_ms_p99'] = round(float(np.percentile(solve, 99)), 3)
         # Plans per second of simulation time: the mpc re-plans on sim time (100 Hz at RTF 1).
         results['mpc_rate_hz'] = round(len(plans) / max(t[-1, 1] - t[0, 1], 1e-9), 1)
-        sim = diagnostics_values(diags, 'sim')
+        sim = latest_status(diags, 'sim')
         for key in ('latency_ms_p50', 'latency_ms_p99', 'late_fraction', 'overruns'):
             if key in sim:
                 results[key if key != 'late_fraction' else 'late_step_fraction'] = float(sim[key])
         for node in ('interface', 'wbc'):
-            values = diagnostics_values(diags, node)
+            values = latest_status(diags, node)
             for q in ('p50', 'p99'):
                 if f'step_ms_{q}' in values:
                     results[f'{node}_step_ms_{q}'] = float(values[f'step_ms_{q}'])
-        interface = diagnostics_values(diags, 'interface')
+        interface = latest_status(diags, 'interface')
         if 'stale_plan' in interface:
             results['stale_plan_steps'] = int(interface['stale_plan'])
         results['fallen'] = sim.get('fallen', 'unknown')

@@ -1,7 +1,7 @@
 """The graph's controllers and the simulator stepped in one process, in lockstep order, without ROS.
 
 The same modules as the nodes (template MPC, interface design, feedback linearization or QP
-tracker, MuJoCo), built from the packages' YAML parameters (asim_ros.params.yaml_parameters, the
+tracker, MuJoCo), built from the packages' YAML parameters (asim_ros.config.yaml_parameters, the
 files scripts/run.sh passes) plus NODE.PARAM=VALUE overrides. Each control period: measure the
 task state from the joints, re-plan on the replanning instants (from the template on the last
 plan, as the mpc node does), compute the torque, step the physics. Used by
@@ -18,7 +18,7 @@ class ClosedLoop:
         from asim_interface.design import design_from_parameters
         from asim_interface.robot_models import template_and_contact
         from asim_mpc.template_mpc import MpcConfig, TemplateMpc
-        from asim_ros.params import yaml_parameters
+        from asim_ros.config import yaml_parameters
         from asim_sim.simulation import BalancerSim, SimConfig
         from asim_wbc.feedback_linearization import FeedbackLinearization
         from asim_wbc.qp_tracker import QpTracker

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 from asim_experiments.harness import ROOT
+from asim_ros.config import yaml_parameters
 from asim_ros.messages import seconds
 from asim_ros.topics import PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE
 
@@ -64,7 +65,7 @@ class Trials:
 
         self.framework = framework
         self.criteria = criteria
-        self.template, self.contact = template_and_contact()     # to judge the trials
+        self.template, self.contact = template_and_contact(yaml_parameters('sim', sets)['friction'])  # judges trials
         extra = [x for s in sets for x in ('--set', s)]
         # Nothing is recorded or watched: no markers either (they would only cost CPU).
         self.graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--no-record',
@@ -281,9 +282,9 @@ def run(args) -> int:
     stop_on_sigterm()
     from asim_interface.robot_models import template_and_contact
     from asim_interface.template import capture_impulse_at_height, capture_impulse_limit
-    from asim_sim.simulation import BalancerSim
+    from asim_sim.simulation import BalancerSim, SimConfig
     from asim_sim.balance import RecoveryCriteria
-    from asim_ros.params import override_errors
+    from asim_ros.config import override_errors
 
     errors = override_errors(args.set, ROOT)
     if errors:
@@ -292,10 +293,11 @@ def run(args) -> int:
     if args.settle is None:
         args.settle = RecoveryCriteria().settle_time
 
-    template, contact = template_and_contact()
+    sim_params = yaml_parameters('sim', args.set)
+    template, contact = template_and_contact(sim_params['friction'])
     j_lip = capture_impulse_limit(template, contact.half_length)
     cases = cases_from(args)
-    nominal = BalancerSim()
+    nominal = BalancerSim(SimConfig.from_parameters(sim_params))
     reason = case_error(nominal, cases)
     if reason:
         print(f'push_sweep.py: error: {reason}', file=sys.stderr)

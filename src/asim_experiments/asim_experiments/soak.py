@@ -46,14 +46,6 @@ def push_gap(rng) -> float:
     return 5.0 + rng.expovariate(1 / 15.0)
 
 
-def latest_status(messages, name: str) -> dict:
-    for msg in reversed(messages):
-        for status in msg.status:
-            if status.name == name:
-                return {kv.key: kv.value for kv in status.values}
-    return {}
-
-
 def soak(args) -> dict:
     """Run the soak in a temporary folder; remove the folder if the run passed, else keep it."""
     work = Path(tempfile.mkdtemp(prefix='asim-soak-'))
@@ -80,7 +72,8 @@ def soak_in(args, work: Path) -> dict:
     from std_srvs.srv import Trigger
 
     from asim_bag.check import completeness
-    from asim_ros.params import yaml_parameters
+    from asim_ros.config import yaml_parameters
+    from asim_ros.diagnostics import latest_status
     from asim_experiments.harness import Graph, Probe
 
     rng = random.Random(args.seed)

@@ -31,7 +31,7 @@ def run_case(case: dict, args, log) -> dict:
     from asim_experiments.recovery_bound import AnchorModel, Push, plan_recovery, replay
     from asim_interface.robot_models import template_and_contact
     from asim_sim.balance import RecoveryCriteria
-    from asim_ros.params import yaml_parameters
+    from asim_ros.config import yaml_parameters
     from asim_sim.simulation import BalancerSim, SimConfig
 
     sim_p, wbc_p = yaml_parameters('sim'), yaml_parameters('wbc')

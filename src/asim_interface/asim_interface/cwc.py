@@ -95,7 +95,7 @@ class ContactParams:
 
 
 def default_contact_params(moving_mass: float, fixed_mass: float, x_heel: float, x_toe: float,
-                           mu: float = 0.2, fixed_com_x: float = 0.0,
+                           mu: float, fixed_com_x: float = 0.0,
                            g: float = 9.81) -> ContactParams:
     """Contact parameters with the project's choice of f_min and momentum-rate box.
 

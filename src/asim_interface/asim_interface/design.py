@@ -18,23 +18,17 @@ from scipy.linalg import expm, solve_continuous_are, solve_continuous_lyapunov, 
 
 from .template import IKDOT, ILX, ILXDOT, IX, STATE_DIM, TASK_INPUT_DIM, LipTemplate
 
-# LQR weights of the interface feedback K, in SI units of e = [x, z, k, l_x, l_z] and of
-# u_task = [k_dot, l_x_dot, l_z_dot]. R = I keeps the momentum rates that K asks for inside
-# friction after pushes: K's l_x gain (1.87 /s here) times the impulse is the l_x_dot asked
-# for at once, and friction (mu * weight = 8.6 N) caps it. Stiffer choices (CoM weights 100
-# or 400) lost contact at smaller pushes in an idealised closed loop with the MPC; softer
-# ones (10) let the CoM drift further. Position errors decay at about 0.9 /s.
-DEFAULT_STATE_WEIGHTS = (25.0, 25.0, 1.0, 1.0, 1.0)
-DEFAULT_INPUT_WEIGHTS = (1.0, 1.0, 1.0)
-# Weight (1/(N*m)^2) of the foot moment that the error feedback adds, n_e = k_dot + h l_x_dot -
-# m g e_x (see ankle_moment_row). Zero gives the plain LQR, whose K leaves angular momentum
-# decoupled (k_dot = -k): the angular momentum a push leaves is unloaded at the toe, and braking
-# the CoM moves the centre of pressure by h l_x_dot / weight on top. A positive weight makes
-# the LQR spend k_dot against h l_x_dot, so that the feedback brakes the CoM harder while the
-# centre of pressure moves less (the hip strategy; angular momentum is stored for a while and
-# returned later). Its value is design_moment_weight in config/interface.yaml; the experiment
-# log (results/push_recovery.md) has what other values do.
-DEFAULT_MOMENT_WEIGHT = 0.3
+# The design's weights are parameters (config/interface.yaml, design_*): the LQR weights of the
+# interface feedback K, in SI units of e = [x, z, k, l_x, l_z] and of u_task = [k_dot, l_x_dot,
+# l_z_dot], and the weight (1/(N*m)^2) of the foot moment that the error feedback adds,
+# n_e = k_dot + h l_x_dot - m g e_x (see ankle_moment_row). A zero moment weight gives the
+# plain LQR, whose K leaves angular momentum decoupled (k_dot = -k): the angular momentum a push
+# leaves is unloaded at the toe, and braking the CoM moves the centre of pressure by
+# h l_x_dot / weight on top. A positive weight makes the LQR spend k_dot against h l_x_dot, so
+# that the feedback brakes the CoM harder while the centre of pressure moves less (the hip
+# strategy; angular momentum is stored for a while and returned later). Input weights of one
+# keep the momentum rates that K asks for inside friction after pushes: K's l_x gain times the
+# impulse is the l_x_dot asked for at once, and friction (mu * weight) caps it.
 # Certify this fraction of the slowest closed-loop decay rate: strictly below it, so that the
 # shifted closed loop stays Hurwitz and M is well conditioned.
 DEFAULT_RATE_FRACTION = 0.9
@@ -195,24 +189,21 @@ def gamma_gain(m: np.ndarray, b1: np.ndarray, r: np.ndarray, p: np.ndarray, b2: 
     return float(np.linalg.norm(root @ (b1 @ r - p @ b2), 2) / lam)
 
 
-def design_interface(template: LipTemplate, lam: float | None = None, state_weights=None,
-                     input_weights=None, moment_weight: float | None = None) -> InterfaceDesign:
+def design_interface(template: LipTemplate, lam: float | None, state_weights, input_weights,
+                     moment_weight: float) -> InterfaceDesign:
     """Build the full design. lam=None certifies DEFAULT_RATE_FRACTION of the decay rate.
 
     K is the LQR gain of the task model for the state and input weights plus moment_weight
-    times the squared foot moment of the correction (ankle_moment_row); moment_weight=None
-    takes DEFAULT_MOMENT_WEIGHT.
+    times the squared foot moment of the correction (ankle_moment_row).
 
     No check is made here (a too large lam still yields a design): call verify_design.
     """
     a1, b1 = template.task_matrices()
     a2, b2 = template.template_matrices()
     p, q, r = matching_maps(template)
-    sw = DEFAULT_STATE_WEIGHTS if state_weights is None else state_weights
-    iw = DEFAULT_INPUT_WEIGHTS if input_weights is None else input_weights
-    mw = DEFAULT_MOMENT_WEIGHT if moment_weight is None else float(moment_weight)
+    mw = float(moment_weight)
     cross = (mw, *ankle_moment_row(template)) if mw != 0.0 else None
-    k = lqr_gain(a1, b1, sw, iw, cross)
+    k = lqr_gain(a1, b1, state_weights, input_weights, cross)
     a_cl = a1 + b1 @ k
     if lam is None:
         lam = DEFAULT_RATE_FRACTION * decay_rate(a_cl)
@@ -224,11 +215,16 @@ def design_interface(template: LipTemplate, lam: float | None = None, state_weig
                            A1=a1, B1=b1, A2=a2, B2=b2)
 
 
+def design_arguments(params) -> dict:
+    """design_interface's keyword arguments from the `design_*` parameters (names as in
+    config/interface.yaml)."""
+    return dict(lam=params['design_decay_rate'], state_weights=params['design_state_weights'],
+                input_weights=params['design_input_weights'], moment_weight=params['design_moment_weight'])
+
+
 def design_from_parameters(template: LipTemplate, params) -> InterfaceDesign:
-    """The verified design from the `design_*` parameters (names as in config/interface.yaml);
-    DesignCheckError if a condition fails."""
-    design = design_interface(template, params['design_decay_rate'], params['design_state_weights'],
-                              params['design_input_weights'], params['design_moment_weight'])
+    """The verified design from the `design_*` parameters; DesignCheckError if a condition fails."""
+    design = design_interface(template, **design_arguments(params))
     verify_design(design)
     return design
 

@@ -5,13 +5,10 @@ from __future__ import annotations
 from .cwc import ContactParams, default_contact_params
 from .template import LipTemplate
 
-# Friction coefficient of the reference setup.
-DEFAULT_MU = 0.2
 
-
-def template_and_contact(mu: float = DEFAULT_MU,
-                         pin_fixed=None) -> tuple[LipTemplate, ContactParams]:
-    """(LipTemplate, ContactParams) of the robot description.
+def template_and_contact(mu: float, pin_fixed=None) -> tuple[LipTemplate, ContactParams]:
+    """(LipTemplate, ContactParams) of the robot description, with friction coefficient `mu`
+    (the robot's `friction`, asim_description/config/robot.yaml).
 
     The template uses the moving mass (link2..link5) and its nominal CoM height; the contact
     parameters add the foot and knob as the fixed mass, with the sole read from the foot box.

@@ -2,6 +2,7 @@
 import pytest
 
 from asim_interface.robot_models import template_and_contact
+from asim_ros.config import yaml_parameters
 
 # Figures that tests show in the terminal summary even when they pass (name -> text).
 FIGURES = pytest.StashKey[dict]()
@@ -15,7 +16,7 @@ def report_figure(request):
 
 @pytest.fixture(scope='module')
 def models():
-    return template_and_contact()
+    return template_and_contact(yaml_parameters('interface')['friction'])
 
 
 @pytest.fixture(scope='module')

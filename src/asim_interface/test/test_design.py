@@ -5,21 +5,33 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import solve_continuous_are
 
 from asim_interface.design import (DEFAULT_RATE_FRACTION, DesignCheckError, InterfaceDesign,
-                                   ankle_moment_row, design_interface, lqr_gain,
+                                   ankle_moment_row, design_arguments, design_interface, lqr_gain,
                                    max_certifiable_rate, verify_design)
 from asim_interface.template import lip_state
+from asim_ros.config import yaml_parameters
+
+
+# The design's parameters from config/interface.yaml; a test changes the one it is about.
+DESIGN_ARGS = design_arguments(yaml_parameters('interface'))
+
+
+def make_design(template, **changes):
+    return design_interface(template, **{**DESIGN_ARGS, **changes})
 
 
 @pytest.fixture(scope='module')
 def design(template):
-    return design_interface(template)
+    return make_design(template)
 
 
-def test_default_design_passes_all_checks(design):
+def test_default_design_passes_all_checks(design, template):
     verify_design(design)
     assert design.gamma_gain == 0.0
-    assert design.lam == pytest.approx(DEFAULT_RATE_FRACTION * max_certifiable_rate(design))
+    assert design.lam == DESIGN_ARGS['lam'] < max_certifiable_rate(design)
     assert np.allclose(design.P, np.eye(5))
+    # Without a rate, the design certifies a fixed fraction of the closed loop's decay rate.
+    unset = make_design(template, lam=None)
+    assert unset.lam == pytest.approx(DEFAULT_RATE_FRACTION * max_certifiable_rate(unset))
 
 
 def test_q_and_r_carry_the_mass(design, template):
@@ -67,7 +79,7 @@ def test_simulation_function_bounds_error_and_decays(design, template):
 
 
 def test_too_large_lambda_fails_a_named_check(template, design):
-    too_fast = design_interface(template, lam=1.5 * max_certifiable_rate(design))
+    too_fast = make_design(template, lam=1.5 * max_certifiable_rate(design))
     with pytest.raises(DesignCheckError, match='lam'):
         verify_design(too_fast)
 
@@ -96,16 +108,16 @@ def test_lyapunov_inequality_violation_is_reported(design):
 
 def test_weights_shape_checked(template):
     with pytest.raises(ValueError):
-        design_interface(template, state_weights=[1.0, 2.0])
+        make_design(template, state_weights=[1.0, 2.0])
 
 
 def test_full_weight_matrix_accepted(template):
-    d = design_interface(template, state_weights=np.diag([25.0, 25.0, 1.0, 1.0, 1.0]))
+    d = make_design(template, state_weights=np.diag([25.0, 25.0, 1.0, 1.0, 1.0]))
     verify_design(d)
 
 
 def test_zero_moment_weight_gives_the_decoupled_lqr(template):
-    d = design_interface(template, moment_weight=0.0)
+    d = make_design(template, moment_weight=0.0)
     verify_design(d)
     # Three independent channels: k_dot regulates k alone.
     assert np.allclose(d.K[0], [0.0, 0.0, -1.0, 0.0, 0.0], atol=1e-9)
@@ -113,14 +125,14 @@ def test_zero_moment_weight_gives_the_decoupled_lqr(template):
 
 
 def test_moment_weight_couples_com_errors_into_k_dot(template):
-    d = design_interface(template, moment_weight=0.3)
+    d = make_design(template, moment_weight=0.3)
     verify_design(d)
     c_e, c_u = ankle_moment_row(template)
     # A push forward leaves l_x > 0: the correction brakes it (l_x_dot < 0) and k_dot > 0
     # takes up part of the moment h l_x_dot, so per newton of braking the CoP moves less
     # than without the weight (where the moment is h l_x_dot exactly).
     e = np.array([0.0, 0.0, 0.0, 4.0, 0.0])
-    plain = design_interface(template, moment_weight=0.0)
+    plain = make_design(template, moment_weight=0.0)
     u, u_plain = d.K @ e, plain.K @ e
     assert u[1] < 0.0 and u[0] > 0.0
     per_newton = abs(c_e @ e + c_u @ u) / abs(u[1])
@@ -150,12 +162,11 @@ def test_cross_term_lqr_matches_the_completed_square(template):
 
 def test_negative_moment_weight_rejected(template):
     with pytest.raises(ValueError):
-        design_interface(template, moment_weight=-1.0)
+        make_design(template, moment_weight=-1.0)
 
 
 def test_design_from_the_yaml_parameters(template):
     from asim_interface.design import design_from_parameters
-    from asim_ros.params import yaml_parameters
     params = yaml_parameters('interface')
     d = design_from_parameters(template, params)
     same = design_interface(template, params['design_decay_rate'], params['design_state_weights'],

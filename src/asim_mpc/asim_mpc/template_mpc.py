@@ -60,41 +60,43 @@ MPC_PARAMETER_FIELDS = ('framework', 'horizon_steps', 'cwc_method', 'cwc_sole_ma
 
 @dataclass(frozen=True)
 class MpcConfig:
-    """Horizon, weights and solver settings of the template MPC (SI units)."""
+    """Horizon, weights and solver settings of the template MPC (SI units). The fields without a
+    value are the mpc node's parameters (config/mpc.yaml, see from_parameters); the others are
+    the solver's fixed settings."""
 
-    horizon_steps: int = 40
-    dt: float = 0.075
-    framework: str = 'proposed'
-    cwc_method: str = 'tight'
+    horizon_steps: int
+    dt: float
+    framework: str
+    cwc_method: str
     # m kept free at the heel and the toe by the CoP rows of the task's CWC (the template's CoP
-    # keeps the whole sole). A smaller cone is still an inner approximation; 0.2 m lifts the
-    # trunk's push limits, but after a push the QP then buys room at the later knots with slack
-    # at the first one (a commanded u_task further outside the exact cone) and thousands of
-    # iterations (results/push_recovery.md).
-    cwc_sole_margin: float = 0.0
+    # keeps the whole sole). A smaller cone is still an inner approximation; a large margin
+    # lifts the trunk's push limits, but after a push the QP then buys room at the later knots
+    # with slack at the first one (a commanded u_task further outside the exact cone) and
+    # thousands of iterations (results/push_recovery.md).
+    cwc_sole_margin: float
     # Stage cost q_x (x - c)^2 + q_l l_x^2 + r_u (u_lip - c)^2, c the support centre; in
-    # 1/m^2, 1/(N s)^2 and 1/m^2. These put the unconstrained LIP loop at about -2.5/s and
+    # 1/m^2, 1/(N s)^2 and 1/m^2. The YAML's put the unconstrained LIP loop at about -2.5/s and
     # -6.7/s: back over the centre within ~2 s without CoP jumps; near capture limits the
     # CoP still saturates (that is decided by the constraints, not the weights).
-    weight_com_x: float = 100.0
-    weight_l_x: float = 1.0
-    weight_u_lip: float = 10.0
+    weight_com_x: float
+    weight_l_x: float
+    weight_u_lip: float
     # Penalty on the contact slack (per knot, as a fraction of the total weight): a linear,
     # exact penalty (it must exceed the contact multipliers, which stay below 1 in ordinary
     # pushes and reach ~1e3 right at the edge of feasibility) plus a quadratic part that
     # keeps the QP strictly convex.
-    slack_weight_linear: float = 1.0e4
-    slack_weight_quadratic: float = 1.0e3
+    slack_weight_linear: float
+    slack_weight_quadratic: float
+    # OSQP tolerances. Variables are scaled to order one, so eps_abs = 1e-4 means 0.1 mm,
+    # 0.1 mm/s and 1e-4 of the weight; eps_rel = 1e-3 halves the iterations after pushes.
+    eps_abs: float
+    eps_rel: float
+    max_iter: int
+    # s; past it the plan falls back to the previous one. 0 disables it (deterministic runs).
+    time_limit: float
     # A slack above this (N) counts as an active (violated) contact constraint; it sits above
     # the solver's accuracy (eps_abs is about 4 mN on contact rows).
     slack_tolerance: float = 5.0e-2
-    # OSQP settings. Variables are scaled to order one, so eps_abs = 1e-4 means 0.1 mm, 0.1 mm/s
-    # and 1e-4 of the weight; eps_rel = 1e-3 halves the iterations after pushes.
-    eps_abs: float = 1.0e-4
-    eps_rel: float = 1.0e-3
-    max_iter: int = 1500
-    # s; past it the plan falls back to the previous one. 0 disables it (deterministic runs).
-    time_limit: float = 0.015
     rho: float = 0.1
     adaptive_rho: bool = True
     check_termination: int = 5
@@ -222,7 +224,7 @@ class TemplateMpc:
     """Receding-horizon planner of the LIP template (see the module docstring)."""
 
     def __init__(self, template: LipTemplate, design: InterfaceDesign | None,
-                 contact: cwc.ContactParams, config: MpcConfig = MpcConfig()):
+                 contact: cwc.ContactParams, config: MpcConfig):
         if contact is None:
             raise ValueError('the MPC needs the contact params: the sole bounds the template CoP')
         self.template = template

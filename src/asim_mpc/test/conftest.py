@@ -1,13 +1,14 @@
 """Shared fixtures of the MPC tests: the balancer's template, design and contact model."""
 import pytest
 
-from asim_interface.design import design_interface, verify_design
+from asim_interface.design import design_from_parameters
 from asim_interface.robot_models import template_and_contact
+from asim_ros.config import yaml_parameters
 
 
 @pytest.fixture(scope='module')
 def models():
-    return template_and_contact()
+    return template_and_contact(yaml_parameters('mpc')['friction'])
 
 
 @pytest.fixture(scope='module')
@@ -22,6 +23,4 @@ def contact(models):
 
 @pytest.fixture(scope='module')
 def design(template):
-    d = design_interface(template)
-    verify_design(d)
-    return d
+    return design_from_parameters(template, yaml_parameters('mpc'))

@@ -8,15 +8,19 @@ from scipy.integrate import solve_ivp
 from asim_interface import cwc
 from asim_interface.template import lip_state
 from asim_mpc.template_mpc import MpcConfig, MpcPlan, TemplateMpc
+from asim_ros.config import yaml_parameters
 
 # Solver accuracy in the test's units (OSQP eps_abs = 1e-4 on order-one variables).
 TOL = 2e-3
 
 
+# The mpc node's configuration from config/mpc.yaml; a test changes what it is about. No
+# wall-clock limit on a solve: what is tested is the solution, whatever the machine's load.
+CONFIG = MpcConfig.from_parameters(yaml_parameters('mpc'), realtime=False)
+
+
 def make(template, design, contact, **config):
-    # No wall-clock limit on a solve: what is tested is the solution, whatever the machine's load.
-    config.setdefault('time_limit', 0.0)
-    return TemplateMpc(template, design, contact, replace(MpcConfig(), **config))
+    return TemplateMpc(template, design, contact, replace(CONFIG, **config))
 
 
 def pushed_task(template, j=2.0, dk=-1.6, dx=0.0):
@@ -30,7 +34,7 @@ def pushed_task(template, j=2.0, dk=-1.6, dx=0.0):
 
 
 def test_default_horizon_is_at_least_a_second():
-    assert MpcConfig().horizon >= 1.0 - 1e-12
+    assert CONFIG.horizon >= 1.0 - 1e-12
 
 
 def test_proposed_plan_satisfies_its_constraints(template, design, contact):
@@ -209,9 +213,9 @@ def test_inputs_checked(template, design, contact):
     with pytest.raises(ValueError):
         mpc.solve(np.zeros(3), template.rest_state(), 0.0)
     with pytest.raises(ValueError):
-        MpcConfig(framework='other')
+        replace(CONFIG, framework='other')
     with pytest.raises(ValueError):
-        TemplateMpc(template, None, contact, MpcConfig())
+        TemplateMpc(template, None, contact, CONFIG)
 
 
 def test_plan_after_a_hard_push_keeps_the_template_cop_on_the_sole(template, design, contact):
@@ -229,8 +233,6 @@ def test_plan_after_a_hard_push_keeps_the_template_cop_on_the_sole(template, des
 
 
 def test_config_from_the_yaml_parameters():
-    from asim_mpc.template_mpc import MpcConfig
-    from asim_ros.params import yaml_parameters
     params = yaml_parameters('mpc')
     lockstep = MpcConfig.from_parameters(params, realtime=False)
     assert lockstep.dt == params['knot_dt'] and lockstep.horizon_steps == params['horizon_steps']
@@ -271,4 +273,4 @@ def test_the_task_cop_keeps_the_sole_margin_and_the_template_the_whole_sole(temp
 
 def test_sole_margin_is_checked():
     with pytest.raises(ValueError, match='cwc_sole_margin'):
-        MpcConfig(cwc_sole_margin=0.5)
+        replace(CONFIG, cwc_sole_margin=0.5)

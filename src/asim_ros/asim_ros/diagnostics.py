@@ -68,3 +68,20 @@ class Diagnostics:
 
 def timer_values(prefix: str, timer: StepTimer) -> dict[str, float]:
     return {f'{prefix}_ms_{k}': v for k, v in timer.percentiles().items()}
+
+
+def latest_statuses(arrays) -> dict[str, dict]:
+    """node name -> {'level', 'message', key: value} of its newest status in `arrays`, a list of
+    received /diagnostics messages (oldest first)."""
+    out = {}
+    for array in arrays:
+        for status in array.status:
+            values = {kv.key: kv.value for kv in status.values}
+            level = int.from_bytes(status.level, 'little') if isinstance(status.level, bytes) else int(status.level)
+            out[status.name] = dict(values, level=level, message=status.message)
+    return out
+
+
+def latest_status(arrays, name: str) -> dict:
+    """The newest status of node `name` as latest_statuses gives it ({} before it reported)."""
+    return latest_statuses(arrays).get(name, {})

@@ -1,8 +1,8 @@
 """The one table of the asim graph: its nodes, where each lives, what it reads, how it runs.
 
 scripts/run.sh asks this module which processes to start and with which parameter files
-(``python -m asim_ros.graph``); the container loads node classes from it; the parameter check
-and the ROS-free closed loop read the same files through it.
+(``python -m asim_ros.graph``); the container loads node classes from it; asim_ros.config reads
+the parameter files it names. Plain Python: no ROS import.
 """
 from __future__ import annotations
 
@@ -48,26 +48,6 @@ CONTAINER = ('asim_ros', 'container')
 RUN_PARAMETERS = ('framework', 'mode', 'use_sim_time')
 
 
-def config_file(package: str, name: str, source_root: Path | None = None) -> Path:
-    """Path of `config/<name>.yaml` of an asim package: in the checkout at `source_root` (the
-    files scripts/run.sh passes), else installed, else in the source tree of this module."""
-    if source_root is not None:
-        return Path(source_root) / 'src' / package / 'config' / f'{name}.yaml'
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        path = Path(get_package_share_directory(package)) / 'config' / f'{name}.yaml'
-        if path.exists():
-            return path
-    except Exception:  # noqa: BLE001 - not installed: the source tree
-        pass
-    return Path(__file__).resolve().parents[2] / package / 'config' / f'{name}.yaml'
-
-
-def parameter_files(node: str, source_root: Path | None = None) -> list[Path]:
-    """The YAML files `node` is started with, in order (later ones win)."""
-    return [config_file(package, name, source_root) for package, name in NODES[node].configs]
-
-
 def nodes_of(framework: str, markers: bool = True, record: bool = True, only: str = '') -> list[str]:
     """The nodes run.sh starts: the framework's graph and the tools, or exactly `only`."""
     if only:
@@ -108,6 +88,8 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f'run.sh: {exc}', file=sys.stderr)
         return 2
+    from asim_ros.config import parameter_files
+
     for node in nodes:
         print('\t'.join(['node', node, *map(str, parameter_files(node, args.root))]))
     for key, role, package, executable, members in processes(nodes, args.compose):

@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from asim_ros.params import main, override_error, yaml_parameters
+from asim_ros.config import main, override_error, yaml_parameters
 from asim_sim.simulation import SimConfig
 
 

@@ -16,8 +16,8 @@ class FallThresholds:
     - the moving CoM drops below `min_com_height_ratio` x its nominal height.
     """
 
-    max_foot_tilt: float = math.radians(5.0)
-    min_com_height_ratio: float = 0.75
+    max_foot_tilt: float            # sim.yaml: fall_max_foot_tilt_deg
+    min_com_height_ratio: float     # sim.yaml: fall_min_com_height_ratio
 
     def __post_init__(self):
         if not (0.0 < self.max_foot_tilt < math.pi / 2):

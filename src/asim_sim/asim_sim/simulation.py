@@ -7,7 +7,7 @@ so state, CoM, momentum and contact wrench all refer to the same instant.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -21,14 +21,16 @@ MAX_PUSH_LEAD = 60.0
 
 @dataclass
 class SimConfig:
-    physics_dt: float = 0.001
-    control_period: float = 0.001
-    friction: float = 0.2
-    torque_limit: float = 50.0
-    initial_posture: tuple = robot.NOMINAL_POSTURE
-    max_push_force: float = 1000.0
-    max_push_duration: float = 5.0
-    thresholds: FallThresholds = field(default_factory=FallThresholds)
+    """The simulation's settings: the sim node's parameters (config/sim.yaml, with friction and
+    torque limit from the robot's config/robot.yaml), see from_parameters."""
+    physics_dt: float
+    control_period: float
+    friction: float
+    torque_limit: float
+    initial_posture: tuple
+    max_push_force: float
+    max_push_duration: float
+    thresholds: FallThresholds
 
     def __post_init__(self):
         checks = {
@@ -102,8 +104,8 @@ class GroundTruth:
 class BalancerSim:
     """The free-foot balancer in MuJoCo with pushes and ground-truth reporting."""
 
-    def __init__(self, config: SimConfig | None = None):
-        self.config = config or SimConfig()
+    def __init__(self, config: SimConfig):
+        self.config = config
         self.model = robot.load_mujoco(friction=self.config.friction, timestep=self.config.physics_dt)
         lim = self.config.torque_limit
         self.model.actuator_ctrlrange[:] = [-lim, lim]

@@ -1,17 +1,23 @@
 """The ROS-free simulation core: pushes, torque clamping, ground truth and fall detection."""
 import math
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from asim_description import robot
-from asim_sim.balance import FallThresholds, RecoveryCriteria
+from asim_sim.balance import RecoveryCriteria
 from asim_sim.simulation import BalancerSim, SimConfig
+from asim_ros.config import yaml_parameters
+
+# The sim node's settings from config/sim.yaml; a test changes what it is about.
+SIM_CONFIG = SimConfig.from_parameters(yaml_parameters('sim'))
 
 
 @pytest.fixture
 def sim():
-    return BalancerSim(SimConfig(friction=1.0))
+    return BalancerSim(replace(SIM_CONFIG, friction=1.0))
 
 
 def test_initial_state_rests_on_a_loaded_sole(sim):
@@ -55,13 +61,13 @@ def test_push_lasts_its_duration_and_moves_the_robot(sim):
 
 
 def test_fall_thresholds():
-    th = FallThresholds()
+    th = SIM_CONFIG.thresholds
     assert th.fall_reason(0.0, 1.9, 1.9, None) == ''
     assert 'tilted' in th.fall_reason(math.radians(6), 1.9, 1.9, None)
     assert 'touched' in th.fall_reason(0.0, 1.9, 1.9, 'link4')
     assert 'dropped' in th.fall_reason(0.0, 1.0, 1.9, None)
     with pytest.raises(ValueError):
-        FallThresholds(max_foot_tilt=-1.0)
+        replace(th, max_foot_tilt=-1.0)
 
 
 def test_recovery_criteria_with_and_without_a_flat_sole():
@@ -81,7 +87,7 @@ def test_recovery_criteria_with_and_without_a_flat_sole():
 
 
 def test_recovery_criteria_read_the_simulators_ground_truth():
-    sim = BalancerSim()
+    sim = BalancerSim(SIM_CONFIG)
     truths = []
     for _ in range(50):
         sim.step(np.zeros(4))        # no torque: the robot starts to fall, not yet fallen
@@ -112,6 +118,6 @@ def test_uncontrolled_robot_falls_and_reset_restores(sim):
 
 def test_bad_configuration_is_refused():
     with pytest.raises(ValueError, match='control_period'):
-        SimConfig(physics_dt=0.001, control_period=0.0015)
+        replace(SIM_CONFIG, physics_dt=0.001, control_period=0.0015)
     with pytest.raises(ValueError, match='friction'):
-        SimConfig(friction=-0.1)
+        replace(SIM_CONFIG, friction=-0.1)

@@ -3,12 +3,18 @@ the CoM, CoP, support polygon, the template and pushes (ROS-free)."""
 import math
 from types import SimpleNamespace
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from asim_viz import markers as mk
 from asim_description import robot
 from asim_sim.simulation import BalancerSim, SimConfig
+from asim_ros.config import yaml_parameters
+
+# The sim node's settings from config/sim.yaml; a test changes what it is about.
+SIM_CONFIG = SimConfig.from_parameters(yaml_parameters('sim'))
 
 NS = mk.NS
 
@@ -53,7 +59,7 @@ def kin():
 @pytest.fixture(scope='module')
 def pushed_sim():
     """A sim some time into a push, with the trunk bent and the foot tilted a little."""
-    sim = BalancerSim(SimConfig(initial_posture=(0.1, -0.2, -0.6, 0.9)))
+    sim = BalancerSim(replace(SIM_CONFIG, initial_posture=(0.1, -0.2, -0.6, 0.9)))
     sim.start_push('link3', [30.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.2)
     for _ in range(150):
         sim.step(np.zeros(4))
@@ -84,7 +90,7 @@ def test_robot_posed_from_a_recorded_state_matches_the_simulation(kin, pushed_si
 
 
 def test_standing_robot_markers(kin):
-    sim = BalancerSim()
+    sim = BalancerSim(SIM_CONFIG)
     specs = mk.build_markers(kin, mk.StateView.from_msg(state_msg(sim, 0)))
     links = by_ns(specs, 'links')
     assert len(links) == len(robot.BODIES)            # one box per body (foot sole, knob, 4 links)
@@ -108,7 +114,7 @@ def test_standing_robot_markers(kin):
 
 
 def test_no_cop_without_contact_and_tinted_links_when_fallen(kin):
-    sim = BalancerSim()
+    sim = BalancerSim(SIM_CONFIG)
     state = mk.StateView.from_msg(state_msg(sim, 0, cop_x=float('nan'), in_contact=False, fallen=True))
     specs = mk.build_markers(kin, state)
     assert not by_ns(specs, 'cop')
@@ -118,7 +124,7 @@ def test_no_cop_without_contact_and_tinted_links_when_fallen(kin):
 
 
 def test_state_that_cannot_be_drawn_is_rejected():
-    sim = BalancerSim()
+    sim = BalancerSim(SIM_CONFIG)
     with pytest.raises(ValueError):
         mk.StateView.from_msg(state_msg(sim, 0, joint_position=[0.0, 0.0]))
     with pytest.raises(ValueError):
@@ -150,7 +156,7 @@ def test_inconsistent_plans_are_rejected(changes):
 
 
 def test_template_markers_and_plan_ahead(kin):
-    sim = BalancerSim()
+    sim = BalancerSim(SIM_CONFIG)
     plan = mk.PlanView.from_msg(plan_msg(t_ns=0))
     state = mk.StateView.from_msg(state_msg(sim, 100_000_000))    # 2.5 knots into the plan
     specs = mk.build_markers(kin, state, plan)
@@ -178,7 +184,7 @@ def test_latest_plan_by_time_and_episode():
 
 
 def test_push_arrow_ends_at_the_point_of_application(kin):
-    sim = BalancerSim()
+    sim = BalancerSim(SIM_CONFIG)
     t0 = NS
     push = mk.PushView.from_msg(push_msg(t0, fx=40.0))
     assert push.impulse == pytest.approx(4.0)
@@ -222,7 +228,7 @@ def test_ros_markers_from_descriptions(kin):
     from asim_viz.markers_node import marker_array
     from builtin_interfaces.msg import Time
 
-    sim = BalancerSim(SimConfig(initial_posture=(0.3, 0.0, -0.78, 0.78)))
+    sim = BalancerSim(replace(SIM_CONFIG, initial_posture=(0.3, 0.0, -0.78, 0.78)))
     specs = mk.build_markers(kin, mk.StateView.from_msg(state_msg(sim, 0)),
                              mk.PlanView.from_msg(plan_msg()), [mk.PushView.from_msg(push_msg(0))],
                              caption='proposed')

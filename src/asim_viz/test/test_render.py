@@ -88,9 +88,10 @@ RENDER_ONE = textwrap.dedent('''
     import numpy as np
     from asim_viz import markers as mk
     from asim_viz import render as rd
-    from asim_sim.simulation import BalancerSim
+    from asim_ros.config import yaml_parameters
+    from asim_sim.simulation import BalancerSim, SimConfig
     rd.choose_gl_backend()
-    sim = BalancerSim()
+    sim = BalancerSim(SimConfig.from_parameters(yaml_parameters('sim')))
     gt = sim.ground_truth()
     state = mk.StateView(stamp_ns=10**9, foot=tuple(gt.foot), joints=tuple(sim.joint_positions()),
                          com=tuple(gt.com), cop_x=gt.cop_x, in_contact=True, fallen=False, episode=0)

@@ -171,7 +171,7 @@ class QpTracker:
         self,
         model: pin.Model | None = None,
         *,
-        contact: ContactParams | None = None,
+        contact: ContactParams,
         torque_limit=None,
         kp_com=DEFAULT_KP_COM,
         kd_com=DEFAULT_KD_COM,
@@ -202,9 +202,6 @@ class QpTracker:
         self.mass = self.fl.mass
         self.joint_damping = self.fl.joint_damping
         self.torque_limit = self.fl.torque_limit
-        if contact is None:
-            from asim_interface.robot_models import template_and_contact
-            contact = template_and_contact(pin_fixed=self.model)[1]
         if abs(contact.moving_mass - self.mass) > 1e-9 * self.mass:
             raise ValueError(f'contact.moving_mass {contact.moving_mass} differs from the '
                              f'model moving mass {self.mass}')

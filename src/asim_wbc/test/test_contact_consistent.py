@@ -8,8 +8,9 @@ import pinocchio as pin
 import pytest
 
 from asim_interface import cwc
-from asim_interface.design import design_interface
+from asim_interface.design import design_from_parameters
 from asim_interface.robot_models import template_and_contact
+from asim_ros.config import yaml_parameters
 from asim_interface.template import IX, IZ
 from asim_description import robot
 from asim_wbc.contact_consistent import STAGES, AnchorResult, ContactConsistentAnchor
@@ -22,8 +23,8 @@ RNG_SEED = 20261216
 
 @pytest.fixture(scope='module')
 def setup():
-    template, contact = template_and_contact()
-    design = design_interface(template)
+    template, contact = template_and_contact(yaml_parameters('wbc')['friction'])
+    design = design_from_parameters(template, yaml_parameters('interface'))
     anchor = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT,
                                      max_template_change=1.0)
     return template, contact, design, anchor

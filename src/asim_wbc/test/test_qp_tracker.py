@@ -14,6 +14,7 @@ from scipy.optimize import linprog
 from asim_interface import cwc
 from asim_interface.centroidal import CentroidalModel
 from asim_interface.robot_models import template_and_contact
+from asim_ros.config import yaml_parameters
 from asim_description import robot
 from asim_wbc.feedback_linearization import FeedbackLinearization
 from asim_wbc.qp_tracker import QpTracker, QpTrackerResult
@@ -26,6 +27,8 @@ TORQUE_LIMIT = 50.0
 U_TOL = 2e-3
 CWC_TOL = 1e-6
 
+FRICTION = yaml_parameters('wbc')['friction']   # the robot's (config/robot.yaml)
+
 
 @pytest.fixture(scope='module')
 def model():
@@ -34,7 +37,7 @@ def model():
 
 @pytest.fixture(scope='module')
 def contact(model):
-    return template_and_contact(pin_fixed=model)[1]
+    return template_and_contact(FRICTION, pin_fixed=model)[1]
 
 
 @pytest.fixture(scope='module')
@@ -219,7 +222,7 @@ def test_inputs_are_checked(tracker, model):
     with pytest.raises(ValueError):
         tracker.compute(NOMINAL, np.zeros(4), np.nan, 0.0, 0.0)
     # Contact parameters of another robot: the mass bookkeeping would not match.
-    other_mass = dataclasses.replace(template_and_contact(pin_fixed=model)[1], moving_mass=5.0)
+    other_mass = dataclasses.replace(template_and_contact(FRICTION, pin_fixed=model)[1], moving_mass=5.0)
     with pytest.raises(ValueError):
         QpTracker(model, contact=other_mass)
 
@@ -288,7 +291,7 @@ def test_friction_binds_first_in_a_larger_push(tracker):
 
 
 def test_controllers_from_the_yaml_parameters():
-    from asim_ros.params import yaml_parameters
+    from asim_ros.config import yaml_parameters
     params = yaml_parameters('wbc')
     fl = FeedbackLinearization.from_parameters(params)
     np.testing.assert_array_equal(fl.torque_limit, params['torque_limit'])
