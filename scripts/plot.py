@@ -20,8 +20,9 @@ Writes into DIR (default: <bag stem>_plots/ next to the bag):
 
 After a fall the figures end AFTER_FALL_S past it, with the axes of the standing part.
 
-Pushes (/asim/push_event) are shaded on every figure, with their impulse in the legend. Time is
-simulation time (header stamps), in seconds.
+Pushes (/asim/push_event) are shaded on every figure, with their impulse in the legend, and so
+are the stretches the recorder marked as recorded late or lost (/asim/recording_gaps, listed in
+summary.json as recording_gaps). Time is simulation time (header stamps), in seconds.
 
 A figure whose topic is not in the bag (a standard-framework run has no /asim/certificate) is
 skipped and the summary says why. A bag cut short (recorder killed) is plotted as far as it can

@@ -13,11 +13,12 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
 
 import pytest
 
 from asim_experiments import multihost
-from asim_experiments.harness import Graph, unique_domain_id
+from asim_experiments.harness import ROOT, Graph, unique_domain_id
 
 REASON = multihost.unavailable()
 pytestmark = pytest.mark.skipif(bool(REASON), reason=f'two test hosts cannot be made here: {REASON}')
@@ -137,6 +138,17 @@ def test_a_cut_link_holds_the_template_on_host_a_and_the_mpc_rejoins(link, tmp_p
     assert late, figures['recording_gaps']
     assert late[0].max_delay_s > 1.0
     assert abs(late[0].from_stamp_ns / 1e9 - cut['at_sim_s']) < 0.5
+    # ... and the tools see it: plot.py lists it in its summary, replay names it first.
+    plot = subprocess.run([str(ROOT / 'scripts' / 'plot.py'), str(run.bag), '-o', str(tmp_path / 'plots')],
+                          capture_output=True, text=True, timeout=300)
+    assert plot.returncode == 0, plot.stdout + plot.stderr
+    summary = json.loads((tmp_path / 'plots' / 'summary.json').read_text())
+    assert any(g['topic'] == '/joint_states' and g['kind'] == 'late' for g in summary['recording_gaps'])
+    replay = subprocess.run([str(ROOT / 'scripts' / 'replay.sh'), str(run.bag), '--topics', '/asim/recording_gaps',
+                             '--no-clock', '--delay', '0', '--rate', '20', '--quiet'],
+                            capture_output=True, text=True, timeout=300)
+    assert replay.returncode == 0, replay.stdout + replay.stderr
+    assert 'recording gap' in replay.stderr and '/joint_states' in replay.stderr, replay.stderr
 
 
 def test_a_thin_link_leaves_control_on_time_and_the_recorder_says_it_fell_behind(link, tmp_path):
