@@ -137,6 +137,7 @@ def test_a_cut_link_holds_the_template_on_host_a_and_the_mpc_rejoins(link, tmp_p
     late = [g for g in multihost.recording_gaps_of(run) if g.kind == 'late' and g.topic == '/joint_states']
     assert late, figures['recording_gaps']
     assert late[0].max_delay_s > 1.0
+    assert cut['recorder_silent_s_max'] > 0.5 or cut['recorder_behind_s_max'] > 0.5, cut
     assert abs(late[0].from_stamp_ns / 1e9 - cut['at_sim_s']) < 0.5
     # ... and the tools see it: plot.py lists it in its summary, replay names it first.
     plot = subprocess.run([str(ROOT / 'scripts' / 'plot.py'), str(run.bag), '-o', str(tmp_path / 'plots')],
@@ -166,7 +167,8 @@ def test_a_thin_link_leaves_control_on_time_and_the_recorder_says_it_fell_behind
     assert thin['sim_late'] == 0
     assert thin['sim_rtf_min'] > 0.5, thin
     assert not figures['fallen']
-    assert thin['recorder_behind_s_max'] > 0.5, thin     # its /diagnostics said so while behind
+    # Its /diagnostics said so while it happened: behind, or nothing arriving at all.
+    assert max(thin['recorder_behind_s_max'], thin['recorder_silent_s_max']) > 0.5, thin
     assert any(g.kind in ('late', 'lost') for g in multihost.recording_gaps_of(run)), figures['recording_gaps']
 
 

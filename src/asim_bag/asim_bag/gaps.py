@@ -64,13 +64,15 @@ class _Episode:
 
 
 class _State:
-    __slots__ = ('min_delay', 'late', 'lost', 'last_stamp')
+    __slots__ = ('min_delay', 'late', 'lost', 'last_stamp', 'last_recv', 'interval')
 
-    def __init__(self, delay):
+    def __init__(self, delay, recv):
         self.min_delay = delay
         self.late: Optional[_Episode] = None
         self.lost: Optional[_Episode] = None
         self.last_stamp: Optional[int] = None
+        self.last_recv = recv
+        self.interval = None          # smoothed time between receptions (ns)
 
 
 class GapTracker:
@@ -88,7 +90,11 @@ class GapTracker:
         delay = recv - sent
         state = self._topics.get(topic)
         if state is None:
-            state = self._topics[topic] = _State(delay)
+            state = self._topics[topic] = _State(delay, recv)
+        else:
+            gap = recv - state.last_recv
+            state.interval = gap if state.interval is None else 0.9 * state.interval + 0.1 * gap
+            state.last_recv = recv
         if delay < state.min_delay:
             state.min_delay = delay
         excess = delay - state.min_delay
@@ -133,6 +139,14 @@ class GapTracker:
     def lagging(self) -> Dict[str, float]:
         """Topics late right now, with how late (s) at most so far."""
         return {t: s.late.max_excess / 1e9 for t, s in self._topics.items() if s.late is not None}
+
+    def silent(self, now_ns: int) -> Dict[str, float]:
+        """Topics that came steadily (ten or more messages per threshold) and from which nothing
+        has arrived for more than the threshold, with how long (s): what a cut link looks like
+        while it lasts, before anything arrives late."""
+        return {t: (now_ns - s.last_recv) / 1e9 for t, s in self._topics.items()
+                if s.interval is not None and s.interval < self.threshold_ns / 10
+                and now_ns - s.last_recv > self.threshold_ns}
 
     def finish(self) -> List[Gap]:
         """Records of the episodes still open when the recording ends."""

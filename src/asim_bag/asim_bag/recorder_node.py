@@ -294,12 +294,16 @@ class Recorder:
     def report(self):
         """Status for /diagnostics: the bag, the messages written, and any publisher gaps."""
         counts, gaps = self.counts(), self.gaps()
-        lagging = self.gap_tracker.lagging()
+        lagging, silent = self.gap_tracker.lagging(), self.gap_tracker.silent(time.time_ns())
         values = {'messages': sum(counts.values()), 'topics': len(counts), 'missing': sum(gaps.values()),
-                  'gap_records': len(self.gap_tracker.written), 'behind_s': round(max(lagging.values(), default=0.0), 3)}
+                  'gap_records': len(self.gap_tracker.written), 'behind_s': round(max(lagging.values(), default=0.0), 3),
+                  'silent_s': round(max(silent.values(), default=0.0), 3)}
         if lagging:
             return WARN, (f'writing {self.writer.bag_path}; behind by up to {values["behind_s"]:.1f} s on '
                           f'{", ".join(sorted(lagging))}'), values
+        if silent:
+            return WARN, (f'writing {self.writer.bag_path}; nothing received for {values["silent_s"]:.1f} s on '
+                          f'{", ".join(sorted(silent))}'), values
         if gaps:
             return WARN, f'writing {self.writer.bag_path}; messages lost on {", ".join(sorted(gaps))}', values
         return OK, f'writing {self.writer.bag_path}', values

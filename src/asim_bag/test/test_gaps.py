@@ -76,3 +76,12 @@ def test_records_go_through_the_bag_message_unchanged():
     msg = gaps.to_message(gap)
     assert msg.status[0].name == '/asim/robot_state' and msg.header.stamp.sec == 4
     assert gaps.from_message(msg) == [gap]
+
+
+def test_a_steady_topic_that_stops_arriving_is_silent_until_it_comes_again():
+    tracker = gaps.GapTracker(threshold=0.5)
+    feed(tracker, steady(0, 1000))
+    assert tracker.silent(1400 * MS) == {}
+    assert abs(tracker.silent(3001 * MS)['/joint_states'] - 2.0) < 0.01
+    feed(tracker, steady(3000, 3010, delay_ms=1))
+    assert tracker.silent(3011 * MS) == {}

@@ -561,7 +561,14 @@ def figures(run: SplitRun) -> dict:
     if sims:
         last = sims[-1]
         out['sim'] = {k: last.get(k) for k in ('steps', 'late', 'missing', 'overruns', 'late_fraction')}
-    recorder = [values for name, _, _, values in run.diagnostics if name == 'recorder']
+    # The recorder's own statuses, as it recorded them (what it said while it happened).
+    from diagnostic_msgs.msg import DiagnosticArray
+    recorder = []
+    for m in BagReader(run.bag).messages(topics=[topics.DIAGNOSTICS]):
+        for status in deserialize_message(m.data, DiagnosticArray).status:
+            if status.name == 'recorder':
+                recorder.append(dict({kv.key: kv.value for kv in status.values}, message=status.message,
+                                     log_ns=m.log_time))
     events = []
     for e in run.events:
         if e.kind == 'mark':
@@ -596,8 +603,12 @@ def figures(run: SplitRun) -> dict:
                     d = delays.setdefault(m.topic, 0.0)
                     delays[m.topic] = max(d, (m.log_time - m.publish_time) / 1e9)
             item['max_delay_at_recorder_s'] = {t: round(v, 2) for t, v in sorted(delays.items())}
-            item['recorder_behind_s_max'] = max((float(v.get('behind_s', 0)) for v in recorder), default=0.0)
-            item['recorder_missing'] = max((int(v.get('missing', 0)) for v in recorder), default=0)
+            said = [v for v in recorder if v['log_ns'] >= e.wall_start_ns]
+            item['recorder_behind_s_max'] = max((float(v.get('behind_s', 0)) for v in said), default=0.0)
+            item['recorder_silent_s_max'] = max((float(v.get('silent_s', 0)) for v in said), default=0.0)
+            item['recorder_said'] = sorted({v['message'].split('; ', 1)[1].split(' on ')[0] for v in said
+                                            if '; ' in v['message']})
+            item['recorder_missing'] = max((int(v.get('missing', 0)) for v in said), default=0)
         events.append(item)
     out['events'] = events
     return out
