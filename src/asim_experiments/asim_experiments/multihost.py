@@ -603,7 +603,7 @@ def figures(run: SplitRun) -> dict:
                     d = delays.setdefault(m.topic, 0.0)
                     delays[m.topic] = max(d, (m.log_time - m.publish_time) / 1e9)
             item['max_delay_at_recorder_s'] = {t: round(v, 2) for t, v in sorted(delays.items())}
-            said = [v for v in recorder if v['log_ns'] >= e.wall_start_ns]
+            said = [v for v in recorder if e.wall_start_ns <= v['log_ns'] <= e.wall_end_ns + 2_000_000_000]
             item['recorder_behind_s_max'] = max((float(v.get('behind_s', 0)) for v in said), default=0.0)
             item['recorder_silent_s_max'] = max((float(v.get('silent_s', 0)) for v in said), default=0.0)
             item['recorder_said'] = sorted({v['message'].split('; ', 1)[1].split(' on ')[0] for v in said
