@@ -274,9 +274,9 @@ def test_malformed_messages_on_every_topic_are_dropped_and_counted(graph_factory
     assert stamp_ns(states[-1]) >= 3.99e9
     assert max(abs(m.com_x - states[0].com_x) for m in states) < 0.02
     diag = latest_statuses(diagnostics)
-    # Every node counted what it dropped (one torque per round; the last diagnostics may
-    # predate the last rounds, and one in ten robot states is read by the mpc).
-    assert int(diag['sim']['dropped_torques']) > rounds // 2
+    # Every node counted what it dropped (the sim's lockstep queue keeps four torques, so a
+    # burst between two steps pushes some out unread; one in ten robot states is read by the mpc).
+    assert int(diag['sim']['dropped_torques']) > 10
     assert int(diag['sim']['missing']) == 0        # and no real answer was pushed out by them
     for node in ('mpc', 'interface', 'wbc'):
         assert int(diag[node]['dropped']) > 10, (node, diag[node])

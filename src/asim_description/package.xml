@@ -8,7 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>mujoco</exec_depend>
+  <exec_depend>python3-mujoco-pip</exec_depend>
   <exec_depend>pinocchio</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -19,7 +19,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>casadi</exec_depend>
+  <exec_depend>python3-casadi-pip</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

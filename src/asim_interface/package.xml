@@ -15,6 +15,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

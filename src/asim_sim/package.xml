@@ -19,7 +19,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>mujoco</exec_depend>
+  <exec_depend>python3-mujoco-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -12,10 +12,14 @@
   <exec_depend>asim_ros</exec_depend>
   <exec_depend>asim_description</exec_depend>
   <exec_depend>asim_interface</exec_depend>
+  <exec_depend>asim_bag</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>mujoco</exec_depend>
+  <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <exec_depend>python3-av-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

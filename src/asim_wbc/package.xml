@@ -15,6 +15,11 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-osqp-pip</exec_depend>
+  <exec_depend>python3-daqp-pip</exec_depend>
+  <exec_depend>python3-proxsuite-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

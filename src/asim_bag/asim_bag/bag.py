@@ -47,7 +47,6 @@ such an end loses.
 from __future__ import annotations
 
 import datetime as _dt
-import io
 import json
 import os
 import re
@@ -58,10 +57,9 @@ from pathlib import Path
 from typing import Dict, Iterable, Iterator, List, Mapping, Optional, Sequence, Tuple
 
 import yaml
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
-from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema, Statistics
+from mcap.exceptions import EndOfFile, McapError
+from mcap.records import Channel, Footer, Header, Message, Metadata, Schema, Statistics
+from mcap.stream_reader import StreamReader
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType
 from mcap.writer import Writer as _McapWriter
 
@@ -614,12 +612,15 @@ def _bag_files(path: Path) -> List[Path]:
     return files   # a directory bag whose writer never closed it (no metadata.yaml yet)
 
 
-_OPCODE_NAMES = {int(op): op.name.lower() for op in Opcode}
+# What the reader hands on: the records a bag's messages and summary are made of.
+_KEPT = (Message, Schema, Channel, Metadata, Header, Statistics)
 
 
 def _records(path: Path, state: _ScanState) -> Iterator[object]:
-    """Top-level records of one MCAP file in file order, chunks opened into their records.
-    Stops at the footer, or at the first incomplete or damaged record (then ``state`` says so)."""
+    """Top-level records of one MCAP file in file order, chunks opened into their records (the
+    mcap package's StreamReader, CRCs checked). It raises at a cut or a damaged record; here that
+    ends the file and ``state`` says where and why, so a recorder killed mid-write still yields
+    everything before the cut."""
     try:
         f = open(path, 'rb')
     except OSError as exc:
@@ -633,87 +634,22 @@ def _records(path: Path, state: _ScanState) -> Iterator[object]:
                 state.problem = f'{path.name}: file is {size} bytes, cut before the MCAP header'
                 return
             raise BagReadError(f'{path}: not an MCAP file')
-        pos = 8
-        while True:
-            head = f.read(9)
-            if len(head) < 9:
-                state.truncated = True
-                state.problem = (f'{path.name}: ends at byte {size} without the MCAP footer '
-                                 f'(the writer did not close it)' if not head else
-                                 f'{path.name}: record header cut at byte {pos}')
-                return
-            opcode, length = struct.unpack('<BQ', head)
-            if pos + 9 + length > size:
-                name = _OPCODE_NAMES.get(opcode, f'opcode {opcode}')
-                state.truncated = True
-                state.problem = (f'{path.name}: {name} record at byte {pos} is cut '
-                                 f'({size - pos - 9} of {length} bytes present)')
-                return
-            body = f.read(length)
-            pos += 9 + length
-            stream = ReadDataStream(io.BytesIO(body))
-            try:
-                if opcode == Opcode.CHUNK:
-                    yield from _chunk_records(Chunk.read(stream))
-                elif opcode == Opcode.MESSAGE:
-                    yield Message.read(stream, length)
-                elif opcode == Opcode.SCHEMA:
-                    yield Schema.read(stream)
-                elif opcode == Opcode.CHANNEL:
-                    yield Channel.read(stream)
-                elif opcode == Opcode.METADATA:
-                    yield Metadata.read(stream)
-                elif opcode == Opcode.HEADER:
-                    yield Header.read(stream)
-                elif opcode == Opcode.STATISTICS:
-                    yield Statistics.read(stream)
-                elif opcode == Opcode.FOOTER:
-                    Footer.read(stream)
-                    if f.read(8) != MCAP_MAGIC:
-                        state.truncated = True
-                        state.problem = f'{path.name}: the closing MCAP magic is missing'
-                    return
-            except (McapError, ValueError, struct.error, zlib.error, UnicodeDecodeError) as exc:
-                state.truncated = True
-                name = _OPCODE_NAMES.get(opcode, f'opcode {opcode}')
-                state.problem = (f'{path.name}: damaged {name} record at byte '
-                                 f'{pos - 9 - length}: {exc}')
-                return
-
-
-def _chunk_records(chunk: Chunk) -> List[object]:
-    if chunk.compression == 'zstd':
-        import zstandard
-        data = zstandard.ZstdDecompressor().decompress(chunk.data,
-                                                       max_output_size=chunk.uncompressed_size)
-    elif chunk.compression == 'lz4':
-        import lz4.frame
-        data = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == '':
-        data = chunk.data
-    else:
-        raise ValueError(f'unsupported chunk compression {chunk.compression!r}')
-    if len(data) != chunk.uncompressed_size:
-        raise ValueError('chunk size does not match its header')
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise ValueError('chunk CRC mismatch')
-    out: List[object] = []
-    stream = ReadDataStream(io.BytesIO(data))
-    end = len(data)
-    while stream.count < end:
-        opcode = stream.read1()
-        length = stream.read8()
-        start = stream.count
-        if opcode == Opcode.MESSAGE:
-            out.append(Message.read(stream, length))
-        elif opcode == Opcode.SCHEMA:
-            out.append(Schema.read(stream))
-        elif opcode == Opcode.CHANNEL:
-            out.append(Channel.read(stream))
-        rest = length - (stream.count - start)
-        if rest > 0:
-            stream.read(rest)
-    return out
+        f.seek(0)
+        reader = StreamReader(f, validate_crcs=True)
+        footer = False
+        try:
+            for record in reader.records:
+                footer = footer or isinstance(record, Footer)
+                if isinstance(record, _KEPT):
+                    yield record
+        except EndOfFile:
+            state.truncated = True
+            state.problem = (f'{path.name}: the closing MCAP magic is missing' if footer else
+                             f'{path.name}: cut at byte {size}, before the MCAP footer '
+                             f'(the writer did not close it)')
+        except (McapError, ValueError, struct.error, zlib.error, UnicodeDecodeError) as exc:
+            state.truncated = True
+            state.problem = f'{path.name}: damaged record before byte {f.tell()}: {exc}'
 
 
 class BagReader:

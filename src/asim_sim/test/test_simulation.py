@@ -121,3 +121,13 @@ def test_bad_configuration_is_refused():
         replace(SIM_CONFIG, physics_dt=0.001, control_period=0.0015)
     with pytest.raises(ValueError, match='friction'):
         replace(SIM_CONFIG, friction=-0.1)
+
+
+def test_sim_config_from_the_yaml():
+    params = yaml_parameters('sim')
+    config = SimConfig.from_parameters(params)
+    assert config.torque_limit == params['torque_limit'] and config.friction == params['friction']
+    assert config.thresholds.max_foot_tilt == pytest.approx(math.radians(params['fall_max_foot_tilt_deg']))
+    assert config.initial_posture == tuple(params['initial_posture'])
+    with pytest.raises(ValueError, match='physics_dt'):
+        SimConfig.from_parameters({**params, 'physics_dt': -1.0})

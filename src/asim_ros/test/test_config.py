@@ -1,15 +1,10 @@
-"""The YAML parameters each node gets (as scripts/run.sh passes them) and the sim config built from them."""
-import math
-
-import pytest
-
+"""The YAML parameters each node gets (as scripts/run.sh passes them) and the check of overrides."""
 from asim_ros.config import main, override_error, yaml_parameters
-from asim_sim.simulation import SimConfig
 
 
 def test_each_node_gets_the_shared_files_then_its_own():
     mpc = yaml_parameters('mpc')
-    assert {'friction', 'torque_limit'} <= mpc.keys()           # shared robot limits (sim.yaml)
+    assert {'friction', 'torque_limit'} <= mpc.keys()           # shared robot limits (robot.yaml)
     assert {'design_decay_rate', 'design_moment_weight'} <= mpc.keys()   # shared design
     assert {'horizon_steps', 'knot_dt'} <= mpc.keys()           # its own
     assert 'certificate_tolerance' not in mpc                    # the interface node's own section
@@ -23,16 +18,6 @@ def test_overrides_apply_to_their_node_or_to_all():
     wbc = yaml_parameters('wbc', ['wbc.posture_kp=7', 'mpc.weight_l_x=3', 'all.torque_limit=80'])
     assert wbc['posture_kp'] == 7 and wbc['torque_limit'] == 80 and 'weight_l_x' not in wbc
     assert 'posture_kp' not in yaml_parameters('mpc', ['wbc.posture_kp=7'])
-
-
-def test_sim_config_from_the_yaml():
-    params = yaml_parameters('sim')
-    config = SimConfig.from_parameters(params)
-    assert config.torque_limit == params['torque_limit'] and config.friction == params['friction']
-    assert config.thresholds.max_foot_tilt == pytest.approx(math.radians(params['fall_max_foot_tilt_deg']))
-    assert config.initial_posture == tuple(params['initial_posture'])
-    with pytest.raises(ValueError, match='physics_dt'):
-        SimConfig.from_parameters({**params, 'physics_dt': -1.0})
 
 
 def test_an_override_must_name_a_parameter_of_the_yaml():
