@@ -16,6 +16,7 @@ import os
 import time
 from typing import Optional, Tuple
 
+from asim_ros.config import yaml_parameters
 from asim_viz import markers as mk
 
 
@@ -35,7 +36,7 @@ class LiveViewer:
         self.data = data
         self.period = 1.0 / rate
         self._next = 0.0
-        self.style = mk.MarkerStyle()
+        self.style = mk.MarkerStyle.from_parameters(yaml_parameters('markers'))
         self.closed = False
 
     def maybe_sync(self, gt, push=None) -> None:

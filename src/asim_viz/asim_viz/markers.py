@@ -284,15 +284,22 @@ class RobotKinematics:
 
 @dataclass
 class MarkerStyle:
+    """How the markers look. The push arrow's scale and hold time are the markers node's
+    parameters (config/markers.yaml, see from_parameters); the sizes are fixed."""
+    push_scale: float                 # m of arrow per N of force
+    push_hold: float                  # s an arrow stays after its push ended
     com_radius: float = 0.06
     cop_radius: float = 0.06
     lip_radius: float = 0.1
     line_width: float = 0.02
-    push_scale: float = 0.02          # m of arrow per N of force
     push_min_length: float = 0.25     # m
     push_max_length: float = 1.5      # m
-    push_hold: float = 0.5            # s an arrow stays after its push ended
     text_height: float = 0.15
+
+    @classmethod
+    def from_parameters(cls, params) -> 'MarkerStyle':
+        """The style from the markers node's parameters (names as in config/markers.yaml)."""
+        return cls(push_scale=params['push_arrow_m_per_n'], push_hold=params['push_hold'])
 
 
 def _p(x: float, z: float, y: float = 0.0) -> Tuple[float, float, float]:
@@ -312,12 +319,11 @@ def push_arrow(kin: RobotKinematics, push: PushView, style: MarkerStyle
 
 
 def build_markers(kin: RobotKinematics, state: StateView, plan: Optional[PlanView] = None,
-                  pushes: Iterable[PushView] = (), style: Optional[MarkerStyle] = None,
+                  pushes: Iterable[PushView] = (), *, style: MarkerStyle,
                   caption: str = '') -> List[MarkerSpec]:
     """Everything to draw at the time of ``state``. ``plan`` is the template plan in force then
     (None: no template drawn), ``pushes`` the pushes of the run (those shown at this time are
     drawn)."""
-    style = style or MarkerStyle()
     t = state.stamp_ns
     kin.set_state(state.foot, state.joints)
     out: List[MarkerSpec] = []

@@ -171,7 +171,7 @@ class MarkersNode:
                 and self.plan.stamp_ns <= stamp else None
             caption = (mk.caption_text(self.framework, stamp, self.pushes, self.style.push_hold,
                                        state.fallen) if self.show_caption else '')
-            specs = mk.build_markers(self.kin, state, plan, self.pushes, self.style, caption)
+            specs = mk.build_markers(self.kin, state, plan, self.pushes, style=self.style, caption=caption)
         except Exception as exc:   # noqa: BLE001  (never crash on a bad state)
             self.drops.drop(ROBOT_STATE, str(exc))
             return False

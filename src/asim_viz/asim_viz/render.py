@@ -269,8 +269,7 @@ def render_model():
 class SceneRenderer:
     """One offscreen MuJoCo renderer drawing states with their markers and a caption."""
 
-    def __init__(self, width: int, height: int, view: Optional[View] = None,
-                 style: Optional[mk.MarkerStyle] = None):
+    def __init__(self, width: int, height: int, style: mk.MarkerStyle, view: Optional[View] = None):
         import mujoco
 
         self._mj = mujoco
@@ -281,7 +280,7 @@ class SceneRenderer:
         self.model.vis.global_.offheight = max(int(self.model.vis.global_.offheight), height)
         self.width, self.height = width, height
         self.view = view or View()
-        self.style = style or mk.MarkerStyle()
+        self.style = style
         self.renderer = mujoco.Renderer(self.model, height=height, width=width)
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
@@ -297,7 +296,7 @@ class SceneRenderer:
     def render(self, state: mk.StateView, plan: Optional[mk.PlanView] = None,
                pushes: Sequence[mk.PushView] = (), caption: str = '') -> np.ndarray:
         """An RGB image (height x width x 3, uint8) of the robot at ``state``."""
-        specs = mk.build_markers(self.kin, state, plan, pushes, self.style)   # poses kin.data
+        specs = mk.build_markers(self.kin, state, plan, pushes, style=self.style)   # poses kin.data
         self.camera.lookat[:] = [state.foot[0], 0.0, self.view.lookat_z]
         self.renderer.update_scene(self.kin.data, camera=self.camera)
         SceneMarkers(self.renderer.scene, (0.0, self.view.overlay_y, 0.0)).add(specs)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from asim_bag import bag, series
 from asim_ros import topics
+from asim_ros.config import yaml_parameters
 from asim_ros.messages import MalformedMessage, peek_stamp_ns
 from asim_viz import markers as mk
 from asim_viz import render as rd
@@ -101,7 +102,8 @@ def render(args) -> int:
     duration = n / args.fps
     say(f'{n} frames ({duration:.2f} s at {args.fps:g} fps, {args.width} x {args.height}), '
         f'OpenGL through {backend}')
-    renderer = rd.SceneRenderer(args.width, args.height)
+    style = mk.MarkerStyle.from_parameters(yaml_parameters('markers'))
+    renderer = rd.SceneRenderer(args.width, args.height, style=style)
     writer = rd.VideoWriter(args.output, args.width, args.height, args.fps) if args.output else None
     if args.frames:
         args.frames.mkdir(parents=True, exist_ok=True)

@@ -15,6 +15,7 @@ from asim_ros.config import yaml_parameters
 
 # The sim node's settings from config/sim.yaml; a test changes what it is about.
 SIM_CONFIG = SimConfig.from_parameters(yaml_parameters('sim'))
+STYLE = mk.MarkerStyle.from_parameters(yaml_parameters('markers'))
 
 NS = mk.NS
 
@@ -91,7 +92,7 @@ def test_robot_posed_from_a_recorded_state_matches_the_simulation(kin, pushed_si
 
 def test_standing_robot_markers(kin):
     sim = BalancerSim(SIM_CONFIG)
-    specs = mk.build_markers(kin, mk.StateView.from_msg(state_msg(sim, 0)))
+    specs = mk.build_markers(kin, mk.StateView.from_msg(state_msg(sim, 0)), style=STYLE)
     links = by_ns(specs, 'links')
     assert len(links) == len(robot.BODIES)            # one box per body (foot sole, knob, 4 links)
     assert {s.kind for s in links} == {mk.CUBE}
@@ -116,10 +117,10 @@ def test_standing_robot_markers(kin):
 def test_no_cop_without_contact_and_tinted_links_when_fallen(kin):
     sim = BalancerSim(SIM_CONFIG)
     state = mk.StateView.from_msg(state_msg(sim, 0, cop_x=float('nan'), in_contact=False, fallen=True))
-    specs = mk.build_markers(kin, state)
+    specs = mk.build_markers(kin, state, style=STYLE)
     assert not by_ns(specs, 'cop')
     assert by_ns(specs, 'support_polygon')[0].colour == mk.NO_CONTACT_COLOUR
-    upright = mk.build_markers(kin, mk.StateView.from_msg(state_msg(sim, 0)))
+    upright = mk.build_markers(kin, mk.StateView.from_msg(state_msg(sim, 0)), style=STYLE)
     assert by_ns(specs, 'links')[2].colour != by_ns(upright, 'links')[2].colour
 
 
@@ -159,7 +160,7 @@ def test_template_markers_and_plan_ahead(kin):
     sim = BalancerSim(SIM_CONFIG)
     plan = mk.PlanView.from_msg(plan_msg(t_ns=0))
     state = mk.StateView.from_msg(state_msg(sim, 100_000_000))    # 2.5 knots into the plan
-    specs = mk.build_markers(kin, state, plan)
+    specs = mk.build_markers(kin, state, plan, style=STYLE)
     mass, leg = by_ns(specs, 'lip')
     x_lip, u_lip = plan.at(state.stamp_ns)
     assert mass.kind == mk.SPHERE and np.allclose(mass.position, [x_lip, 0.0, plan.com_height])
@@ -188,7 +189,7 @@ def test_push_arrow_ends_at_the_point_of_application(kin):
     t0 = NS
     push = mk.PushView.from_msg(push_msg(t0, fx=40.0))
     assert push.impulse == pytest.approx(4.0)
-    style = mk.MarkerStyle()
+    style = STYLE
     for t, shown, solid in [(t0 - 1, False, False), (t0, True, True), (t0 + 50_000_000, True, True),
                             (t0 + 300_000_000, True, False), (t0 + 700_000_000, False, False)]:
         specs = mk.build_markers(kin, mk.StateView.from_msg(state_msg(sim, t)), pushes=[push], style=style)
@@ -231,7 +232,7 @@ def test_ros_markers_from_descriptions(kin):
     sim = BalancerSim(replace(SIM_CONFIG, initial_posture=(0.3, 0.0, -0.78, 0.78)))
     specs = mk.build_markers(kin, mk.StateView.from_msg(state_msg(sim, 0)),
                              mk.PlanView.from_msg(plan_msg()), [mk.PushView.from_msg(push_msg(0))],
-                             caption='proposed')
+                             style=STYLE, caption='proposed')
     array = marker_array(specs, Time(sec=1, nanosec=5))
     Marker = visualization_msgs.Marker
     assert array.markers[0].action == Marker.DELETEALL

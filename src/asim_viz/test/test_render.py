@@ -96,7 +96,8 @@ RENDER_ONE = textwrap.dedent('''
     state = mk.StateView(stamp_ns=10**9, foot=tuple(gt.foot), joints=tuple(sim.joint_positions()),
                          com=tuple(gt.com), cop_x=gt.cop_x, in_contact=True, fallen=False, episode=0)
     push = mk.PushView('link3', (40.0, 0.0, 0.0), (0.0, 0.0, 1.0), 10**9, 0.1, 4.0)
-    r = rd.SceneRenderer(320, 240)
+    from asim_ros.config import yaml_parameters
+    r = rd.SceneRenderer(320, 240, style=mk.MarkerStyle.from_parameters(yaml_parameters('markers')))
     image = r.render(state, None, [push], caption='proposed  t = 1.00 s')
     np.save(sys.argv[1], image)
 ''')
