@@ -14,13 +14,13 @@ not. Every namespace and link carries a name prefix with the pid of the process 
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import json
 import os
 import re
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +28,6 @@ from pathlib import Path
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[3]))
 PREFIX = 'asimmh'
 SUBNET = '169.254.21.'          # the /30: .1 host A, .2 host B
-CLONE_NEWNET = 0x40000000
 
 
 def unavailable() -> str:
@@ -167,25 +166,6 @@ class HostPair:
         kwargs.setdefault('timeout', 60)
         return subprocess.run(self.prefix(host) + command, **kwargs)
 
-    @contextlib.contextmanager
-    def entered(self, host: str):
-        """The calling thread in `host`'s network namespace for the block: sockets made there,
-        and threads started there (a DDS participant's), stay in it afterwards."""
-        libc = ctypes.CDLL(None, use_errno=True)
-        home = os.open('/proc/thread-self/ns/net', os.O_RDONLY)
-        target = os.open(f'/run/netns/{self.netns[host]}', os.O_RDONLY)
-        try:
-            if libc.setns(target, CLONE_NEWNET) != 0:
-                raise OSError(ctypes.get_errno(), f'setns into {self.netns[host]}')
-            try:
-                yield
-            finally:
-                if libc.setns(home, CLONE_NEWNET) != 0:
-                    raise OSError(ctypes.get_errno(), 'setns back home')
-        finally:
-            os.close(target)
-            os.close(home)
-
     # -- the link ----------------------------------------------------------------------------
     def link(self, up: bool):
         """Both ends up or down (down: a cut cable; what was queued on the link is dropped)."""
@@ -261,57 +241,101 @@ def network_environment(pair: HostPair, host: str) -> dict[str, str]:
     return dict(line.split('=', 1) for line in out.splitlines() if '=' in line)
 
 
-@contextlib.contextmanager
-def probe_on(pair: HostPair, host: str, domain_id: int):
-    """A test probe (asim_experiments.harness.Probe) on `host`: made inside its namespace, with
-    its network settings; this process's environment is restored at once (probes made later in
-    this process, in other tests, stay on the loopback)."""
-    from .harness import Probe
+class ProbeProcess:
+    """A probe on `host`, in a process of its own inside the host's namespace, with the host's
+    network settings: it prints the simulation time as /clock brings it, keeps /diagnostics and
+    the plans' DDS timestamps (source and reception, wall clock), and writes them to a JSON file
+    when it is told to stop. (A probe made in this process inside a namespace would leave Fast
+    DDS's picture of the local interfaces behind for the probes made later in the root namespace.)"""
 
-    saved = dict(os.environ)
+    def __init__(self, pair: HostPair, host: str, domain_id: int, out: Path):
+        import threading
+
+        self.out = out
+        env = dict(os.environ, **network_environment(pair, host), ROS_DOMAIN_ID=str(domain_id))
+        self.proc = subprocess.Popen([*pair.prefix(host), sys.executable, '-m', 'asim_experiments.multihost',
+                                      'probe', str(domain_id), str(out)],
+                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env,
+                                     start_new_session=True)
+        self.sim_time = -1.0
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            if line.startswith('clock '):
+                self.sim_time = float(line.split()[1])
+
+    def stop(self) -> dict:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(timeout=10)
+        try:
+            return json.loads(self.out.read_text())
+        except (OSError, ValueError):
+            return {'diagnostics': [], 'plans': []}
+
+
+def _probe_main(domain_id: int, out: Path) -> int:
+    """The probe process (ProbeProcess)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+    from asim_msgs.msg import LipTrajectory
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rosgraph_msgs.msg import Clock
+
+    from asim_ros.messages import history_qos, peek_stamp_ns
+
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    parent = os.getppid()
+    rclpy.init(domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(f'multihost_probe_{os.getpid()}')
+    clock, diagnostics, plans = [], [], []
+    node.create_subscription(Clock, '/clock', clock.append, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, history_qos(1000))
+    # The plans are taken with their DDS timestamps: a node that is not spun, drained here.
+    taker = rclpy.create_node(f'multihost_plans_{os.getpid()}', start_parameter_services=False)
+    sub = taker.create_subscription(LipTrajectory, '/asim/lip_trajectory', lambda *_: None,
+                                    QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE), raw=True)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    shown = None
     try:
-        os.environ.update(network_environment(pair, host))
-        with pair.entered(host):
-            probe = Probe(domain_id)
+        while not stop and os.getppid() == parent:
+            executor.spin_once(timeout_sec=0.02)
+            handle = sub.handle
+            with handle:
+                while True:
+                    got = handle.take_message(LipTrajectory, True)
+                    if got is None:
+                        break
+                    data, info = got
+                    plans.append((peek_stamp_ns(data), info.get('source_timestamp') or 0,
+                                  info.get('received_timestamp') or time.time_ns()))
+            if clock and clock[-1] is not shown:
+                shown = clock[-1]
+                print(f'clock {shown.clock.sec + shown.clock.nanosec * 1e-9:.3f}', flush=True)
+                del clock[:-1]
     finally:
-        os.environ.clear()
-        os.environ.update(saved)
-    try:
-        yield probe
-    finally:
-        probe.close()
-
-
-class ReceptionTimes:
-    """A reader whose messages are taken with their DDS timestamps (source and reception, both
-    wall clock): the one-way delay of each. Its node is not spun: `take()` drains it."""
-
-    def __init__(self, probe, msg_type, topic: str, depth: int = 2000):
-        import rclpy
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-
-        self.msg_type = msg_type
-        self.node = rclpy.create_node(f'reception_{os.getpid()}_{topic.strip("/").replace("/", "_")}',
-                                      context=probe.context, start_parameter_services=False)
-        self.sub = self.node.create_subscription(msg_type, topic, lambda *_: None,
-                                                 QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE),
-                                                 raw=True)
-        self.samples: list[tuple[int, int, int]] = []      # (header stamp, source ns, reception ns)
-
-    def take(self):
-        from asim_ros.messages import peek_stamp_ns
-        handle = self.sub.handle
-        with handle:
-            while True:
-                got = handle.take_message(self.msg_type, True)
-                if got is None:
-                    return
-                data, info = got
-                self.samples.append((peek_stamp_ns(data), info.get('source_timestamp') or 0,
-                                     info.get('received_timestamp') or time.time_ns()))
-
-    def close(self):
-        self.node.destroy_node()
+        statuses = []
+        for array in diagnostics:
+            for status in array.status:
+                level = int.from_bytes(status.level, 'little') if isinstance(status.level, bytes) else int(status.level)
+                statuses.append((status.name, level, status.message, {kv.key: kv.value for kv in status.values}))
+        out.write_text(json.dumps({'diagnostics': statuses, 'plans': plans}))
+        executor.shutdown()
+        taker.destroy_node()
+        node.destroy_node()
+        rclpy.shutdown()
+    return 0
 
 
 # push.sh on host B takes a few seconds to start and find the sim's service across the link: its
@@ -363,10 +387,6 @@ def run_split(pair: HostPair, tmp: Path, mode: str = 'realtime', duration: float
     /diagnostics and times the plans' arrival; `events` happen at their simulation times. Both
     graphs are stopped whatever happens (host B's once host A's has finished, so that the bag is
     closed with everything that arrived)."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rosgraph_msgs.msg import Clock
-    from asim_msgs.msg import LipTrajectory
-
     from .harness import Graph, unique_domain_id
 
     tmp.mkdir(parents=True, exist_ok=True)
@@ -383,78 +403,74 @@ def run_split(pair: HostPair, tmp: Path, mode: str = 'realtime', duration: float
         b = Graph(tmp, '--only', 'mpc,recorder', '--mode', mode, '--bag-dir', str(bags), *network_args(pair, 'b'),
                   domain_id=domain, prefix=tuple(pair.prefix('b')), name='_host_b')
         graphs.append(b)
-        with probe_on(pair, 'a', domain) as probe:
-            clock = probe.record(Clock, '/clock', depth=10, history=False)
-            diagnostics = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
-            plans = ReceptionTimes(probe, LipTrajectory, '/asim/lip_trajectory')
-            try:
-                def sim_time():
-                    return clock[-1].clock.sec + clock[-1].clock.nanosec * 1e-9 if clock else -1.0
+        probe = ProbeProcess(pair, 'a', domain, tmp / f'probe_{domain}.json')
+        try:
+            def sim_time():
+                return probe.sim_time
 
-                def ended():
-                    plans.take()
-                    return a.proc.poll() is not None
+            def ended():
+                return a.proc.poll() is not None
 
-                def wait_sim(t, what):
-                    probe.spin_until(lambda: sim_time() >= t or ended(), timeout, what)
+            def wait_until(predicate, limit, what):
+                deadline = time.monotonic() + limit
+                while not predicate():
+                    if time.monotonic() > deadline:
+                        raise AssertionError(f'timed out after {limit} s waiting for {what}')
+                    time.sleep(0.02)
 
-                def pause(seconds):
-                    deadline = time.monotonic() + seconds
-                    probe.spin_until(lambda: (plans.take() or True) and time.monotonic() >= deadline,
-                                     seconds + 10, 'the event')
+            def wait_sim(t, what):
+                wait_until(lambda: sim_time() >= t or ended(), timeout, what)
 
-                start_counters = {h: pair.counters(h) for h in 'ab'}
-                t0 = time.monotonic()
-                for event in sorted(result.events, key=lambda e: e.at):
-                    wait_sim(event.at, f'{event.at} s of simulation for the {event.kind}')
-                    if a.proc.poll() is not None:
-                        event.outcome = 'run ended first'
-                        continue
-                    event.sim_start = sim_time()
-                    event.wall_start_ns = time.time_ns()
-                    before = event.counters = pair.counters('a')
-                    if event.kind == 'mark':
-                        pass
-                    elif event.kind == 'push':
-                        cmd = [*pair.prefix('b'), str(ROOT / 'scripts' / 'push.sh'), *network_args(pair, 'b'),
-                               *event.push, '--at', f'{round(event.sim_start + PUSH_LEAD_S, 2):.2f}']
-                        env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-                        pushes.append((event, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                                               text=True, env=env)))
-                    elif event.kind == 'cut':
-                        pair.link(False)
-                        try:
-                            down = pair.counters('a')
-                            pause(event.seconds)
-                            event.during = pair.counters('a') - down
-                        finally:
-                            pair.link(True)
-                        pair.wait_link_up()
-                    elif event.kind == 'thin':
-                        pair.limit(event.rate)
-                        try:
-                            pause(event.seconds)
-                            event.qdisc = {h: pair.qdisc_stats(h) for h in 'ab'}
-                        finally:
-                            pair.unlimit()
-                        event.during = pair.counters('a') - before
-                    else:
-                        raise ValueError(f'unknown event {event.kind!r}')
-                    event.wall_end_ns = time.time_ns()
-                    event.sim_end = sim_time()
-                probe.spin_until(ended, timeout, f'the {duration:g} s run to end on host A')
-                result.wall_s = time.monotonic() - t0
-                result.link = {h: pair.counters(h) - start_counters[h] for h in 'ab'}
-                plans.take()
-                result.plans_at_a = plans.samples
-                for array in diagnostics:
-                    for status in array.status:
-                        level = int.from_bytes(status.level, 'little') if isinstance(status.level, bytes) \
-                            else int(status.level)
-                        result.diagnostics.append((status.name, level, status.message,
-                                                   {kv.key: kv.value for kv in status.values}))
-            finally:
-                plans.close()
+            def pause(seconds):
+                deadline = time.monotonic() + seconds
+                wait_until(lambda: time.monotonic() >= deadline, seconds + 10, 'the event')
+
+            start_counters = {h: pair.counters(h) for h in 'ab'}
+            t0 = time.monotonic()
+            for event in sorted(result.events, key=lambda e: e.at):
+                wait_sim(event.at, f'{event.at} s of simulation for the {event.kind}')
+                if a.proc.poll() is not None:
+                    event.outcome = 'run ended first'
+                    continue
+                event.sim_start = sim_time()
+                event.wall_start_ns = time.time_ns()
+                before = event.counters = pair.counters('a')
+                if event.kind == 'mark':
+                    pass
+                elif event.kind == 'push':
+                    cmd = [*pair.prefix('b'), str(ROOT / 'scripts' / 'push.sh'), *network_args(pair, 'b'),
+                           *event.push, '--at', f'{round(event.sim_start + PUSH_LEAD_S, 2):.2f}']
+                    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+                    pushes.append((event, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                                           text=True, env=env)))
+                elif event.kind == 'cut':
+                    pair.link(False)
+                    try:
+                        down = pair.counters('a')
+                        pause(event.seconds)
+                        event.during = pair.counters('a') - down
+                    finally:
+                        pair.link(True)
+                    pair.wait_link_up()
+                elif event.kind == 'thin':
+                    pair.limit(event.rate)
+                    try:
+                        pause(event.seconds)
+                        event.qdisc = {h: pair.qdisc_stats(h) for h in 'ab'}
+                    finally:
+                        pair.unlimit()
+                    event.during = pair.counters('a') - before
+                else:
+                    raise ValueError(f'unknown event {event.kind!r}')
+                event.wall_end_ns = time.time_ns()
+                event.sim_end = sim_time()
+            wait_until(ended, timeout, f'the {duration:g} s run to end on host A')
+            result.wall_s = time.monotonic() - t0
+            result.link = {h: pair.counters(h) - start_counters[h] for h in 'ab'}
+        finally:
+            seen = probe.stop()
+            result.diagnostics = [tuple(d) for d in seen['diagnostics']]
+            result.plans_at_a = [tuple(p) for p in seen['plans']]
         for event, proc in pushes:
             out, _ = proc.communicate(timeout=60)
             event.outcome = f'push.sh exit {proc.returncode}: {out.strip()[-300:]}'
@@ -636,3 +652,9 @@ def bench(tmp: Path, seconds: float = 20.0) -> dict:
             out[f'multihost_{name}'] = dict(f['events'][0], complete=f['complete'], fallen=f['fallen'],
                                             recording_gaps=f['recording_gaps'])
     return out
+
+
+if __name__ == '__main__':
+    if len(sys.argv) == 4 and sys.argv[1] == 'probe':
+        sys.exit(_probe_main(int(sys.argv[2]), Path(sys.argv[3])))
+    sys.exit('usage: python -m asim_experiments.multihost probe DOMAIN_ID OUT.json')
