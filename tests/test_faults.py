@@ -264,7 +264,7 @@ def test_malformed_messages_on_every_topic_are_dropped_and_counted(graph_factory
             publishers[topic].publish(msgs[rounds % len(msgs)])
             sent += 1
         rounds += 1
-        pause(probe, 0.005)
+        pause(probe, 0.01)
     print(f'{sent} malformed messages sent in {rounds} rounds')
     assert rounds >= 20, 'too few rounds to judge the counters'
     probe.spin_until(lambda: graph.proc.poll() is not None, 120, 'the run to end')
