@@ -105,15 +105,17 @@ class Role:
             # not wait behind the planner and the recorder, or a lost sample waits for DDS's
             # repair and the interface holds the template (stale plans, measured).
             others = [int(tid) for tid in os.listdir('/proc/self/task') if int(tid) != threading.get_native_id()]
+            normal = [tid for tid in others if _stays_normal(tid)]
             for tid in others:
-                if _stays_normal(tid):
+                if tid in normal:
                     continue
                 try:
                     os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(DDS_FIFO_PRIORITY))
                 except OSError:
                     pass          # a thread that has ended meanwhile
-            notes.append(f'control: SCHED_FIFO priority {CONTROL_FIFO_PRIORITY}, its {len(others)} other '
-                         f'threads {DDS_FIFO_PRIORITY}')
+            kept = f', {len(normal)} at normal priority (repair sender)' if normal else ''
+            notes.append(f'control: SCHED_FIFO priority {CONTROL_FIFO_PRIORITY}, its {len(others) - len(normal)} other '
+                         f'threads {DDS_FIFO_PRIORITY}{kept}')
         except (AttributeError, PermissionError, OSError) as exc:
             notes.append(f'control: real-time scheduling not permitted here ({exc}); '
                          'running at normal priority')
