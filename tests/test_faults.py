@@ -277,7 +277,7 @@ def test_malformed_messages_on_every_topic_are_dropped_and_counted(graph_factory
     # Every node counted what it dropped (the sim's lockstep queue keeps four torques, so a
     # burst between two steps pushes some out unread; one in ten robot states is read by the mpc).
     assert int(diag['sim']['dropped_torques']) > 10
-    assert int(diag['sim']['missing']) == 0        # and no real answer was pushed out by them
+    assert int(diag['sim']['missing']) == 0, graph.log()[-6000:]       # and no real answer was pushed out by them
     for node in ('mpc', 'interface', 'wbc'):
         assert int(diag[node]['dropped']) > 10, (node, diag[node])
 

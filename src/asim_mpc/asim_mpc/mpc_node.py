@@ -17,6 +17,7 @@ from collections import deque
 
 import numpy as np
 from asim_msgs.msg import LipTrajectory, RobotState
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
 from asim_interface.centroidal import CentroidalModel
@@ -37,6 +38,9 @@ from asim_ros.topics import LIP_TRAJECTORY, ROBOT_STATE
 SILENCE_S = 1.0
 # A state this many replanning periods older than the last plan means the sim was restarted.
 RESTART_PERIODS = 10
+
+# States kept for the mpc in lockstep: two replanning periods of a 1 kHz sim and a margin.
+LOCKSTEP_STATE_DEPTH = 32
 
 
 class MpcNode(Composable):
@@ -85,7 +89,12 @@ class MpcNode(Composable):
         self.diagnostics = Diagnostics(self, self.report)
         self.plan_pub = self.create_publisher(LipTrajectory, LIP_TRAJECTORY, PLAN_PUBLISH_QOS)
         # Raw: only one state in `replan_period` is needed, the others are skipped unparsed.
-        self.create_subscription(RobotState, ROBOT_STATE, self.on_robot_state, control_qos(self.mode), raw=True)
+        # In lockstep the sim waits for the plan of its replanning-instant state, and the nine
+        # states after it and any foreign ones come on the same topic: a queue of one period and
+        # more keeps a burst from pushing that state out before it is read.
+        state_qos = (control_qos(self.mode) if self.mode == 'realtime' else
+                     QoSProfile(depth=LOCKSTEP_STATE_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
+        self.create_subscription(RobotState, ROBOT_STATE, self.on_robot_state, state_qos, raw=True)
         self.get_logger().info(
             f'mpc ready: framework={self.framework}, horizon {self.mpc.config.horizon:.2f} s '
             f'({config.horizon_steps} knots), replan every {self.replan_ns / 1e6:.0f} ms, '
