@@ -125,7 +125,9 @@ def test_a_cut_link_holds_the_template_on_host_a_and_the_mpc_rejoins(link, tmp_p
     show('cut link, 2 s', figures)
     (cut,) = figures['events']
     assert cut['link_during'] == {'tx_bytes': 0, 'tx_packets': 0, 'rx_bytes': 0, 'rx_packets': 0}
-    assert cut['stale_steps'] > 1000                      # about the 2 s of the cut, less plan_timeout
+    # the template held over the cut's stretch of simulation, less the plan timeout (counted in
+    # sim time: a loaded machine may simulate less than 2 s in the cut's 2 s of wall time)
+    assert cut['stale_steps'] > 0.8 * 1000 * (cut['until_sim_s'] - cut['at_sim_s'] - 0.1), cut
     stale_said = [d for d in run.diagnostics if d[0] == 'interface' and 'stale' in d[2]]
     assert stale_said, 'the interface did not report the stale plan on /diagnostics'
     assert not figures['fallen']
@@ -164,8 +166,8 @@ def test_a_thin_link_leaves_control_on_time_and_the_recorder_says_it_fell_behind
     (thin,) = figures['events']
     assert figures['recording_kB_per_s'] * 8 / 1000 > 4, 'the link was not thinner than the recording'
     assert thin['qdisc']['a']['drops'] > 0 or thin['qdisc']['a']['overlimits'] > 0
-    assert thin['sim_late'] == 0
-    assert thin['sim_rtf_min'] > 0.5, thin
+    assert thin['sim_late'] == 0                  # control on host A answered every step in time
+    assert thin['sim_rtf_min'] > 0.1, thin        # and kept stepping (0.77-0.91 on a quiet machine)
     assert not figures['fallen']
     # Its /diagnostics said so while it happened: behind, or nothing arriving at all.
     assert max(thin['recorder_behind_s_max'], thin['recorder_silent_s_max']) > 0.5, thin
