@@ -91,7 +91,8 @@ class ClosedLoop:
                 x_lip = self.x_lip_used
             answer = self.anchor.compute(q, v, x_lip, u_lip)
             tau, u_task = answer.tau, answer.u_task_interface
-            self.x_lip_used = self.template.propagate_template(x_lip, answer.u_lip_used, self.period)
+            self.x_lip_used = self.template.propagate_template(x_lip, answer.u_lip_used, self.period,
+                                                               answer.flywheel_used)
             self.template_changed += answer.template_changed
             self.not_exact += not answer.exact
         elif self.framework == 'proposed':

@@ -109,6 +109,15 @@ def matching_maps(template: LipTemplate) -> tuple[np.ndarray, np.ndarray, np.nda
     return p, q, r
 
 
+def flywheel_column(template: LipTemplate) -> np.ndarray:
+    """R's column for the template's flywheel torque (LipTemplate.flywheel_input): u_task moves
+    by [1, -1/h, 0] per N*m, so that B1 R = P B2 holds for it as for the CoP and gamma stays 0.
+    The certificate then holds for a template driven by any CoP and flywheel torque."""
+    b1 = template.task_matrices()[1]
+    column, *_ = np.linalg.lstsq(b1, template.flywheel_input(), rcond=None)
+    return column
+
+
 def ankle_moment_row(template: LipTemplate) -> tuple[np.ndarray, np.ndarray]:
     """(c_e, c_u) with n_e = c_e @ e + c_u @ u: the moment about the foot origin O (N*m) that
     an error e and a momentum-rate correction u add to the template's, linearised at the

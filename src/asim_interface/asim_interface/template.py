@@ -74,13 +74,27 @@ class LipTemplate:
         """Template state at rest with the CoM over x."""
         return lip_state(x, 0.0, self.com_height)
 
-    def propagate_template(self, x_lip, u_lip, dt: float) -> np.ndarray:
-        """Exact template state after holding the CoP at u_lip for dt seconds.
+    def flywheel_input(self) -> np.ndarray:
+        """B2's column of a flywheel torque tau on the template (the LIP with a flywheel of
+        Pratt et al., "Capture Point", 2006): k_dot = tau and l_x_dot = m w^2 (x - CoP) - tau / h.
+        The ground moment about the foot, k_dot + h l_x_dot, does not change with tau: the
+        flywheel trades linear for angular momentum rate at the same CoP."""
+        b = np.zeros(STATE_DIM)
+        b[IK] = 1.0
+        b[ILX] = -1.0 / self.com_height
+        return b
 
-        Closed form of the pendulum, so there is no step-size error for any dt.
+    def propagate_template(self, x_lip, u_lip, dt: float, flywheel_torque: float = 0.0) -> np.ndarray:
+        """Exact template state after holding the CoP at u_lip (and the flywheel torque) for dt
+        seconds.
+
+        Closed form of the pendulum, so there is no step-size error for any dt. A flywheel
+        torque tau acts on l_x as the CoP moved by tau / (m g) does, and k grows by tau dt.
         """
         s = np.asarray(x_lip, dtype=float).reshape(STATE_DIM)
         u = float(np.asarray(u_lip, dtype=float).reshape(-1)[0])
+        if flywheel_torque:
+            u += flywheel_torque / (self.mass * self.g)
         w = self.omega
         ch, sh = np.cosh(w * dt), np.sinh(w * dt)
         dx = s[IX] - u
@@ -88,8 +102,9 @@ class LipTemplate:
         out = s.copy()
         out[IX] = u + dx * ch + vel * sh / w
         out[ILX] = self.mass * (dx * w * sh + vel * ch)
-        # z, k and l_z keep their values (z moves with l_z / m, zero for the template).
+        # z and l_z keep their values (z moves with l_z / m, zero for the template).
         out[IZ] = s[IZ] + s[ILZ] / self.mass * dt
+        out[IK] = s[IK] + flywheel_torque * dt
         return out
 
 

@@ -176,3 +176,20 @@ def test_design_from_the_yaml_parameters(template):
     np.testing.assert_array_equal(d.M, same.M)
     with pytest.raises(DesignCheckError):   # beyond the closed loop's decay rate: not certifiable
         design_from_parameters(template, {**params, 'design_decay_rate': 10.0})
+
+
+def test_flywheel_column_keeps_gamma_zero(design, template):
+    # B1 r = P b for the flywheel's column: the interface driven by any CoP and flywheel torque
+    # reproduces the template, so the error dynamics stay e_dot = (A1 + B1 K) e.
+    from asim_interface.design import flywheel_column
+    r = flywheel_column(template)
+    assert np.allclose(design.B1 @ r, design.P @ template.flywheel_input(), atol=1e-12)
+    assert np.allclose(r, [1.0, -1.0 / template.com_height, 0.0])
+    rng = np.random.default_rng(7)
+    x_lip = np.array([0.02, template.com_height, 0.4, 0.1, 0.0])
+    x_task = x_lip + rng.normal(0.0, 0.05, 5)
+    cop, torque = 0.03, 2.0
+    u = design.u_task(x_task, x_lip, [cop]) + r * torque
+    e_dot = design.A1 @ x_task + design.B1 @ u - (design.A2 @ x_lip + design.B2[:, 0] * cop
+                                                  + template.flywheel_input() * torque)
+    assert np.allclose(e_dot, design.closed_loop @ design.error(x_task, x_lip), atol=1e-9)

@@ -84,3 +84,19 @@ def test_capture_impulse_at_height_keeps_the_angular_momentum_about_the_ground(t
     assert above == pytest.approx(j_lip / 1.5) and above * 1.5 * h == pytest.approx(j_lip * h)
     with pytest.raises(ValueError):
         capture_impulse_at_height(template, 0.5, 0.0)
+
+
+def test_flywheel_torque_propagates_exactly(template):
+    # The LIP with a flywheel: B2 gains the flywheel's column, and propagation with a torque
+    # held over dt is the exact zero-order hold of both inputs.
+    a2, b2 = template.template_matrices()
+    b = np.column_stack([b2[:, 0], template.flywheel_input()])
+    x0 = np.array([0.05, template.com_height, 0.3, -0.2, 0.0])
+    for dt in (1e-3, 0.05, 0.4):
+        ad, bd = discretize(a2, b, dt)
+        expected = ad @ x0 + bd @ np.array([0.02, 1.5])
+        assert np.allclose(template.propagate_template(x0, 0.02, dt, flywheel_torque=1.5), expected,
+                           atol=1e-10)
+    # The flywheel leaves the ground moment about the foot unchanged: k_dot + h l_x_dot.
+    fw = template.flywheel_input()
+    assert fw[2] + template.com_height * fw[3] == pytest.approx(0.0)

@@ -49,8 +49,8 @@ import pinocchio as pin
 
 from asim_interface import cwc
 from asim_interface.cwc import ContactParams
-from asim_interface.design import InterfaceDesign
-from asim_interface.template import IX, IZ
+from asim_interface.design import InterfaceDesign, flywheel_column
+from asim_interface.template import IK, IX, IZ
 from asim_description import robot
 
 from .feedback_linearization import (
@@ -74,18 +74,20 @@ DEFAULT_FRICTION_MARGIN = 0.0
 # template CoP by up to 0.1 m or up to the whole sole lost on the arm tip (results/push_recovery.md).
 DEFAULT_MAX_TEMPLATE_CHANGE = 0.0
 # Cost weights of the QPs, per unit squared: the template's force change (m w^2 delta, N), the
-# unexplained change sigma (N) and the posture freedom s (rad/s^2). Their ratios make the
+# flywheel's (|R column| tau, N), the unexplained change sigma (N) and the posture freedom s (rad/s^2). Their ratios make the
 # priorities: sigma before delta before s. With these a minimal delta sits on its constraint
 # (exactly minimal) unless it is below ~1e-3 N (0.02 mm of CoP).
 WEIGHT_TEMPLATE_FORCE = 1.0
+WEIGHT_FLYWHEEL_FORCE = 1.0
 WEIGHT_UNEXPLAINED = 1.0e4
 WEIGHT_POSTURE_FREEDOM = 1.0e-6
 # Tolerance of the feasibility checks on the exact answer (N, N*m).
 EXACT_TOLERANCE = 1.0e-9
 # A |sigma| below this (N) counts as zero: the solver's accuracy, far below contact_tolerance.
 SIGMA_TOLERANCE = 1.0e-7
-# A template change below this (m) is the solver's rounding of zero.
+# A template change below this (m; N*m) is the solver's rounding of zero.
 DELTA_TOLERANCE = 1.0e-10
+FLYWHEEL_TOLERANCE = 1.0e-8
 _INF = 1.0e30
 
 
@@ -100,8 +102,10 @@ class AnchorResult:
     u_task_interface: the interface's output for the template input used, u_lip_used.
     u_task_planned: the interface's output for the plan's template input u_lip_plan.
     u_lip_plan, u_lip_used: template CoP (m from the foot origin) of the plan and the one used.
-    template_changed: u_lip_used differs from u_lip_plan; the template state must follow
-        u_lip_used for the certificate to hold.
+    flywheel_plan, flywheel_used: the template's flywheel torque (N*m) before and after the
+        anchor's change (both 0 without a flywheel).
+    template_changed: u_lip_used or flywheel_used differs from the plan's; the template state
+        must follow both (LipTemplate.propagate_template) for the certificate to hold.
     exact: u_task equals u_task_interface (the interface is realised; the certificate holds).
     stage: which of STAGES answered (module docstring).
     saturated: a torque is at its limit.
@@ -117,6 +121,8 @@ class AnchorResult:
     u_task_planned: np.ndarray
     u_lip_plan: float
     u_lip_used: float
+    flywheel_plan: float
+    flywheel_used: float
     template_changed: bool
     exact: bool
     stage: str
@@ -144,6 +150,11 @@ class ContactConsistentAnchor:
     saturation_posture_weight: as FeedbackLinearization, which supplies the dynamics terms, the
         posture task and the exact stage.
     cop_margin: m the CoP keeps from heel and toe; friction_margin: mu is scaled by (1 - it).
+    max_template_change: m the template CoP may move in one answer.
+    flywheel_torque_limit: N*m, |template flywheel torque| (0: the plain LIP, no flywheel).
+    flywheel_momentum_limit: N*m*s, |template k| beyond which the flywheel only returns.
+    flywheel_return_rate: 1/s, the flywheel's own torque -rate * k returns the template's k.
+    template: the LipTemplate of the design (the robot description's when omitted).
     solver: QP solver of stages 2 and 3 (SOLVERS; daqp unless measuring).
     """
 
@@ -156,6 +167,8 @@ class ContactConsistentAnchor:
                  cop_margin: float = DEFAULT_COP_MARGIN,
                  friction_margin: float = DEFAULT_FRICTION_MARGIN,
                  max_template_change: float = DEFAULT_MAX_TEMPLATE_CHANGE,
+                 flywheel_torque_limit: float = 0.0, flywheel_momentum_limit: float = 0.0,
+                 flywheel_return_rate: float = 0.0, template=None,
                  solver: str = 'daqp'):
         self.fl = FeedbackLinearization(model, nominal_posture=nominal_posture,
                                         kp_posture=kp_posture, kd_posture=kd_posture,
@@ -184,21 +197,37 @@ class ContactConsistentAnchor:
         if not max_template_change >= 0.0:
             raise ValueError(f'max_template_change must be >= 0, got {max_template_change}')
         self.max_template_change = float(max_template_change)
+        for name, value in (('flywheel_torque_limit', flywheel_torque_limit),
+                            ('flywheel_momentum_limit', flywheel_momentum_limit),
+                            ('flywheel_return_rate', flywheel_return_rate)):
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f'{name} must be finite and >= 0, got {value}')
+        self.flywheel_torque_limit = float(flywheel_torque_limit)
+        self.flywheel_momentum_limit = float(flywheel_momentum_limit)
+        self.flywheel_return_rate = float(flywheel_return_rate)
+        if template is None:
+            from asim_interface.robot_models import template_and_contact
+            template = template_and_contact(contact.mu, self.model)[0]
+        self.template = template
+        self.r_fw = flywheel_column(template)
         finite = np.isfinite(self.fl.torque_limit)
         self._torque_bound = np.where(
             finite, np.maximum(self.fl.torque_limit - BOUND_BACKOFF, 0.5 * self.fl.torque_limit),
             _INF)
         # Scale of each variable, so that the QP's cost is |y|^2 with y = scale * x:
-        # x = [s, delta, sigma (3)].
+        # x = [s, delta, tau (the flywheel's change), sigma (3)].
         template_force = float(np.linalg.norm(self.r))
+        flywheel_force = float(np.linalg.norm(self.r_fw))
         self._scale = np.sqrt(np.r_[WEIGHT_POSTURE_FREEDOM,
                                     WEIGHT_TEMPLATE_FORCE * template_force ** 2,
+                                    WEIGHT_FLYWHEEL_FORCE * flywheel_force ** 2,
                                     np.full(3, WEIGHT_UNEXPLAINED)])
         self._solve = _SOLVE[solver]
         self._solve(np.eye(1), np.zeros(1), np.eye(1), -np.ones(1), np.ones(1))  # imports it
-        self._identity2, self._zero2 = np.eye(2), np.zeros(2)
-        self._relaxed_weights = np.diag(np.r_[0.0, template_force ** 2, np.ones(3)])
-        self._template_row = np.array([0.0, 1.0, 0.0, 0.0, 0.0])   # the row of delta's bounds
+        self._identity3, self._zero3 = np.eye(3), np.zeros(3)
+        self._relaxed_weights = np.diag(np.r_[0.0, template_force ** 2, flywheel_force ** 2,
+                                              np.ones(3)])
+        self._template_rows = np.eye(6)[1:3]        # the rows of delta's and tau's bounds
         self._no_lower = np.full(len(cwc.WRENCH_ROW_NAMES), -_INF)
 
     @classmethod
@@ -208,6 +237,9 @@ class ContactConsistentAnchor:
         return cls(design, contact, cop_margin=params['anchor_cop_margin'],
                    friction_margin=params['anchor_friction_margin'],
                    max_template_change=params['anchor_max_template_change'],
+                   flywheel_torque_limit=params['anchor_flywheel_torque_limit'],
+                   flywheel_momentum_limit=params['anchor_flywheel_momentum_limit'],
+                   flywheel_return_rate=params['anchor_flywheel_return_rate'],
                    solver=params['anchor_solver'],
                    saturation_posture_weight=params['saturation_posture_weight'],
                    **shared_parameters(params))
@@ -224,7 +256,9 @@ class ContactConsistentAnchor:
         # task_state first: maps() alone may return the momentum of an earlier call (qp_tracker).
         fl.centroidal.task_state(q, v)
         x_task, A, a = fl.centroidal.maps(q, v)
-        u_plan = self.design.u_task(x_task, x_lip, [u_lip])
+        k_lip = float(np.asarray(x_lip, dtype=float)[IK])
+        fw_plan, fw_lo, fw_hi = self._flywheel_bounds(k_lip)
+        u_plan = self.design.u_task(x_task, x_lip, [u_lip]) + self.r_fw * fw_plan
         p = fl.posture_acceleration(q, v)
         q_p, damped = fl.posture_projection(A, a, p, u_plan)
         a_u, b_u = cwc.momentum_rate_rows(x_task[[IX, IZ]], self.limits)
@@ -243,7 +277,7 @@ class ContactConsistentAnchor:
                     answer = (within.tau, within.q_ddot)
             if answer is not None:
                 return self._result(answer[0], answer[1], x_task, A, a, u_plan, u_plan, u_lip,
-                                    0.0, 'exact', 0)
+                                    fw_plan, 0.0, 0.0, 'exact', 0)
 
         # 2./3. the least template change, then the least unexplained change (QPs).
         mass_matrix = pin.crba(self.model, self.data, q).copy()
@@ -256,21 +290,23 @@ class ContactConsistentAnchor:
             null = vt[-1]
             q_exact = q_p if not damped else p + gain @ (u_plan - a - A @ p)
             tau_p = mass_matrix @ q_exact + bias
-            cols = np.column_stack([null, gain @ self.r, gain])     # q_ddot per [s, delta, sigma]
+            # q_ddot per [s, delta, tau, sigma]
+            cols = np.column_stack([null, gain @ self.r, gain @ self.r_fw, gain])
             t_cols = mass_matrix @ cols
-            c_cols = np.column_stack([np.zeros(a_u.shape[0]), a_u @ self.r, a_u])
+            c_cols = np.column_stack([np.zeros(a_u.shape[0]), a_u @ self.r, a_u @ self.r_fw, a_u])
             lo_d = min(max(self.contact.x_heel - u_lip, -self.max_template_change), 0.0)
             hi_d = max(min(self.contact.x_toe - u_lip, self.max_template_change), 0.0)
-            rows = np.vstack([t_cols, c_cols, self._template_row])
-            lower = np.concatenate([-self._torque_bound - tau_p, self._no_lower, [lo_d]])
-            upper_b = np.concatenate([self._torque_bound - tau_p, b_u - a_u @ u_plan, [hi_d]])
-            # template: min w_s s^2 + w_d (r delta)^2 with sigma = 0, on scaled variables.
-            scaled = rows[:, :2] / self._scale[:2]
-            y, iterations = self._solve(self._identity2, self._zero2, scaled, lower, upper_b)
+            rows = np.vstack([t_cols, c_cols, self._template_rows])
+            lower = np.concatenate([-self._torque_bound - tau_p, self._no_lower, [lo_d, fw_lo]])
+            upper_b = np.concatenate([self._torque_bound - tau_p, b_u - a_u @ u_plan, [hi_d, fw_hi]])
+            # template: min w_s s^2 + w_d (r delta)^2 + w_f (r_fw tau)^2 with sigma = 0, on
+            # scaled variables.
+            scaled = rows[:, :3] / self._scale[:3]
+            y, iterations = self._solve(self._identity3, self._zero3, scaled, lower, upper_b)
             stage = 'template'
             if y is not None:
-                x = np.zeros(5)
-                x[:2] = y / self._scale[:2]
+                x = np.zeros(6)
+                x[:3] = y / self._scale[:3]
             else:
                 # relaxed: the compromise of the plain feedback linearization's saturated
                 # answer, |u - u_interface|^2 + w |q_ddot - p|^2, here with the template's share
@@ -282,21 +318,36 @@ class ContactConsistentAnchor:
                 iterations += its
                 stage = 'relaxed'
             if x is not None:
-                if stage == 'relaxed' and np.all(np.abs(x[2:]) < SIGMA_TOLERANCE):
-                    x[2:] = 0.0
+                if stage == 'relaxed' and np.all(np.abs(x[3:]) < SIGMA_TOLERANCE):
+                    x[3:] = 0.0
                     stage = 'template'
                 q_ddot = q_exact + cols @ x
                 tau = tau_p + t_cols @ x
                 delta = float(x[1]) if abs(x[1]) > DELTA_TOLERANCE else 0.0
-                return self._result(tau, q_ddot, x_task, A, a, u_plan + self.r * delta, u_plan,
-                                    u_lip, delta, stage, iterations, mass_matrix, bias)
+                d_fw = float(x[2]) if abs(x[2]) > FLYWHEEL_TOLERANCE else 0.0
+                return self._result(tau, q_ddot, x_task, A, a,
+                                    u_plan + self.r * delta + self.r_fw * d_fw, u_plan,
+                                    u_lip, fw_plan, delta, d_fw, stage, iterations, mass_matrix, bias)
         # 4. fallback: the plain feedback linearization's compromise within the torque limits.
         answer = fl.saturated_answer(q, v, u_plan, x_task, A, a, p, damping, fl.inverse_inertia(q))
-        return self._result(answer.tau, answer.q_ddot, x_task, A, a, u_plan, u_plan, u_lip, 0.0,
-                            'fallback', 0)
+        return self._result(answer.tau, answer.q_ddot, x_task, A, a, u_plan, u_plan, u_lip, fw_plan,
+                            0.0, 0.0, 'fallback', 0)
 
-    def _result(self, tau, q_ddot, x_task, A, a, u_interface, u_plan, u_lip, delta, stage,
-                iterations, mass_matrix=None, bias=None) -> AnchorResult:
+    def _flywheel_bounds(self, k_lip: float) -> tuple[float, float, float]:
+        """(the flywheel's own torque, the least and the largest change of it) for the template's
+        k: its own torque returns k at flywheel_return_rate; changes keep |torque| within the
+        limit, and beyond the momentum limit only towards k = 0."""
+        limit = self.flywheel_torque_limit
+        if limit == 0.0:
+            return 0.0, 0.0, 0.0
+        own = float(np.clip(-self.flywheel_return_rate * k_lip, -limit, limit))
+        # own is -rate * k, so it lies within these bounds.
+        hi = 0.0 if k_lip >= self.flywheel_momentum_limit else limit
+        lo = 0.0 if k_lip <= -self.flywheel_momentum_limit else -limit
+        return own, lo - own, hi - own
+
+    def _result(self, tau, q_ddot, x_task, A, a, u_interface, u_plan, u_lip, fw_plan, delta, d_fw,
+                stage, iterations, mass_matrix=None, bias=None) -> AnchorResult:
         limit = self.fl.torque_limit
         clipped = np.minimum(np.maximum(tau, -limit), limit)
         if np.any(clipped != tau) and mass_matrix is not None:
@@ -308,7 +359,8 @@ class ContactConsistentAnchor:
             tau=clipped, q_ddot=q_ddot, x_task=x_task, u_task=u_task,
             u_task_interface=np.asarray(u_interface, dtype=float),
             u_task_planned=np.asarray(u_plan, dtype=float), u_lip_plan=u_lip,
-            u_lip_used=u_lip + delta, template_changed=delta != 0.0, exact=exact, stage=stage,
+            u_lip_used=u_lip + delta, flywheel_plan=fw_plan, flywheel_used=fw_plan + d_fw,
+            template_changed=delta != 0.0 or d_fw != 0.0, exact=exact, stage=stage,
             saturated=bool(np.any(np.abs(clipped) >= limit - 1e-2)), cwc_margin=margin,
             iterations=int(iterations))
 

@@ -14,6 +14,10 @@ wbc:
     anchor_friction_margin: 0.0      # contact_consistent: friction coefficient scaled by (1 - this)
     anchor_max_template_change: 0.0  # m, contact_consistent: largest change of the template CoP per period
                                      # (0: realised within the cone or the compromise; 0.1 and 1 measured worse)
+    anchor_flywheel_torque_limit: 0.0      # N*m, contact_consistent: |template flywheel torque| the anchor
+                                           # may use to realise the interface (0: the plain LIP)
+    anchor_flywheel_momentum_limit: 2.0    # N*m*s, |template k| beyond which the flywheel only returns
+    anchor_flywheel_return_rate: 2.0       # 1/s, the template flywheel's own torque -rate * k
     anchor_solver: daqp              # contact_consistent: QP solver (daqp, proxsuite, osqp)
     command_timeout: 0.05      # s of sim time; older commands are stale and the watchdog takes over
     watchdog_damping: 5.0      # N*m*s/rad, safe torque tau = -d * qdot while commands are stale

@@ -207,3 +207,38 @@ def test_parameters_are_checked(setup):
         ContactConsistentAnchor(design, contact, friction_margin=1.0)
     with pytest.raises(ValueError):
         ContactConsistentAnchor(design, contact, solver='none')
+
+
+def test_flywheel_template_realises_more_and_stays_honest(setup):
+    # A template flywheel adds a second template input: the interface's output for the torque
+    # used is realised exactly, the torque keeps its limits, and more states are answered
+    # exactly than with the template CoP alone.
+    template, contact, design, anchor = setup
+    limit, k_max = 10.0, 2.0
+    plain = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT, template=template)
+    flywheel = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT, template=template,
+                                       flywheel_torque_limit=limit, flywheel_momentum_limit=k_max,
+                                       flywheel_return_rate=2.0)
+    from asim_interface.design import flywheel_column
+    r_fw = flywheel_column(template)
+    exact = {'plain': 0, 'flywheel': 0}
+    for q, v, x_lip, u_lip in _states(template, anchor, 300, RNG_SEED + 6, spread=0.8):
+        x_lip = x_lip.copy()
+        x_lip[2] = np.random.default_rng(abs(hash(u_lip)) % 2**32).uniform(-3.0, 3.0)
+        res = flywheel.compute(q, v, x_lip, u_lip)
+        exact['plain'] += plain.compute(q, v, x_lip, u_lip).exact
+        exact['flywheel'] += res.exact
+        assert res.flywheel_plan == pytest.approx(np.clip(-2.0 * x_lip[2], -limit, limit))
+        assert abs(res.flywheel_used) <= limit + 1e-9
+        if abs(x_lip[2]) >= k_max:          # beyond the momentum limit only returning
+            assert res.flywheel_used * np.sign(x_lip[2]) <= 1e-9
+        assert res.u_lip_used == u_lip      # no CoP change allowed here
+        x_task = flywheel.fl.centroidal.task_state(q, v)
+        np.testing.assert_allclose(res.u_task_interface,
+                                   design.u_task(x_task, x_lip, [u_lip]) + r_fw * res.flywheel_used,
+                                   atol=1e-9)
+        if res.exact and res.stage != 'fallback':
+            realised, _ = _realised(flywheel, q, v, res.tau)
+            np.testing.assert_allclose(realised, res.u_task_interface, atol=1e-5, rtol=0)
+        assert res.template_changed == (res.flywheel_used != res.flywheel_plan)
+    assert exact['flywheel'] > exact['plain']
