@@ -154,6 +154,8 @@ class ContactConsistentAnchor:
     flywheel_torque_limit: N*m, |template flywheel torque| (0: the plain LIP, no flywheel).
     flywheel_momentum_limit: N*m*s, |template k| beyond which the flywheel only returns.
     flywheel_return_rate: 1/s, the flywheel's own torque -rate * k returns the template's k.
+    momentum_cap: N*m*s, the angular momentum the limbs may store (0: no cap); beyond it
+        sign(k) k_dot <= momentum_cap_rate (cap - |k|) (1/s) returns it.
     template: the LipTemplate of the design (the robot description's when omitted).
     solver: QP solver of stages 2 and 3 (SOLVERS; daqp unless measuring).
     """
@@ -168,7 +170,8 @@ class ContactConsistentAnchor:
                  friction_margin: float = DEFAULT_FRICTION_MARGIN,
                  max_template_change: float = DEFAULT_MAX_TEMPLATE_CHANGE,
                  flywheel_torque_limit: float = 0.0, flywheel_momentum_limit: float = 0.0,
-                 flywheel_return_rate: float = 0.0, template=None,
+                 flywheel_return_rate: float = 0.0, momentum_cap: float = 0.0,
+                 momentum_cap_rate: float = 0.0, template=None,
                  solver: str = 'daqp'):
         self.fl = FeedbackLinearization(model, nominal_posture=nominal_posture,
                                         kp_posture=kp_posture, kd_posture=kd_posture,
@@ -199,12 +202,14 @@ class ContactConsistentAnchor:
         self.max_template_change = float(max_template_change)
         for name, value in (('flywheel_torque_limit', flywheel_torque_limit),
                             ('flywheel_momentum_limit', flywheel_momentum_limit),
-                            ('flywheel_return_rate', flywheel_return_rate)):
+                            ('flywheel_return_rate', flywheel_return_rate),
+                            ('momentum_cap', momentum_cap), ('momentum_cap_rate', momentum_cap_rate)):
             if not (np.isfinite(value) and value >= 0.0):
                 raise ValueError(f'{name} must be finite and >= 0, got {value}')
         self.flywheel_torque_limit = float(flywheel_torque_limit)
         self.flywheel_momentum_limit = float(flywheel_momentum_limit)
         self.flywheel_return_rate = float(flywheel_return_rate)
+        self.momentum_cap, self.momentum_cap_rate = float(momentum_cap), float(momentum_cap_rate)
         if template is None:
             from asim_interface.robot_models import template_and_contact
             template = template_and_contact(contact.mu, self.model)[0]
@@ -228,7 +233,7 @@ class ContactConsistentAnchor:
         self._relaxed_weights = np.diag(np.r_[0.0, template_force ** 2, flywheel_force ** 2,
                                               np.ones(3)])
         self._template_rows = np.eye(6)[1:3]        # the rows of delta's and tau's bounds
-        self._no_lower = np.full(len(cwc.WRENCH_ROW_NAMES), -_INF)
+        self._no_lower = np.full(len(cwc.WRENCH_ROW_NAMES) + 1, -_INF)
 
     @classmethod
     def from_parameters(cls, params, design: InterfaceDesign,
@@ -240,6 +245,8 @@ class ContactConsistentAnchor:
                    flywheel_torque_limit=params['anchor_flywheel_torque_limit'],
                    flywheel_momentum_limit=params['anchor_flywheel_momentum_limit'],
                    flywheel_return_rate=params['anchor_flywheel_return_rate'],
+                   momentum_cap=params['anchor_momentum_cap'],
+                   momentum_cap_rate=params['anchor_momentum_cap_rate'],
                    solver=params['anchor_solver'],
                    saturation_posture_weight=params['saturation_posture_weight'],
                    **shared_parameters(params))
@@ -261,7 +268,7 @@ class ContactConsistentAnchor:
         u_plan = self.design.u_task(x_task, x_lip, [u_lip]) + self.r_fw * fw_plan
         p = fl.posture_acceleration(q, v)
         q_p, damped = fl.posture_projection(A, a, p, u_plan)
-        a_u, b_u = cwc.momentum_rate_rows(x_task[[IX, IZ]], self.limits)
+        a_u, b_u = self._rate_rows(x_task)
         damping = fl.joint_damping * v
 
         # 1. exact: the plain feedback linearization, when it is exact and inside the cone.
@@ -332,6 +339,18 @@ class ContactConsistentAnchor:
         answer = fl.saturated_answer(q, v, u_plan, x_task, A, a, p, damping, fl.inverse_inertia(q))
         return self._result(answer.tau, answer.q_ddot, x_task, A, a, u_plan, u_plan, u_lip, fw_plan,
                             0.0, 0.0, 'fallback', 0)
+
+    def _rate_rows(self, x_task) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, bounds) on u = [k_dot, l_x_dot, l_z_dot]: the exact CWC at the measured CoM and
+        the storage row sign(k) k_dot <= rate (cap - |k|), which lets the limbs store angular
+        momentum up to the cap and returns what is beyond it (a row that always holds when
+        there is no cap)."""
+        a_u, b_u = cwc.momentum_rate_rows(x_task[[IX, IZ]], self.limits)
+        k = float(x_task[IK])
+        row = np.array([np.sign(k) or 1.0, 0.0, 0.0])
+        bound = (self.momentum_cap_rate * (self.momentum_cap - abs(k)) if self.momentum_cap > 0.0
+                 else _INF)
+        return np.vstack([a_u, row]), np.r_[b_u, bound]
 
     def _flywheel_bounds(self, k_lip: float) -> tuple[float, float, float]:
         """(the flywheel's own torque, the least and the largest change of it) for the template's

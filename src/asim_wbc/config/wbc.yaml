@@ -18,6 +18,9 @@ wbc:
                                            # may use to realise the interface (0: the plain LIP)
     anchor_flywheel_momentum_limit: 2.0    # N*m*s, |template k| beyond which the flywheel only returns
     anchor_flywheel_return_rate: 2.0       # 1/s, the template flywheel's own torque -rate * k
+    anchor_momentum_cap: 0.0               # N*m*s, contact_consistent: angular momentum the limbs may store
+                                           # (0: no cap); beyond it k is returned at the rate below
+    anchor_momentum_cap_rate: 4.0          # 1/s
     anchor_solver: daqp              # contact_consistent: QP solver (daqp, proxsuite, osqp)
     command_timeout: 0.05      # s of sim time; older commands are stale and the watchdog takes over
     watchdog_damping: 5.0      # N*m*s/rad, safe torque tau = -d * qdot while commands are stale

@@ -242,3 +242,24 @@ def test_flywheel_template_realises_more_and_stays_honest(setup):
             np.testing.assert_allclose(realised, res.u_task_interface, atol=1e-5, rtol=0)
         assert res.template_changed == (res.flywheel_used != res.flywheel_plan)
     assert exact['flywheel'] > exact['plain']
+
+
+def test_momentum_cap_returns_stored_angular_momentum(setup):
+    # Beyond the cap the realised k_dot returns k (sign(k) k_dot <= rate (cap - |k|)); with a
+    # template flywheel that is done by the template's input, so the interface stays realised.
+    template, contact, design, anchor = setup
+    cap, rate = 0.5, 4.0
+    capped = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT, template=template,
+                                     flywheel_torque_limit=20.0, flywheel_momentum_limit=5.0,
+                                     flywheel_return_rate=0.0, momentum_cap=cap,
+                                     momentum_cap_rate=rate)
+    beyond = 0
+    for q, v, x_lip, u_lip in _states(template, anchor, 300, RNG_SEED + 7, spread=0.8):
+        res = capped.compute(q, v, x_lip, u_lip)
+        k = res.x_task[2]
+        if res.stage in ('exact', 'template') and abs(k) > cap:
+            beyond += 1
+            assert np.sign(k) * res.u_task[0] <= rate * (cap - abs(k)) + 1e-6
+            realised, _ = _realised(capped, q, v, res.tau)
+            np.testing.assert_allclose(realised, res.u_task_interface, atol=1e-5, rtol=0)
+    assert beyond > 20
