@@ -14,6 +14,7 @@ import pytest
 from asim_msgs.msg import Certificate, JointTorque, MomentumRate, PushEvent, RobotState
 
 from asim_bag import bag
+from asim_ros.config import yaml_parameters
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 PLOT = ROOT / 'scripts' / 'plot.py'
@@ -119,7 +120,8 @@ def write_bag(path: Path, topics=TOPICS, flush_every=None, **replaced) -> dict:
     makers.update({topic: replaced[topic.rsplit('/', 1)[1]] for topic in makers
                    if topic.rsplit('/', 1)[1] in replaced})
     pushes = {round(start / DT): (body, start, d, fx, fz) for body, start, d, fx, fz in PUSHES}
-    with bag.BagWriter(path, custom_data={'framework': 'proposed'}) as w:
+    with bag.BagWriter(path, **bag.writer_arguments(yaml_parameters('recorder')),
+                       custom_data={'framework': 'proposed'}) as w:
         cids = {t: w.add_topic(t, ty, [bag.qos_profile(depth=100)]) for t, ty in topics.items()}
         for k in range(N):
             log = T0 + round(k * DT * 1e9)

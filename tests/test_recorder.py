@@ -420,9 +420,10 @@ def _write_replay_bag(path, n=100, period_ns=10_000_000):
     from rclpy.serialization import serialize_message
 
     from asim_bag import bag
+    from asim_ros.config import yaml_parameters
     sent = {'/clock': [], '/joint_states': [], '/asim/robot_state': []}
     t0 = 1_800_000_000_000_000_000
-    with bag.BagWriter(path) as w:
+    with bag.BagWriter(path, **bag.writer_arguments(yaml_parameters('recorder'))) as w:
         cids = {t: w.add_topic(t, PUBLISHED[t], [bag.qos_profile(depth=100)]) for t in sent}
         for k in range(n):
             for j, topic in enumerate(sent):

@@ -297,12 +297,18 @@ def parse_qos_profiles(text: str) -> List[dict]:
 # --------------------------------------------------------------------------------------------
 
 def default_bag_path(bag_dir: os.PathLike | str, framework: str,
-                     when: Optional[_dt.datetime] = None, layout: str = 'file') -> Path:
+                     when: Optional[_dt.datetime] = None, *, layout: str) -> Path:
     """``<bag_dir>/<YYYYmmdd-HHMMSS>_<framework>.mcap`` (local time, the form scripts/run.sh
     uses; no suffix for a directory layout)."""
     when = when or _dt.datetime.now()
     name = f'{when:%Y%m%d-%H%M%S}_{framework or "unknown"}'
     return Path(bag_dir) / (name if layout == 'directory' else name + '.mcap')
+
+
+def writer_arguments(params) -> dict:
+    """BagWriter's keyword arguments from the recorder's parameters (names as in
+    config/recorder.yaml)."""
+    return dict(layout=params['layout'], compression=params['compression'], chunk_size=params['chunk_size'])
 
 
 @dataclass
@@ -323,11 +329,12 @@ class BagWriter:
     """Writes one bag. Not thread safe: call it from one thread.
 
     ``path`` is the bag as users name it: the ``.mcap`` file for ``layout='file'``, the
-    directory for ``layout='directory'``. An existing bag is never overwritten.
+    directory for ``layout='directory'``. An existing bag is never overwritten. ``layout``,
+    ``compression`` and ``chunk_size`` are the recorder's parameters (config/recorder.yaml,
+    see writer_arguments).
     """
 
-    def __init__(self, path: os.PathLike | str, *, layout: str = 'file',
-                 compression: str = 'zstd', chunk_size: int = 1024 * 1024,
+    def __init__(self, path: os.PathLike | str, *, layout: str, compression: str, chunk_size: int,
                  ros_distro: Optional[str] = None, custom_data: Optional[Mapping[str, str]] = None,
                  definition_prefixes: Optional[Sequence[str]] = None):
         if layout not in ('file', 'directory'):

@@ -76,9 +76,10 @@ class _State:
 
 
 class GapTracker:
-    """Watches every message the recorder writes; returns the records of episodes that ended."""
+    """Watches every message the recorder writes; returns the records of episodes that ended.
+    `threshold`: the recorder's gap_threshold (config/recorder.yaml)."""
 
-    def __init__(self, threshold: float = 0.5, merge: float = 1.0):
+    def __init__(self, threshold: float, merge: float = 1.0):
         self.threshold_ns = int(threshold * 1e9)
         self.merge_ns = int(merge * 1e9)
         self._topics: Dict[str, _State] = {}

@@ -136,7 +136,7 @@ class Recorder:
     """Raw subscriptions of a node drained into a :class:`asim_bag.bag.BagWriter`."""
 
     def __init__(self, node, writer: bag.BagWriter, topics: List[Tuple[str, str]],
-                 queue_depth: int = 5000, gap_threshold: float = 0.5):
+                 queue_depth: int, gap_threshold: float):
         self.node = node
         self.gap_tracker = recording_gaps.GapTracker(gap_threshold)
         self._gap_channel: Optional[int] = None
@@ -356,8 +356,7 @@ def main(args=None) -> int:
         p = _declare_parameters(node)
         path = Path(p.bag_path) if p.bag_path else bag.default_bag_path(p.bag_dir, p.framework, layout=p.layout)
         topics = parse_topic_specs(p.topics)
-        writer = bag.BagWriter(path, layout=p.layout, compression=p.compression,
-                               chunk_size=p.chunk_size,
+        writer = bag.BagWriter(path, **bag.writer_arguments(vars(p)),
                                custom_data={'framework': p.framework,
                                             'recorded_by': 'asim recorder'})
         recorder = Recorder(node, writer, topics, queue_depth=p.queue_depth, gap_threshold=p.gap_threshold)

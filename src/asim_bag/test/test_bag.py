@@ -19,10 +19,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from asim_bag import bag
+from asim_ros.config import yaml_parameters
 
 SEP = '=' * 80
 T0 = 1_700_000_000_000_000_000      # ns, log time of the first message
 STEP = 1_000_000                    # 1 kHz
+RECORDER = yaml_parameters('recorder')   # the recorder's bag settings (config/recorder.yaml)
 
 
 # -- messages of every asim message type with values that exercise the encoding ------------------------
@@ -141,7 +143,7 @@ def assert_same(ros_msg, decoded, where='msg'):
 def write_sample_bag(path, n=120, layout='file', compression='zstd', flush_every=None):
     """n messages of every asim message type, interleaved at 1 kHz; returns what was written, in order."""
     written = []
-    with bag.BagWriter(path, layout=layout, compression=compression,
+    with bag.BagWriter(path, **dict(bag.writer_arguments(RECORDER), layout=layout, compression=compression),
                        custom_data={'framework': 'proposed'}) as w:
         cids = {topic: w.add_topic(topic, type_name, [bag.qos_profile(depth=100)])
                 for topic, type_name in TOPICS.items()}
@@ -309,15 +311,15 @@ def test_existing_bag_is_never_overwritten(tmp_path):
     path = tmp_path / 'run.mcap'
     write_sample_bag(path, n=1)
     with pytest.raises(FileExistsError):
-        bag.BagWriter(path)
+        bag.BagWriter(path, **bag.writer_arguments(RECORDER))
     with pytest.raises(ValueError):
-        bag.BagWriter(tmp_path / 'run.bag')
+        bag.BagWriter(tmp_path / 'run.bag', **bag.writer_arguments(RECORDER))
 
 
 def test_default_bag_name():
     import datetime as dt
     when = dt.datetime(2026, 3, 4, 5, 6, 7)
-    assert bag.default_bag_path('bags', 'standard', when) == \
+    assert bag.default_bag_path('bags', 'standard', when, layout='file') == \
         Path('bags/20260304-050607_standard.mcap')
 
 
@@ -431,7 +433,7 @@ def test_extreme_values_survive(tmp_path, asim_typestore):
     m.com_x, m.com_z, m.k = float('inf'), -0.0, 5e-324
     m.fallen_reason = 'x' * 5000
     path = tmp_path / 'edge.mcap'
-    with bag.BagWriter(path) as w:
+    with bag.BagWriter(path, **bag.writer_arguments(RECORDER)) as w:
         cid = w.add_topic('/asim/robot_state', 'asim_msgs/msg/RobotState')
         w.write(cid, bag.cdr(m), T0)
     _, got = bag.read_bag(path)

@@ -39,11 +39,11 @@ class ClosedLoop:
         self.anchor, self.x_lip_used = None, None
         self.template_changed = 0            # control periods whose template input was moved
         self.not_exact = 0                   # control periods whose interface was not realised
-        if proposed and wbc_p.get('anchor', 'unconstrained') == 'contact_consistent':
+        if proposed and wbc_p['anchor'] == 'contact_consistent':
             from asim_wbc.contact_consistent import ContactConsistentAnchor
             robot_contact = template_and_contact(mu=wbc_p['friction'])[1]
             self.anchor = ContactConsistentAnchor.from_parameters(wbc_p, self.design, robot_contact)
-        elif wbc_p.get('anchor', 'unconstrained') not in ('unconstrained', 'contact_consistent'):
+        elif wbc_p['anchor'] not in ('unconstrained', 'contact_consistent'):
             raise ValueError(f"unknown wbc.anchor {wbc_p['anchor']!r}")
         # --- end wbc.anchor
         self.centroidal = CentroidalModel()

@@ -29,10 +29,11 @@ class CertificateValue:
 class CertifiedBound:
     """Evaluates the certificate along a run and keeps the restart bookkeeping."""
 
-    def __init__(self, design: InterfaceDesign, tolerance: float = 1e-6, floor: float = 0.0):
-        """`tolerance`: relative slack of the checks (floating point). `floor`: absolute slack
-        on V <= bound, the level of error that the anchor's realisation of u_task (sampling,
-        a compliant contact) keeps up even when the template is tracked perfectly."""
+    def __init__(self, design: InterfaceDesign, tolerance: float, floor: float):
+        """`tolerance`: relative slack of the checks. `floor`: absolute slack on V <= bound, the
+        level of error that the anchor's realisation of u_task (sampling, a compliant contact)
+        keeps up even when the template is tracked perfectly. Both are the interface node's
+        parameters (config/interface.yaml: certificate_tolerance, certificate_floor)."""
         self.design = design
         self.tolerance = tolerance
         self.floor = floor

@@ -239,7 +239,7 @@ def _cop_rows(params: ContactParams, vertex: tuple[float, float], method: str,
     return np.array(rows), np.array(rhs)
 
 
-def linear_cwc(params: ContactParams, method: str = 'tight',
+def linear_cwc(params: ContactParams, method: str,
                com_height: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(G, h) with G z <= h an inner approximation of the CWC, z = [x_task; u_task].
 
@@ -260,7 +260,7 @@ def linear_cwc(params: ContactParams, method: str = 'tight',
     return np.vstack(g_rows), np.concatenate(h_rows)
 
 
-def linear_cwc_margin(z, params: ContactParams, method: str = 'tight',
+def linear_cwc_margin(z, params: ContactParams, method: str,
                       com_height: float | None = None) -> np.ndarray:
     """h - G z of the linear version (>= 0 where it admits z)."""
     g_mat, h_vec = linear_cwc(params, method, com_height)

@@ -565,7 +565,7 @@ def _group_rows(coef: np.ndarray, bound_const: np.ndarray, bound_gain: np.ndarra
 
 
 def template_start(framework: str, template: LipTemplate, x_task: np.ndarray,
-                   previous: MpcPlan | None, elapsed: float, offset_x: float = 0.0) -> np.ndarray:
+                   previous: MpcPlan | None, elapsed: float, offset_x: float) -> np.ndarray:
     """x_lip(0) of the next solve. Without a previous plan (start-up, reset) the template starts
     at the measured CoM state, `offset_x` away. Then the proposed framework's template, a
     virtual system, runs on from the previous plan (`elapsed` s after its start); the standard

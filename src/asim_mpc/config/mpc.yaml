@@ -1,5 +1,5 @@
 # Template MPC. The design it shares with the interface is in asim_interface/config/interface.yaml,
-# the friction in asim_sim/config/sim.yaml.
+# the friction in asim_description/config/robot.yaml.
 mpc:
   ros__parameters:
     framework: proposed          # proposed: contact-aware with the task model; standard: LIP only

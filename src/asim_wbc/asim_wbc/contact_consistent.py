@@ -53,26 +53,19 @@ from asim_interface.design import InterfaceDesign, flywheel_column
 from asim_interface.template import IK, IX, IZ
 from asim_description import robot
 
-from .feedback_linearization import (
-    DEFAULT_KD_POSTURE,
-    DEFAULT_KP_POSTURE,
-    DEFAULT_SATURATION_POSTURE_WEIGHT,
-    FeedbackLinearization,
-    shared_parameters,
-)
+from .feedback_linearization import FeedbackLinearization, fl_arguments
 from .qp_tracker import BOUND_BACKOFF
 
 ANCHORS = ('unconstrained', 'contact_consistent')
 STAGES = ('exact', 'template', 'relaxed', 'fallback')
 SOLVERS = ('daqp', 'proxsuite', 'osqp')
 
-# Margins of the contact the anchor keeps (m of sole at heel and toe; fraction of mu).
-DEFAULT_COP_MARGIN = 0.02
-DEFAULT_FRICTION_MARGIN = 0.0
-# Largest change of the template CoP in one control period (m); the template CoP also keeps
-# the sole. Push sweeps (single-process, sole flat) measured best without any (0): moving the
-# template CoP by up to 0.1 m or up to the whole sole lost on the arm tip (results/push_recovery.md).
-DEFAULT_MAX_TEMPLATE_CHANGE = 0.0
+# The margins of the contact the anchor keeps (m of sole at heel and toe; fraction of mu), the
+# largest change of the template CoP in one control period (m; the template CoP also keeps the
+# sole), the template flywheel's limits and the QP solver are parameters (config/wbc.yaml,
+# anchor_*). Push sweeps (single-process, sole flat) measured best without any template CoP
+# change (0): moving it by up to 0.1 m or up to the whole sole lost on the arm tip
+# (results/push_recovery.md).
 # Cost weights of the QPs, per unit squared: the template's force change (m w^2 delta, N), the
 # flywheel's (|R column| tau, N), the unexplained change sigma (N) and the posture freedom s (rad/s^2). Their ratios make the
 # priorities: sigma before delta before s. With these a minimal delta sits on its constraint
@@ -160,16 +153,11 @@ class ContactConsistentAnchor:
 
     def __init__(self, design: InterfaceDesign, contact: ContactParams,
                  model: pin.Model | None = None, *,
-                 nominal_posture=robot.NOMINAL_POSTURE,
-                 kp_posture=DEFAULT_KP_POSTURE, kd_posture=DEFAULT_KD_POSTURE,
-                 torque_limit=None, joint_damping=None,
-                 saturation_posture_weight=DEFAULT_SATURATION_POSTURE_WEIGHT,
-                 cop_margin: float = DEFAULT_COP_MARGIN,
-                 friction_margin: float = DEFAULT_FRICTION_MARGIN,
-                 max_template_change: float = DEFAULT_MAX_TEMPLATE_CHANGE,
-                 flywheel_torque_limit: float = 0.0, flywheel_momentum_limit: float = 0.0,
-                 flywheel_return_rate: float = 0.0, template=None,
-                 solver: str = 'daqp'):
+                 kp_posture, kd_posture, torque_limit, saturation_posture_weight,
+                 cop_margin: float, friction_margin: float, max_template_change: float,
+                 flywheel_torque_limit: float, flywheel_momentum_limit: float,
+                 flywheel_return_rate: float, solver: str,
+                 nominal_posture=robot.NOMINAL_POSTURE, joint_damping=None, template=None):
         self.fl = FeedbackLinearization(model, nominal_posture=nominal_posture,
                                         kp_posture=kp_posture, kd_posture=kd_posture,
                                         torque_limit=torque_limit, joint_damping=joint_damping,
@@ -231,18 +219,18 @@ class ContactConsistentAnchor:
         self._no_lower = np.full(len(cwc.WRENCH_ROW_NAMES), -_INF)
 
     @classmethod
-    def from_parameters(cls, params, design: InterfaceDesign,
-                        contact: ContactParams) -> 'ContactConsistentAnchor':
-        """The anchor from the wbc parameters (names as in config/wbc.yaml)."""
-        return cls(design, contact, cop_margin=params['anchor_cop_margin'],
-                   friction_margin=params['anchor_friction_margin'],
-                   max_template_change=params['anchor_max_template_change'],
-                   flywheel_torque_limit=params['anchor_flywheel_torque_limit'],
-                   flywheel_momentum_limit=params['anchor_flywheel_momentum_limit'],
-                   flywheel_return_rate=params['anchor_flywheel_return_rate'],
-                   solver=params['anchor_solver'],
-                   saturation_posture_weight=params['saturation_posture_weight'],
-                   **shared_parameters(params))
+    def from_parameters(cls, params, design: InterfaceDesign, contact: ContactParams,
+                        model: pin.Model | None = None, **keywords) -> 'ContactConsistentAnchor':
+        """The anchor from the wbc parameters (names as in config/wbc.yaml); `keywords`,
+        constructor arguments, add to them or replace them (tools and tests)."""
+        arguments = dict(fl_arguments(params), cop_margin=params['anchor_cop_margin'],
+                         friction_margin=params['anchor_friction_margin'],
+                         max_template_change=params['anchor_max_template_change'],
+                         flywheel_torque_limit=params['anchor_flywheel_torque_limit'],
+                         flywheel_momentum_limit=params['anchor_flywheel_momentum_limit'],
+                         flywheel_return_rate=params['anchor_flywheel_return_rate'],
+                         solver=params['anchor_solver'])
+        return cls(design, contact, model, **{**arguments, **keywords})
 
     def compute(self, q, v, x_lip, u_lip: float) -> AnchorResult:
         """Torques for joint positions q, velocities v (4 each), the template state x_lip (5)

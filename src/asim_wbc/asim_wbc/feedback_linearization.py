@@ -46,15 +46,13 @@ from scipy.optimize import lsq_linear
 from asim_interface.centroidal import CentroidalModel
 from asim_description import robot
 
-# Posture task gains (1/s^2, 1/s): critically damped at 10 rad/s. Only the null-space
-# component acts, so they shape internal motion (arm counter-rotation), never the momentum.
-DEFAULT_KP_POSTURE = 100.0
-DEFAULT_KD_POSTURE = 20.0
-# Weight w of the posture task against the momentum rate when the torques saturate,
-# (N / (rad/s^2))^2. With fast arms the posture task (a brake) dominates. Push sweeps (in-process,
-# 0.1 N*s): 1e-4 behaves like clipping, 1 gives up too much of u_task; 0.1 recovered the most.
-DEFAULT_SATURATION_POSTURE_WEIGHT = 0.1
-
+# The posture gains and the saturation weight are parameters (config/wbc.yaml: posture_kp,
+# posture_kd, saturation_posture_weight). The YAML's gains are critically damped at 10 rad/s;
+# only their null-space component acts, so they shape internal motion (arm counter-rotation),
+# never the momentum. The saturation weight w of the posture task against the momentum rate,
+# (N / (rad/s^2))^2, decides how much of u_task is given up when the torques saturate: with
+# fast arms the posture task (a brake) dominates. Push sweeps (in-process, 0.1 N*s): 1e-4
+# behaves like clipping, 1 gives up too much of u_task; 0.1 recovered the most.
 
 # Below this smallest singular value of A the inverse is damped, up to SINGULAR_DAMPING_MAX^2.
 # At the nominal posture it is 0.50; it falls towards zero as the two arms align.
@@ -74,9 +72,57 @@ def singular_damping(sigma_min: float) -> float:
 NULL_SPACE_RANK_TOL = 1e-9
 
 
+class FixedFootBase:
+    """What both whole-body controllers share: the fixed-foot model and its centroidal maps, the
+    null-space posture task, the joint damping they compensate and the torque limit.
+
+    Parameters
+    ----------
+    model: fixed-foot pinocchio model; loaded from the robot description when omitted.
+    kp_posture, kd_posture: posture PD gains (scalars or one per joint).
+    torque_limit: symmetric bound |tau_i| <= limit (scalar or one per joint, N*m); None or inf
+        disables it.
+    nominal_posture: target of the null-space posture task (rad), joint1..joint4; the robot
+        description's when omitted.
+    joint_damping: viscous damping to compensate (N*m*s/rad); None takes the description's.
+    """
+
+    def __init__(self, model: pin.Model | None = None, *, kp_posture, kd_posture, torque_limit,
+                 nominal_posture=robot.NOMINAL_POSTURE, joint_damping=None):
+        self.centroidal = CentroidalModel(model)
+        self.model = self.centroidal.model
+        # One data object for every call: the centroidal maps are copied out before rnea/aba
+        # overwrite the shared buffers.
+        self.data = self.centroidal.data
+        self.nv = self.model.nv
+        self.mass = self.centroidal.mass  # moving mass: the one h_G refers to
+        self.nominal_posture = self._vector(nominal_posture, 'nominal_posture')
+        self.kp_posture = self._vector(kp_posture, 'kp_posture')
+        self.kd_posture = self._vector(kd_posture, 'kd_posture')
+        if joint_damping is None:
+            joint_damping = np.array(self.model.damping)
+        self.joint_damping = self._vector(joint_damping, 'joint_damping')
+        if torque_limit is None:
+            torque_limit = np.inf
+        self.torque_limit = self._vector(torque_limit, 'torque_limit', allow_inf=True)
+        if np.any(self.torque_limit <= 0.0):
+            raise ValueError('torque_limit must be positive')
+
+    def _vector(self, value, name: str, allow_inf: bool = False) -> np.ndarray:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (self.nv,)).copy()
+        ok = ~np.isnan(arr) if allow_inf else np.isfinite(arr)
+        if not np.all(ok):
+            raise ValueError(f'{name} must be {"a number" if allow_inf else "finite"}')
+        return arr
+
+    def posture_acceleration(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Joint acceleration the posture PD asks for, before null-space projection."""
+        return self.kp_posture * posture_error(self.nominal_posture, q) - self.kd_posture * v
+
+
 def shared_parameters(params) -> dict:
-    """The wbc parameters both whole-body controllers take (names as in config/wbc.yaml): the
-    posture task and the robot's torque limit, as constructor keywords."""
+    """FixedFootBase's keyword arguments from the wbc parameters both whole-body controllers
+    take (names as in config/wbc.yaml): the posture task and the robot's torque limit."""
     return dict(kp_posture=params['posture_kp'], kd_posture=params['posture_kd'],
                 torque_limit=params['torque_limit'])
 
@@ -102,74 +148,37 @@ class FeedbackLinearizationResult:
     u_task_error: np.ndarray
 
 
-class FeedbackLinearization:
+class FeedbackLinearization(FixedFootBase):
     """Torques that make the fixed-foot model realise h_G_dot = u_task exactly.
 
     Parameters
     ----------
-    model: fixed-foot pinocchio model; loaded from the robot description when omitted.
-    nominal_posture: target of the null-space posture task (rad), joint1..joint4.
-    kp_posture, kd_posture: posture PD gains (scalars or one per joint).
-    torque_limit: symmetric bound |tau_i| <= limit (scalar or one per joint, N*m); None or inf
-        disables clipping.
-    joint_damping: viscous damping to compensate (N*m*s/rad); None takes the description's.
+    model, kp_posture, kd_posture, torque_limit, nominal_posture, joint_damping: as
+        FixedFootBase.
     saturation_posture_weight: w of the saturated answer (module docstring).
     """
 
-    def __init__(
-        self,
-        model: pin.Model | None = None,
-        *,
-        nominal_posture=robot.NOMINAL_POSTURE,
-        kp_posture=DEFAULT_KP_POSTURE,
-        kd_posture=DEFAULT_KD_POSTURE,
-        torque_limit=None,
-        joint_damping=None,
-        saturation_posture_weight=DEFAULT_SATURATION_POSTURE_WEIGHT,
-    ):
-        self.centroidal = CentroidalModel(model)
-        self.model = self.centroidal.model
-        # One data object for every call: the centroidal maps are copied out before rnea/aba
-        # overwrite the shared buffers.
-        self.data = self.centroidal.data
-        nv = self.model.nv
-        self.nv = nv
-        self.mass = self.centroidal.mass  # moving mass: the one h_G refers to
-        self.nominal_posture = self._vector(nominal_posture, 'nominal_posture')
-        self.kp_posture = self._vector(kp_posture, 'kp_posture')
-        self.kd_posture = self._vector(kd_posture, 'kd_posture')
-        if joint_damping is None:
-            joint_damping = np.array(self.model.damping)
-        self.joint_damping = self._vector(joint_damping, 'joint_damping')
-        if torque_limit is None:
-            torque_limit = np.inf
-        self.torque_limit = self._vector(torque_limit, 'torque_limit', allow_inf=True)
-        if np.any(self.torque_limit <= 0.0):
-            raise ValueError('torque_limit must be positive')
+    def __init__(self, model: pin.Model | None = None, *, kp_posture, kd_posture, torque_limit,
+                 saturation_posture_weight, nominal_posture=robot.NOMINAL_POSTURE,
+                 joint_damping=None):
+        super().__init__(model, kp_posture=kp_posture, kd_posture=kd_posture,
+                         torque_limit=torque_limit, nominal_posture=nominal_posture,
+                         joint_damping=joint_damping)
         self._limited = bool(np.any(np.isfinite(self.torque_limit)))
         if not (np.isfinite(saturation_posture_weight) and saturation_posture_weight > 0.0):
             raise ValueError('saturation_posture_weight must be positive')
+        self.saturation_posture_weight = float(saturation_posture_weight)
         self._posture_pull = float(np.sqrt(saturation_posture_weight))
-        self._no_acceleration = np.zeros(nv)
+        self._no_acceleration = np.zeros(self.nv)
         self._zero_error = np.zeros(3)
         self._zero_error.setflags(write=False)
 
     @classmethod
-    def from_parameters(cls, params) -> 'FeedbackLinearization':
-        """The controller from the wbc node's parameters (names as in config/wbc.yaml)."""
-        return cls(saturation_posture_weight=params['saturation_posture_weight'],
-                   **shared_parameters(params))
-
-    def _vector(self, value, name: str, allow_inf: bool = False) -> np.ndarray:
-        arr = np.broadcast_to(np.asarray(value, dtype=float), (self.nv,)).copy()
-        ok = ~np.isnan(arr) if allow_inf else np.isfinite(arr)
-        if not np.all(ok):
-            raise ValueError(f'{name} must be {"a number" if allow_inf else "finite"}')
-        return arr
-
-    def posture_acceleration(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Joint acceleration the posture PD asks for, before null-space projection."""
-        return self.kp_posture * posture_error(self.nominal_posture, q) - self.kd_posture * v
+    def from_parameters(cls, params, model: pin.Model | None = None,
+                        **keywords) -> 'FeedbackLinearization':
+        """The controller from the wbc node's parameters (names as in config/wbc.yaml);
+        `keywords`, constructor arguments, add to them or replace them (tools and tests)."""
+        return cls(model, **{**fl_arguments(params), **keywords})
 
     def compute(self, q, v, u_task) -> FeedbackLinearizationResult:
         """Torques for joint positions q, velocities v (4 each) and u_task = [k_dot, l_x_dot,
@@ -245,6 +254,12 @@ class FeedbackLinearization:
         tau = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
         q_ddot = m_inv @ (tau - bias)
         return FeedbackLinearizationResult(tau, q_ddot, x_task, True, A @ q_ddot + a - u_task)
+
+
+def fl_arguments(params) -> dict:
+    """FeedbackLinearization's keyword arguments from the wbc parameters (names as in
+    config/wbc.yaml)."""
+    return dict(shared_parameters(params), saturation_posture_weight=params['saturation_posture_weight'])
 
 
 def posture_error(nominal, q) -> np.ndarray:

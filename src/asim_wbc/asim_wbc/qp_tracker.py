@@ -57,27 +57,21 @@ from asim_interface.cwc import ContactParams
 from asim_interface.template import IK, ILX, ILZ, IX, IZ
 from asim_description import robot
 
-from .feedback_linearization import (
-    DEFAULT_KD_POSTURE,
-    DEFAULT_KP_POSTURE,
-    FeedbackLinearization,
-    shared_parameters,
-)
+from .feedback_linearization import FixedFootBase, shared_parameters
 
-# CoM PD per axis (x, z) in 1/s^2 and 1/s, per unit moving mass. x: critically damped at
-# 3 rad/s; z: 10 rad/s, the height should barely move. In the standard framework the template
-# does not react to pushes, so this PD alone brings the robot back.
+# The CoM PD per axis (x, z; 1/s^2 and 1/s, per unit moving mass) and the angular momentum
+# decay rate (1/s) are parameters (config/wbc.yaml: qp_kp_com, qp_kd_com, qp_kd_angular). The
+# YAML's x gains are critically damped at 3 rad/s, its z gains at 10 rad/s (the height should
+# barely move). In the standard framework the template does not react to pushes, so this PD
+# alone brings the robot back.
 # Why not stiffer along x: the state comes from the joints with the foot assumed flat, but the
 # light foot rocks and creeps on its soft contact once braking reaches the friction limit, and
 # that motion shows up in the measured momentum. With (16, 8) in MuJoCo a 1.2 N*s push left the
 # friction rows switching sign every few ms for seconds (velocity feedback against a bang-bang
 # friction bound); with (9, 6) no push from 0.8 to 3 N*s did. (Pushes of 0.1 s on link3:
-# it tips at about 6.5 N*s, having slid on the way.)
-DEFAULT_KP_COM = (9.0, 100.0)
-DEFAULT_KD_COM = (6.0, 20.0)
-# Angular momentum decay rate (1/s). The same foot motion shows up in k; at 10 1/s it kept
-# the foot rocking after pushes that saturate friction, at 2 1/s the rocking dies out.
-DEFAULT_KD_ANGULAR = 2.0
+# it tips at about 6.5 N*s, having slid on the way.) The same foot motion shows up in k: an
+# angular momentum decay rate of 10 1/s kept the foot rocking after pushes that saturate
+# friction, at 2 1/s the rocking dies out.
 # Momentum-rate weights for [k_dot (1/(N*m)^2), l_x_dot, l_z_dot (1/N^2)]: the usual equal
 # weighting in SI units. When a CoP row binds, the moment that is missing about O is shared
 # between k_dot and h * l_x_dot in the ratio 1 : h^2 (about 1 : 3.7 here), so angular momentum
@@ -152,8 +146,7 @@ class QpTracker:
     Parameters
     ----------
     model: fixed-foot pinocchio model; loaded from the robot description when omitted.
-    contact: contact parameters (friction, sole, masses); those of the robot description
-        (robot_models.template_and_contact) when omitted.
+    contact: contact parameters (friction, sole, masses; robot_models.template_and_contact).
     torque_limit: |tau_i| <= limit (scalar or per joint, N*m); None or inf: unlimited.
     kp_com, kd_com: CoM PD gains (1/s^2, 1/s), a scalar for both axes or (x, z).
     kd_angular: angular momentum damping (1/s).
@@ -172,12 +165,12 @@ class QpTracker:
         model: pin.Model | None = None,
         *,
         contact: ContactParams,
-        torque_limit=None,
-        kp_com=DEFAULT_KP_COM,
-        kd_com=DEFAULT_KD_COM,
-        kd_angular: float = DEFAULT_KD_ANGULAR,
-        kp_posture=DEFAULT_KP_POSTURE,
-        kd_posture=DEFAULT_KD_POSTURE,
+        torque_limit,
+        kp_com,
+        kd_com,
+        kd_angular: float,
+        kp_posture,
+        kd_posture,
         nominal_posture=robot.NOMINAL_POSTURE,
         com_height: float | None = None,
         weight_momentum=DEFAULT_WEIGHT_MOMENTUM,
@@ -190,18 +183,19 @@ class QpTracker:
         time_limit: float = 0.0,
         check_termination: int = 5,
     ):
-        # The feedback-linearization controller supplies the model bookkeeping, the posture
-        # task, the damping and the torque limit; the QP only replaces how q_ddot is chosen.
-        self.fl = FeedbackLinearization(model, nominal_posture=nominal_posture,
-                                        kp_posture=kp_posture, kd_posture=kd_posture,
-                                        torque_limit=torque_limit, joint_damping=joint_damping)
-        self.centroidal = self.fl.centroidal
-        self.model = self.fl.model
-        self.data = self.fl.data
-        self.nv = self.fl.nv
-        self.mass = self.fl.mass
-        self.joint_damping = self.fl.joint_damping
-        self.torque_limit = self.fl.torque_limit
+        # The base it shares with the feedback-linearization controller supplies the model
+        # bookkeeping, the posture task, the damping and the torque limit; the QP only
+        # replaces how q_ddot is chosen.
+        self.base = FixedFootBase(model, nominal_posture=nominal_posture,
+                                  kp_posture=kp_posture, kd_posture=kd_posture,
+                                  torque_limit=torque_limit, joint_damping=joint_damping)
+        self.centroidal = self.base.centroidal
+        self.model = self.base.model
+        self.data = self.base.data
+        self.nv = self.base.nv
+        self.mass = self.base.mass
+        self.joint_damping = self.base.joint_damping
+        self.torque_limit = self.base.torque_limit
         if abs(contact.moving_mass - self.mass) > 1e-9 * self.mass:
             raise ValueError(f'contact.moving_mass {contact.moving_mass} differs from the '
                              f'model moving mass {self.mass}')
@@ -231,10 +225,13 @@ class QpTracker:
         self._build(*self._solver_settings)
 
     @classmethod
-    def from_parameters(cls, params, contact: ContactParams) -> 'QpTracker':
-        """The tracker from the wbc node's parameters (names as in config/wbc.yaml)."""
-        return cls(contact=contact, kp_com=params['qp_kp_com'], kd_com=params['qp_kd_com'],
-                   kd_angular=params['qp_kd_angular'], **shared_parameters(params))
+    def from_parameters(cls, params, contact: ContactParams, model: pin.Model | None = None,
+                        **keywords) -> 'QpTracker':
+        """The tracker from the wbc node's parameters (names as in config/wbc.yaml);
+        `keywords`, constructor arguments, add to them or replace them (tools and tests)."""
+        arguments = dict(shared_parameters(params), kp_com=params['qp_kp_com'],
+                         kd_com=params['qp_kd_com'], kd_angular=params['qp_kd_angular'])
+        return cls(model, contact=contact, **{**arguments, **keywords})
 
     def _pair(self, value, name: str) -> np.ndarray:
         arr = np.broadcast_to(np.asarray(value, dtype=float), (2,)).copy()
@@ -324,7 +321,7 @@ class QpTracker:
         x_task = self.centroidal.task_state(q, v)
         _, A, a = self.centroidal.maps(q, v)
         u_des = self.desired_momentum_rate(x_task, lip_x, lip_l_x, lip_ddx)
-        p = self.fl.posture_acceleration(q, v)
+        p = self.base.posture_acceleration(q, v)
         # crba promises the upper triangle only; the lower one is mirrored from it below.
         mass_matrix = pin.crba(self.model, self.data, q).copy()
         bias = pin.nle(self.model, self.data, q, v) + self.joint_damping * v

@@ -1,4 +1,4 @@
-# Whole-body controller. The torque limit comes from the shared robot limits (asim_sim/config/sim.yaml).
+# Whole-body controller. The torque limit comes from the shared robot limits (asim_description/config/robot.yaml).
 wbc:
   ros__parameters:
     framework: proposed        # proposed: feedback linearization of u_task; standard: QP tracker of the LIP

@@ -17,16 +17,19 @@ from asim_wbc.contact_consistent import STAGES, AnchorResult, ContactConsistentA
 from asim_wbc.feedback_linearization import FeedbackLinearization
 
 NOMINAL = np.array(robot.NOMINAL_POSTURE)
-TORQUE_LIMIT = 50.0
+WBC = yaml_parameters('wbc')
+TORQUE_LIMIT = WBC['torque_limit']    # the robot's (config/robot.yaml)
 RNG_SEED = 20261216
+# The template CoP may move anywhere on the sole in one answer: the template stage is tested.
+ANY_CHANGE = 1.0
 
 
 @pytest.fixture(scope='module')
 def setup():
-    template, contact = template_and_contact(yaml_parameters('wbc')['friction'])
+    template, contact = template_and_contact(WBC['friction'])
     design = design_from_parameters(template, yaml_parameters('interface'))
-    anchor = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT,
-                                     max_template_change=1.0)
+    anchor = ContactConsistentAnchor.from_parameters(WBC, design, contact,
+                                                     max_template_change=ANY_CHANGE)
     return template, contact, design, anchor
 
 
@@ -81,7 +84,7 @@ def _feasible(anchor, q, v, u):
 
 def test_exact_stage_is_the_feedback_linearization(setup):
     template, contact, design, anchor = setup
-    fl = FeedbackLinearization(torque_limit=TORQUE_LIMIT)
+    fl = FeedbackLinearization.from_parameters(WBC)
     exact = 0
     for q, v, x_lip, u_lip in _states(template, anchor, 200, RNG_SEED, spread=0.3):
         res = anchor.compute(q, v, x_lip, u_lip)
@@ -177,8 +180,8 @@ def test_unrealisable_interface_is_flagged(setup):
 @pytest.mark.parametrize('solver', ['proxsuite', 'osqp'])
 def test_solvers_agree(setup, solver):
     template, contact, design, anchor = setup
-    other = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT,
-                                    max_template_change=1.0, solver=solver)
+    other = ContactConsistentAnchor.from_parameters(WBC, design, contact,
+                                                    max_template_change=ANY_CHANGE, solver=solver)
     for q, v, x_lip, u_lip in _states(template, anchor, 60, RNG_SEED + 4):
         res, ref = other.compute(q, v, x_lip, u_lip), anchor.compute(q, v, x_lip, u_lip)
         assert res.stage == ref.stage
@@ -189,8 +192,7 @@ def test_solvers_agree(setup, solver):
 def test_no_template_change_allowed(setup):
     # With no template change allowed the template input is the plan's, whatever the state.
     template, contact, design, anchor = setup
-    fixed = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT,
-                                    max_template_change=0.0)
+    fixed = ContactConsistentAnchor.from_parameters(WBC, design, contact, max_template_change=0.0)
     for q, v, x_lip, u_lip in _states(template, anchor, 100, RNG_SEED + 5, spread=0.6):
         res = fixed.compute(q, v, x_lip, u_lip)
         assert res.u_lip_used == u_lip and not res.template_changed
@@ -200,13 +202,13 @@ def test_no_template_change_allowed(setup):
 def test_parameters_are_checked(setup):
     template, contact, design, _ = setup
     with pytest.raises(ValueError):
-        ContactConsistentAnchor(design, contact, max_template_change=-0.1)
+        ContactConsistentAnchor.from_parameters(WBC, design, contact, max_template_change=-0.1)
     with pytest.raises(ValueError):
-        ContactConsistentAnchor(design, contact, cop_margin=contact.half_length)
+        ContactConsistentAnchor.from_parameters(WBC, design, contact, cop_margin=contact.half_length)
     with pytest.raises(ValueError):
-        ContactConsistentAnchor(design, contact, friction_margin=1.0)
+        ContactConsistentAnchor.from_parameters(WBC, design, contact, friction_margin=1.0)
     with pytest.raises(ValueError):
-        ContactConsistentAnchor(design, contact, solver='none')
+        ContactConsistentAnchor.from_parameters(WBC, design, contact, solver='none')
 
 
 def test_flywheel_template_realises_more_and_stays_honest(setup):
@@ -215,10 +217,13 @@ def test_flywheel_template_realises_more_and_stays_honest(setup):
     # exactly than with the template CoP alone.
     template, contact, design, anchor = setup
     limit, k_max = 10.0, 2.0
-    plain = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT, template=template)
-    flywheel = ContactConsistentAnchor(design, contact, torque_limit=TORQUE_LIMIT, template=template,
-                                       flywheel_torque_limit=limit, flywheel_momentum_limit=k_max,
-                                       flywheel_return_rate=2.0)
+    plain = ContactConsistentAnchor.from_parameters(WBC, design, contact, template=template,
+                                                    max_template_change=0.0, flywheel_torque_limit=0.0)
+    flywheel = ContactConsistentAnchor.from_parameters(WBC, design, contact, template=template,
+                                                       max_template_change=0.0,
+                                                       flywheel_torque_limit=limit,
+                                                       flywheel_momentum_limit=k_max,
+                                                       flywheel_return_rate=2.0)
     from asim_interface.design import flywheel_column
     r_fw = flywheel_column(template)
     exact = {'plain': 0, 'flywheel': 0}

@@ -8,9 +8,9 @@ import pinocchio as pin
 import pytest
 
 from asim_description import robot
+from asim_ros.config import yaml_parameters
 from asim_wbc.feedback_linearization import (
     FeedbackLinearization,
-    DEFAULT_SATURATION_POSTURE_WEIGHT,
     FeedbackLinearizationResult,
     damping_torque,
     posture_error,
@@ -18,11 +18,13 @@ from asim_wbc.feedback_linearization import (
 
 NOMINAL = np.array(robot.NOMINAL_POSTURE)
 RNG_SEED = 20240607
+WBC = yaml_parameters('wbc')
 
 
 @pytest.fixture(scope='module')
 def fl():
-    return FeedbackLinearization()
+    """The wbc's controller without a torque limit: exactness is checked on it."""
+    return FeedbackLinearization.from_parameters(WBC, torque_limit=None)
 
 
 def _random_states(n, seed=RNG_SEED):
@@ -56,7 +58,8 @@ def test_forward_dynamics_reproduces_u_task(fl):
 
 
 def test_posture_task_acts_only_in_null_space(fl):
-    no_posture = FeedbackLinearization(fl.model, kp_posture=0.0, kd_posture=0.0)
+    no_posture = FeedbackLinearization.from_parameters(WBC, fl.model, torque_limit=None,
+                                                       kp_posture=0.0, kd_posture=0.0)
     for q, v, u in _random_states(20, seed=RNG_SEED + 1):
         with_posture = fl.compute(q, v, u)
         least_norm = no_posture.compute(q, v, u)
@@ -77,7 +80,8 @@ def test_posture_task_acts_only_in_null_space(fl):
 
 def test_posture_target_changes_only_null_space(fl):
     target = NOMINAL + np.array([0.0, 0.0, 0.2, 0.1])
-    shifted = FeedbackLinearization(fl.model, nominal_posture=target)
+    shifted = FeedbackLinearization.from_parameters(WBC, fl.model, torque_limit=None,
+                                                    nominal_posture=target)
     q, v = NOMINAL + 0.05, np.full(4, 0.1)
     u = np.array([0.3, -1.0, 2.0])
     a_res, b_res = fl.compute(q, v, u), shifted.compute(q, v, u)
@@ -85,9 +89,10 @@ def test_posture_target_changes_only_null_space(fl):
     np.testing.assert_allclose(_realised_u(fl, q, v, b_res.tau)[0], u, atol=1e-8)
 
 
-def _saturation_cost(ctrl, q, v, u, tau, weight=DEFAULT_SATURATION_POSTURE_WEIGHT):
+def _saturation_cost(ctrl, q, v, u, tau):
     realised, qdd = _realised_u(ctrl, q, v, tau)
-    return float(np.sum((realised - u) ** 2) + weight * np.sum((qdd - ctrl.posture_acceleration(q, v)) ** 2))
+    return float(np.sum((realised - u) ** 2)
+                 + ctrl.saturation_posture_weight * np.sum((qdd - ctrl.posture_acceleration(q, v)) ** 2))
 
 
 def test_saturated_torque_realises_the_closest_momentum_rate(fl):
@@ -98,7 +103,7 @@ def test_saturated_torque_realises_the_closest_momentum_rate(fl):
     assert np.max(np.abs(free.tau)) > 3.0
 
     limit = 2.0
-    limited = FeedbackLinearization(fl.model, torque_limit=limit)
+    limited = FeedbackLinearization.from_parameters(WBC, fl.model, torque_limit=limit)
     res = limited.compute(q, v, u)
     assert res.saturated
     assert np.all(np.abs(res.tau) <= limit + 1e-12)
@@ -114,14 +119,14 @@ def test_saturated_torque_realises_the_closest_momentum_rate(fl):
         assert best <= _saturation_cost(limited, q, v, u, tau) + 1e-9
 
     # Per-joint limits; a limit that is not reached leaves the answer exact.
-    loose = FeedbackLinearization(fl.model, torque_limit=[50.0, 50.0, 50.0, 50.0])
+    loose = FeedbackLinearization.from_parameters(WBC, fl.model, torque_limit=[50.0, 50.0, 50.0, 50.0])
     res = loose.compute(q, v, u)
     assert not res.saturated
     np.testing.assert_allclose(res.tau, free.tau)
     np.testing.assert_array_equal(res.u_task_error, np.zeros(3))
 
     with pytest.raises(ValueError):
-        FeedbackLinearization(fl.model, torque_limit=0.0)
+        FeedbackLinearization.from_parameters(WBC, fl.model, torque_limit=0.0)
 
 
 def test_a_limit_the_null_space_can_meet_keeps_u_task_exact_and_the_torque_continuous(fl):
@@ -137,7 +142,7 @@ def test_a_limit_the_null_space_can_meet_keeps_u_task_exact_and_the_torque_conti
         peak = float(np.max(np.abs(free.tau)))
         shifts = []
         for excess in (1e-2, 1e-3):
-            limited = FeedbackLinearization(fl.model, torque_limit=peak - excess)
+            limited = FeedbackLinearization.from_parameters(WBC, fl.model, torque_limit=peak - excess)
             res = limited.compute(q, v, u)
             assert res.saturated and np.all(np.abs(res.tau) <= peak - excess + 1e-12)
             np.testing.assert_array_equal(res.u_task_error, np.zeros(3))
@@ -154,7 +159,7 @@ def test_saturated_answer_brakes_arms_that_clipping_would_speed_up(fl):
     limit on the arm joints. Clipped joint by joint, the torque accelerates the fast arm further
     in the direction it already spins; the saturated answer brakes it, within the limits."""
     limit = 50.0
-    limited = FeedbackLinearization(fl.model, torque_limit=limit)
+    limited = FeedbackLinearization.from_parameters(WBC, fl.model, torque_limit=limit)
     q, v = NOMINAL + np.array([0.0, 0.1, 0.6, -0.3]), np.array([-0.5, 1.5, 12.0, -8.0])
     u = np.array([-1.0, -8.0, 3.0])
     free = fl.compute(q, v, u)
@@ -256,7 +261,7 @@ def test_anchor_holds_free_foot_robot(fl):
 
 def test_anchor_check_catches_wrong_momentum_rows(fl):
     # pinocchio's native [linear; angular] order taken as [k_dot, l_x_dot, l_z_dot].
-    wrong = FeedbackLinearization(fl.model)
+    wrong = FeedbackLinearization.from_parameters(WBC, fl.model, torque_limit=None)
     wrong.centroidal._rows = [0, 2, 4]
     max_pitch, max_com = _simulate(wrong, 3.0, push=_small_push)
     assert max_pitch > MAX_PITCH or max_com > MAX_COM_ERROR
@@ -326,9 +331,7 @@ def test_contact_wrench_matches_momentum_rate(fl, x_offset):
 def test_aligned_arms_get_bounded_accelerations_instead_of_a_blow_up():
     """With both arms aligned the centroidal map is nearly singular: the damped inverse keeps
     the joint accelerations bounded where the exact one would ask for thousands of rad/s^2."""
-    from asim_wbc.feedback_linearization import FeedbackLinearization
-
-    controller = FeedbackLinearization()
+    controller = FeedbackLinearization.from_parameters(WBC, torque_limit=None)
     q = np.array([-0.2, 0.42, 0.4, 0.401])
     result = controller.compute(q, np.zeros(4), np.array([0.5, 2.0, 0.5]))
     assert np.all(np.isfinite(result.tau))

@@ -21,13 +21,15 @@ from asim_wbc.qp_tracker import QpTracker, QpTrackerResult
 
 NOMINAL = np.array(robot.NOMINAL_POSTURE)
 RNG_SEED = 20240611
-TORQUE_LIMIT = 50.0
 # Accuracy of the realised momentum rate (N, N*m) when no constraint binds: the regularisation
 # and the solver tolerance shift it by a few 1e-4 at most.
 U_TOL = 2e-3
 CWC_TOL = 1e-6
 
-FRICTION = yaml_parameters('wbc')['friction']   # the robot's (config/robot.yaml)
+WBC = yaml_parameters('wbc')
+# The robot's (config/robot.yaml).
+FRICTION = WBC['friction']
+TORQUE_LIMIT = WBC['torque_limit']
 
 
 @pytest.fixture(scope='module')
@@ -42,7 +44,7 @@ def contact(model):
 
 @pytest.fixture(scope='module')
 def tracker(model, contact):
-    return QpTracker(model, contact=contact, torque_limit=TORQUE_LIMIT)
+    return QpTracker.from_parameters(WBC, contact, model)
 
 
 def _realised(ctrl, q, v, tau):
@@ -85,7 +87,7 @@ def _check_answer(ctrl, contact, q, v, res, limit):
 
 
 def test_realises_desired_momentum_rate_when_contact_allows(tracker, contact):
-    fl = FeedbackLinearization(tracker.model, torque_limit=TORQUE_LIMIT)
+    fl = FeedbackLinearization.from_parameters(WBC, tracker.model)
     rng = np.random.default_rng(RNG_SEED)
     checked = 0
     for _ in range(60):
@@ -131,7 +133,7 @@ def test_never_leaves_cwc_or_torque_limits(tracker, contact):
 def test_torque_limits_are_respected(model, contact):
     # At the nominal posture the arms alone need ~3.5 N*m against gravity.
     limit = 4.0
-    tight = QpTracker(model, contact=contact, torque_limit=limit)
+    tight = QpTracker.from_parameters(WBC, contact, model, torque_limit=limit)
     rng = np.random.default_rng(RNG_SEED + 2)
     saturated = 0
     for _ in range(60):
@@ -146,14 +148,14 @@ def test_torque_limits_are_respected(model, contact):
     assert saturated > 10
 
     # Per-joint limits and no limit at all.
-    per_joint = QpTracker(model, contact=contact, torque_limit=[10.0, 10.0, 4.0, 4.0])
+    per_joint = QpTracker.from_parameters(WBC, contact, model, torque_limit=[10.0, 10.0, 4.0, 4.0])
     res = per_joint.compute(NOMINAL, np.zeros(4), 0.0, 0.0, 1.0)
     assert np.all(np.abs(res.tau) <= [10.0, 10.0, 4.0, 4.0])
-    unlimited = QpTracker(model, contact=contact)
+    unlimited = QpTracker.from_parameters(WBC, contact, model, torque_limit=None)
     res = unlimited.compute(NOMINAL, np.zeros(4), 0.0, 0.0, 0.0)
     assert res.converged and not res.saturated
     with pytest.raises(ValueError):
-        QpTracker(model, contact=contact, torque_limit=0.0)
+        QpTracker.from_parameters(WBC, contact, model, torque_limit=0.0)
 
 
 def _least_cwc_violation(ctrl, contact, q, v, limit):
@@ -182,7 +184,7 @@ def test_cwc_out_of_reach_under_torque_limits_is_relaxed(model, contact):
     # Far too little torque to keep the arms up and the CoP on the sole from this state: no
     # acceleration meets both, so the relaxed QP answers with the least CWC violation.
     limit = 0.5
-    weak = QpTracker(model, contact=contact, torque_limit=limit)
+    weak = QpTracker.from_parameters(WBC, contact, model, torque_limit=limit)
     q = NOMINAL + np.array([0.3, 0.3, 0.4, -0.4])
     v = np.array([2.0, 1.0, 3.0, -3.0])
     res = weak.compute(q, v, 0.0, 0.0, 0.0)
@@ -202,13 +204,13 @@ def test_cwc_out_of_reach_under_torque_limits_is_relaxed(model, contact):
 
 def test_solver_failure_falls_back_to_posture_hold(model, contact):
     # One iteration is never enough: both QPs fail and the posture PD answers, clipped.
-    starved = QpTracker(model, contact=contact, torque_limit=TORQUE_LIMIT, max_iter=1)
+    starved = QpTracker.from_parameters(WBC, contact, model, max_iter=1)
     q = NOMINAL + np.array([0.1, -0.1, 0.2, -0.2])
     v = np.array([0.5, -0.5, 1.0, -1.0])
     res = starved.compute(q, v, 0.0, 0.0, 0.0)
     assert not res.converged and not res.cwc_relaxed
     assert res.status not in ('daqp optimal', 'solved')
-    fl = FeedbackLinearization(model)
+    fl = FeedbackLinearization.from_parameters(WBC, model)
     hold = pin.rnea(model, model.createData(), q, v, fl.posture_acceleration(q, v))
     np.testing.assert_allclose(
         res.tau, np.clip(hold + fl.joint_damping * v, -TORQUE_LIMIT, TORQUE_LIMIT))
@@ -224,7 +226,7 @@ def test_inputs_are_checked(tracker, model):
     # Contact parameters of another robot: the mass bookkeeping would not match.
     other_mass = dataclasses.replace(template_and_contact(FRICTION, pin_fixed=model)[1], moving_mass=5.0)
     with pytest.raises(ValueError):
-        QpTracker(model, contact=other_mass)
+        QpTracker.from_parameters(WBC, other_mass, model)
 
 
 # --- Closed loop on the free-foot MuJoCo robot ---------------------------------------------
@@ -291,8 +293,7 @@ def test_friction_binds_first_in_a_larger_push(tracker):
 
 
 def test_controllers_from_the_yaml_parameters():
-    from asim_ros.config import yaml_parameters
-    params = yaml_parameters('wbc')
+    params = WBC
     fl = FeedbackLinearization.from_parameters(params)
     np.testing.assert_array_equal(fl.torque_limit, params['torque_limit'])
     np.testing.assert_array_equal(fl.kd_posture, params['posture_kd'])
@@ -303,14 +304,14 @@ def test_controllers_from_the_yaml_parameters():
 
 
 def test_reset_answers_as_a_fresh_tracker(model, contact):
-    used = QpTracker(model, contact=contact, torque_limit=TORQUE_LIMIT)
+    used = QpTracker.from_parameters(WBC, contact, model)
     rng = np.random.default_rng(RNG_SEED + 2)
     for _ in range(30):                  # hard states: constraints bind, OSQP adapts its rho
         used.compute(NOMINAL + rng.uniform(-0.3, 0.3, 4), rng.uniform(-1.0, 1.0, 4),
                      rng.uniform(-0.3, 0.3), rng.uniform(-3.0, 3.0), rng.uniform(-10.0, 10.0))
     used.reset()
     state = (NOMINAL + 0.05, np.full(4, 0.2), 0.05, 0.5, 1.0)
-    fresh = QpTracker(model, contact=contact, torque_limit=TORQUE_LIMIT).compute(*state)
+    fresh = QpTracker.from_parameters(WBC, contact, model).compute(*state)
     after = used.compute(*state)
     assert after.iterations == fresh.iterations
     np.testing.assert_array_equal(after.tau, fresh.tau)
