@@ -31,6 +31,28 @@ the impulse at the push point's height H that gives the robot as much angular mo
 the ground as J_LIP at the CoM height h; max_foot_tilt_deg is --max-tilt, null without it;
 overrides: the --set options). The table says so too when the trials were single-process or
 parameters were changed.
+
+--random N: the random-push benchmark instead of the bisection (asim_experiments.random_pushes).
+N pushes drawn from --seed S (numpy's seeded Generator: the same pushes on any machine): the
+body uniformly among link2..link5, the point uniformly along its length (its z axis, from the
+joint to the tip), +x or -x with equal probability, the duration uniform in --duration-range
+(default 0.05-0.2 s, on the 1 ms physics step) and the impulse uniform in --impulse-range
+(default 1.0-6.0 N*s: from pushes both frameworks recover to pushes neither does). Each push is
+one trial of the bisection's protocol (from rest at the nominal posture, after /asim/reset,
+0.5 s into its episode; graph or --single-process, --set as above), run once and judged twice:
+by the fall threshold alone and with the sole flat (--max-tilt, default 0.5 deg with --random).
+Writes random_pushes.md (recovered counts per framework and criterion with 95% Wilson
+intervals, counts per body), random_pushes.png (impulse against push height per framework,
+recovered and failed; the rates with their intervals) and random_pushes.json ({"settings":
+{"seed", "pushes", "impulse_range", "duration_range", "max_tilt_deg", "fall_threshold_deg",
+"single_process", "overrides", "wall_time_s", ...}, "summary": {framework: {criterion:
+{"recovered", "pushes", "rate", "ci95"}}}, "pushes": [{"body", "point", "direction",
+"duration", "impulse", "force", "height", "frameworks": {framework: {"fell", "max_tilt_deg",
+"recovered": {"fall_threshold", "flat_sole"}, "why": {...}}}}]}) in --out (default
+results/random_pushes/, with --single-process results/random_pushes/single_process/).
+
+  scripts/push_sweep.py --random 100 --seed 1                        graph, both frameworks
+  scripts/push_sweep.py --random 100 --seed 1 --single-process --set wbc.anchor=contact_consistent
 """
 from __future__ import annotations
 
@@ -54,24 +76,56 @@ def parse():
                    help='s after the push to be back at rest (default: RecoveryCriteria, 4 s)')
     p.add_argument('--max-tilt', type=float, default=None, metavar='DEG',
                    help='stricter criterion: the sole must also stay flat, its tilt never above DEG '
-                        '(default: only the fall threshold)')
-    p.add_argument('--out', type=Path, default=ROOT / 'results', help='output folder (default results/)')
-    p.add_argument('--json', type=Path, help='also write the JSON here (default: OUT/push_sweep.json)')
+                        '(default: only the fall threshold; with --random both are judged, DEG 0.5)')
+    p.add_argument('--out', type=Path, default=ROOT / 'results',
+                   help='output folder (default results/; with --random results/random_pushes/)')
+    p.add_argument('--json', type=Path,
+                   help='also write the JSON here (default: OUT/push_sweep.json, with --random OUT/random_pushes.json)')
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                    help='parameter override passed to run.sh (repeatable)')
     p.add_argument('--single-process', action='store_true',
                    help='run the trials without ROS, in one process per framework (default output: '
                         'results/single_process/)')
+    p.add_argument('--random', type=int, metavar='N',
+                   help='the random-push benchmark: N seeded random pushes instead of the bisection')
+    p.add_argument('--seed', type=int, default=1, help='seed of the random pushes (default 1)')
+    p.add_argument('--impulse-range', type=float, nargs=2, default=[1.0, 6.0], metavar=('LO', 'HI'),
+                   help='random pushes: impulse range, N*s (default 1.0 6.0)')
+    p.add_argument('--duration-range', type=float, nargs=2, default=[0.05, 0.2], metavar=('LO', 'HI'),
+                   help='random pushes: duration range, s (default 0.05 0.2)')
     args = p.parse_args()
-    if args.single_process and args.out == ROOT / 'results':
-        args.out = ROOT / 'results' / 'single_process'
+
+    def changed(*dests):
+        return ', '.join('--' + d.replace('_', '-') for d in dests if getattr(args, d) != p.get_default(d))
+
+    if args.random is None:
+        if changed('seed', 'impulse_range', 'duration_range'):
+            p.error(f'{changed("seed", "impulse_range", "duration_range")}: only with --random')
+        if args.single_process and args.out == ROOT / 'results':
+            args.out = ROOT / 'results' / 'single_process'
+        return args
+    bisection_only = ('body', 'point', 'duration', 'directions', 'resolution', 'max_impulse')
+    if changed(*bisection_only):
+        p.error(f'{changed(*bisection_only)}: not with --random (it draws the pushes)')
+    if args.random < 1:
+        p.error(f'--random N needs N >= 1, got {args.random}')
+    for name, (lo, hi) in (('--impulse-range', args.impulse_range), ('--duration-range', args.duration_range)):
+        if not (lo == lo and hi == hi and 0.0 < lo <= hi < float('inf')):
+            p.error(f'{name} needs 0 < LO <= HI, got {lo} {hi}')
+    if args.out == ROOT / 'results':
+        args.out = ROOT / 'results' / 'random_pushes'
+        if args.single_process:
+            args.out = args.out / 'single_process'
     return args
 
 
 def main() -> int:
     args = parse()
     _bootstrap.ensure_environment(__file__)
-    from asim_experiments.push_sweep import run
+    if args.random is not None:
+        from asim_experiments.random_pushes import run
+    else:
+        from asim_experiments.push_sweep import run
 
     return run(args)
 

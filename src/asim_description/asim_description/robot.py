@@ -71,6 +71,23 @@ def sole_geometry(mj_model=None) -> SoleGeometry:
     return SoleGeometry(centre - half, centre + half)
 
 
+def link_length(body: str, mj_model=None) -> float:
+    """Length (m) of a link along its local z axis, from its joint (the body origin) to its
+    tip: the top end of the link's box in the description."""
+    import mujoco
+
+    model = mj_model if mj_model is not None else load_mujoco()
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+    if bid < 0:
+        raise ValueError(f'unknown body {body!r}; valid bodies: {", ".join(BODIES)}')
+    geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == bid]
+    if (len(geoms) != 1 or model.geom_type[geoms[0]] != mujoco.mjtGeom.mjGEOM_BOX
+            or not np.allclose(model.geom_quat[geoms[0]], (1.0, 0.0, 0.0, 0.0))):
+        raise ValueError(f'{body} is not a link made of one box aligned with its frame')
+    g = geoms[0]
+    return float(model.geom_pos[g][2] + model.geom_size[g][2])
+
+
 def load_pinocchio_full():
     """pinocchio model with the foot free in the plane (one composite joint first)."""
     import pinocchio as pin

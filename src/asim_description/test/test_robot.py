@@ -62,3 +62,18 @@ def test_sole_geometry_is_read_from_the_description():
     sole = robot.sole_geometry()
     assert (sole.x_heel, sole.x_toe) == pytest.approx((-0.5, 0.5))
     assert sole.half_length == pytest.approx(0.5) and sole.centre == pytest.approx(0.0)
+
+
+def test_link_lengths_reach_from_the_joint_to_the_tip_of_the_box(models):
+    mj, data, _, _ = models
+    nominal_mujoco(mj, data)
+    for body in ('link2', 'link3', 'link4', 'link5'):
+        length = robot.link_length(body, mj)
+        assert length == pytest.approx(1.05)
+        # The tip of the box, seen from the world: its top corner lies `length` up the link.
+        geom = mj.geom(f'{body}_geom')
+        tip = data.geom_xpos[geom.id] + data.geom_xmat[geom.id].reshape(3, 3) @ [0.0, 0.0, geom.size[2]]
+        b = mj.body(body).id
+        assert np.allclose(tip, data.xpos[b] + data.xmat[b].reshape(3, 3) @ [0.0, 0.0, length], atol=1e-12)
+    with pytest.raises(ValueError, match='unknown body'):
+        robot.link_length('tail', mj)

@@ -23,9 +23,26 @@ ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[3]))
 _domains = itertools.count()
 
 
+def domain_range() -> range:
+    """The ROS domains the graphs started from here choose from: 101-200, or LO-HI from the
+    environment variable ASIM_DOMAIN_RANGE (for a machine whose users share out the domains)."""
+    text = os.environ.get('ASIM_DOMAIN_RANGE', '')
+    if not text:
+        return range(101, 201)
+    try:
+        lo, hi = (int(x) for x in text.split('-'))
+    except ValueError:
+        raise ValueError(f'ASIM_DOMAIN_RANGE must be LO-HI, got {text!r}') from None
+    if not 0 <= lo <= hi <= 232:
+        raise ValueError(f'ASIM_DOMAIN_RANGE {text!r} is not within the ROS domains 0-232')
+    return range(lo, hi + 1)
+
+
 def unique_domain_id() -> int:
-    """A ROS domain no other test run (nor a developer's graph on domain 0) is using."""
-    return 101 + (os.getpid() * 13 + next(_domains)) % 100
+    """A ROS domain no other test run (nor a developer's graph on domain 0) is using; successive
+    calls of one process give different domains (as many as the range holds)."""
+    domains = domain_range()
+    return domains[(os.getpid() * 13 + next(_domains)) % len(domains)]
 
 
 def _default_sigint():

@@ -20,6 +20,7 @@ import signal
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from asim_experiments.harness import ROOT
@@ -31,6 +32,9 @@ from asim_ros.topics import PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE
 PUSH_DELAY = 0.5
 # Resets of a trial whose push call was served too late (after its start time) before giving up.
 MAX_PUSH_ATTEMPTS = 3
+# s of wall time without a robot state from a live graph before it counts as stalled: a lockstep
+# graph publishes one per step, a loaded machine slows that down, it does not stop it.
+STALL_TIMEOUT = 120.0
 
 # Default cases: the top of the trunk (link3, at the arms' joint) and the tip of an arm (link4).
 DEFAULT_CASES = (('link3', (0.0, 0.0, 1.0)), ('link4', (0.0, 0.0, 1.05)))
@@ -54,10 +58,26 @@ def case_error(sim, cases) -> str:
     return ''
 
 
-class Trials:
-    """One running graph of one framework; each trial resets, pushes and watches the robot."""
+@dataclass(frozen=True)
+class Observation:
+    """What one trial saw from its push request on (asim_sim.balance.RecoverySamples), the end of
+    its push (s) and the CoM position the controller holds (m): enough for any RecoveryCriteria."""
 
-    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str]):
+    samples: object
+    push_end: float
+    centre: float
+
+    def assess(self, criteria) -> tuple[bool, str]:
+        """(recovered, why) by `criteria` (asim_sim.balance.RecoveryCriteria)."""
+        return criteria.assess_samples(self.samples, self.push_end, self.centre)
+
+
+class Trials:
+    """One running graph of one framework; each trial resets, pushes and watches the robot.
+
+    A graph that stops, or stops publishing, raises RuntimeError with the end of its log."""
+
+    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str], domain_id: int | None = None):
         from asim_msgs.msg import RobotState
 
         from asim_interface.robot_models import template_and_contact
@@ -69,29 +89,64 @@ class Trials:
         extra = [x for s in sets for x in ('--set', s)]
         # Nothing is recorded or watched: no markers either (they would only cost CPU).
         self.graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--no-record',
-                           '--no-markers', '--wait-for', f'test_probe_{os.getpid()}', *extra)
+                           '--no-markers', '--wait-for', f'test_probe_{os.getpid()}', *extra,
+                           domain_id=domain_id)
         self.probe = Probe(self.graph.domain_id)
         self.states = self.probe.record(RobotState, ROBOT_STATE, depth=2000)
         try:
-            self.probe.spin_until(lambda: len(self.states) > 10, 180, f'the {framework} graph to start')
-        except AssertionError as exc:
-            tail = '\n'.join(self.graph.log().splitlines()[-40:])
+            self.spin(lambda: len(self.states) > 10, 180, f'the {framework} graph to start')
+        except RuntimeError:
             self.close()
-            raise RuntimeError(f'{exc} (domain {self.graph.domain_id}); the end of its log:\n{tail}') from None
+            raise
 
     def close(self):
         self.probe.close()
         self.graph.stop()
+
+    def failure(self, what: str) -> RuntimeError:
+        tail = '\n'.join(self.graph.log().splitlines()[-40:])
+        return RuntimeError(f'the {self.framework} graph (domain {self.graph.domain_id}): {what}; '
+                            f'the end of its log:\n{tail}')
+
+    def spin(self, predicate, timeout: float, what: str):
+        """Probe.spin_until, but a graph that exited or went silent is an error at once."""
+        progress = [len(self.states), time.monotonic()]
+
+        def done():
+            code = self.graph.proc.poll()
+            if code is not None:
+                raise self.failure(f'exited with status {code} while waiting for {what}')
+            if len(self.states) != progress[0]:
+                progress[:] = [len(self.states), time.monotonic()]
+            elif time.monotonic() - progress[1] > STALL_TIMEOUT:
+                raise self.failure(f'no robot state for {STALL_TIMEOUT:.0f} s while waiting for {what}')
+            return predicate()
+        try:
+            self.probe.spin_until(done, timeout, what)
+        except AssertionError as exc:
+            raise self.failure(str(exc)) from None
+
+    def call(self, srv_type, name: str, request):
+        if self.graph.proc.poll() is not None:
+            raise self.failure(f'exited with status {self.graph.proc.poll()} before a call to {name}')
+        try:
+            return self.probe.call(srv_type, name, request)
+        except AssertionError as exc:
+            raise self.failure(str(exc)) from None
 
     def now(self) -> float:
         s = self.states[-1].header.stamp
         return seconds(s)
 
     def run_until(self, t_end: float, stop=lambda s: False):
-        self.probe.spin_until(lambda: self.now() >= t_end or stop(self.states[-1]), 600,
-                              f'sim time {t_end:.2f} s')
+        self.spin(lambda: self.now() >= t_end or stop(self.states[-1]), 600, f'sim time {t_end:.2f} s')
 
     def trial(self, case: dict, impulse: float) -> tuple[bool, str]:
+        """(recovered, why) of one push of `impulse` N*s."""
+        return self.observe(case, impulse).assess(self.criteria)
+
+    def observe(self, case: dict, impulse: float) -> Observation:
+        """One push of `impulse` N*s from rest, watched until `criteria` can judge it."""
         from asim_msgs.srv import Push
         from std_srvs.srv import Trigger
 
@@ -100,12 +155,15 @@ class Trials:
         request.point.x, request.point.y, request.point.z = case['point']
         request.duration = case['duration']
         request.force.x = (1.0 if case['direction'] == '+x' else -1.0) * impulse / case['duration']
+        # Only the newest state is needed from before this trial (the list would grow by one
+        # state per simulated millisecond over a long series of trials).
+        del self.states[:-1]
         for _ in range(MAX_PUSH_ATTEMPTS):
             episode = self.states[-1].episode
-            answer = self.probe.call(Trigger, RESET_SERVICE, Trigger.Request())
+            answer = self.call(Trigger, RESET_SERVICE, Trigger.Request())
             if not answer.success:
                 raise RuntimeError(f'reset refused: {answer.message}')
-            self.probe.spin_until(lambda: self.states[-1].episode > episode, 60, 'the reset')
+            self.spin(lambda: self.states[-1].episode > episode, 60, 'the reset')
             reset_at = next(s for s in self.states if s.episode == self.states[-1].episode).header.stamp
             # The push starts a fixed time into the new episode (the controllers have
             # re-initialised and the robot is at rest): every trial starts from the same state, at
@@ -113,7 +171,7 @@ class Trials:
             push_at = seconds(reset_at) + PUSH_DELAY
             request.start_time = push_at
             start = len(self.states)
-            answer = self.probe.call(Push, PUSH_SERVICE, request)
+            answer = self.call(Push, PUSH_SERVICE, request)
             if answer.accepted:
                 break
             if 'has passed' not in answer.message:
@@ -125,22 +183,27 @@ class Trials:
         push_end = push_at + case['duration']
         self.run_until(push_end + self.criteria.settle_time + 0.01, stop=lambda s: s.fallen)
         window = [s for s in self.states[start:] if s.episode == self.states[-1].episode]
-        if not window:
-            return False, 'no robot state received after the push'
-        return self.criteria.assess_states(window, push_end, self.contact.sole_centre, self.template.mass)
+        from asim_sim.balance import RecoverySamples
+
+        return Observation(RecoverySamples.from_states(window, self.template.mass), push_end, self.contact.sole_centre)
 
 
 class InProcessTrials:
     """The trials of `Trials` without ROS (asim_experiments.closed_loop), on a closed loop built
     afresh for every trial (so no trial depends on the one before)."""
 
-    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str]):
+    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str], domain_id: int | None = None):
         self.framework, self.criteria, self.sets = framework, criteria, sets
 
     def close(self):
         pass
 
     def trial(self, case: dict, impulse: float) -> tuple[bool, str]:
+        """(recovered, why) of one push of `impulse` N*s."""
+        return self.observe(case, impulse).assess(self.criteria)
+
+    def observe(self, case: dict, impulse: float) -> Observation:
+        """One push of `impulse` N*s from rest, run until `criteria` can judge it."""
         from asim_experiments.closed_loop import ClosedLoop
 
         loop = ClosedLoop(self.framework, self.sets)
@@ -150,7 +213,10 @@ class InProcessTrials:
         push_end = loop.sim.time + push_step * loop.period + case['duration']
         push = (case['body'], [force, 0.0, 0.0], case['point'], case['duration'])
         truths = loop.run(steps, {push_step: push})
-        return self.criteria.assess_ground_truth(truths, push_end, loop.contact.sole_centre, loop.template.mass)
+        from asim_sim.balance import RecoverySamples
+
+        return Observation(RecoverySamples.from_ground_truth(truths, loop.template.mass), push_end,
+                           loop.contact.sole_centre)
 
 
 def bisect(trials: Trials, case: dict, resolution: float, upper: float, log) -> tuple[float, list]:
@@ -184,7 +250,7 @@ def bisect(trials: Trials, case: dict, resolution: float, upper: float, log) -> 
     return lo, history
 
 
-def sweep_framework(framework: str, cases: list[dict], args_dict: dict, queue) -> dict:
+def sweep_framework(framework: str, cases: list[dict], args_dict: dict, domain_id, queue) -> dict:
     """Run in a child process: all cases for one framework on one graph."""
     from asim_sim.balance import RecoveryCriteria
 
@@ -192,7 +258,7 @@ def sweep_framework(framework: str, cases: list[dict], args_dict: dict, queue) -
     with tempfile.TemporaryDirectory(prefix=f'asim-sweep-{framework}-') as tmp:
         make = InProcessTrials if args_dict['single_process'] else Trials
         criteria = RecoveryCriteria(settle_time=args_dict['settle'], max_foot_tilt_deg=args_dict['max_tilt'])
-        trials = make(framework, Path(tmp), criteria, args_dict['sets'])
+        trials = make(framework, Path(tmp), criteria, args_dict['sets'], domain_id)
         try:
             out = []
             for case in cases:
@@ -202,6 +268,42 @@ def sweep_framework(framework: str, cases: list[dict], args_dict: dict, queue) -
             return {framework: out}
         finally:
             trials.close()
+
+
+def domain_ids(count: int) -> list:
+    """A ROS domain of its own for each of `count` graphs started together (harness.unique_domain_id;
+    consecutive picks of one process differ, so parallel graphs never share one)."""
+    from asim_experiments.harness import unique_domain_id
+
+    return [unique_domain_id() for _ in range(count)]
+
+
+def in_parallel(worker, jobs: list[tuple], started: float) -> dict:
+    """worker(*job, queue) for every job, each in a process of its own (one graph per framework);
+    the lines the workers put on `queue` are printed as they come, with the time since `started`.
+    Returns the union of the workers' dicts; a worker's exception is raised here."""
+    ctx = multiprocessing.get_context('spawn')
+    results = {}
+    # Both as context managers: on Ctrl-C or SIGTERM the workers (and their graphs) and the
+    # manager's server process are stopped too.
+    with ctx.Manager() as manager:
+        queue = manager.Queue()
+        with ctx.Pool(len(jobs)) as pool:
+            pending = [pool.apply_async(worker, (*job, queue)) for job in jobs]
+            while pending:
+                while not queue.empty():
+                    print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
+                for job in [j for j in pending if j.ready()]:
+                    results.update(job.get())
+                    pending.remove(job)
+                time.sleep(0.2)
+            # Let the idle workers exit on their own: leaving the block terminates the pool
+            # (SIGTERM), which in a worker still shutting down printed a KeyboardInterrupt.
+            pool.close()
+            pool.join()
+            while not queue.empty():
+                print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
+    return results
 
 
 def write_outputs(cases, results, args, j_lip, j_lip_at_points):
@@ -307,30 +409,11 @@ def run(args) -> int:
                        for c in cases]
     print(f'{len(cases)} case(s) x {len(args.frameworks)} framework(s); J_LIP = {j_lip:.2f} N*s', flush=True)
     started = time.monotonic()
-    ctx = multiprocessing.get_context('spawn')
-    # Both as context managers: on Ctrl-C or SIGTERM the workers (and their graphs) and the
-    # manager's server process are stopped too.
-    with ctx.Manager() as manager:
-        queue = manager.Queue()
-        settings = dict(settle=args.settle, max_tilt=args.max_tilt, resolution=args.resolution,
-                        max_impulse=args.max_impulse, sets=args.set,
-                        single_process=args.single_process)
-        results = {}
-        with ctx.Pool(len(args.frameworks)) as pool:
-            pending = [pool.apply_async(sweep_framework, (fw, cases, settings, queue)) for fw in args.frameworks]
-            while pending:
-                while not queue.empty():
-                    print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
-                for job in [j for j in pending if j.ready()]:
-                    results.update(job.get())
-                    pending.remove(job)
-                time.sleep(0.2)
-            # Let the idle workers exit on their own: leaving the block terminates the pool
-            # (SIGTERM), which in a worker still shutting down printed a KeyboardInterrupt.
-            pool.close()
-            pool.join()
-            while not queue.empty():
-                print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
+    settings = dict(settle=args.settle, max_tilt=args.max_tilt, resolution=args.resolution,
+                    max_impulse=args.max_impulse, sets=args.set, single_process=args.single_process)
+    domains = domain_ids(len(args.frameworks))
+    results = in_parallel(sweep_framework, [(fw, cases, settings, d) for fw, d in zip(args.frameworks, domains)],
+                          started)
     rows, json_path = write_outputs(cases, results, args, j_lip, j_lip_at_points)
     print((args.out / 'push_sweep.md').read_text())
     print(f'wrote {json_path}, {args.out / "push_sweep.md"}, {args.out / "push_sweep.png"} '

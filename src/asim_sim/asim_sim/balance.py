@@ -38,6 +38,44 @@ class FallThresholds:
 
 
 @dataclass(frozen=True)
+class RecoverySamples:
+    """A run's samples as RecoveryCriteria judges them: time t (s), the moving CoM's x relative
+    to the foot (m), its speed from the linear momentum (m/s), the fallen flag and the foot's
+    tilt (rad). One run judged under several criteria is read once."""
+
+    t: tuple
+    com_x: tuple
+    com_speed: tuple
+    fallen: tuple
+    foot_tilt: tuple
+
+    @classmethod
+    def from_ground_truth(cls, truths, moving_mass: float) -> 'RecoverySamples':
+        """From the simulator's ground truth samples (BalancerSim.ground_truth())."""
+        return cls(tuple(g.time for g in truths), tuple(g.com[0] - g.foot[0] for g in truths),
+                   tuple(g.l[0] / moving_mass for g in truths), tuple(bool(g.fallen) for g in truths),
+                   tuple(g.foot[2] for g in truths))
+
+    @classmethod
+    def from_states(cls, states, moving_mass: float) -> 'RecoverySamples':
+        """From the sim's /asim/robot_state messages."""
+        from asim_ros.messages import seconds
+
+        return cls(tuple(seconds(s.header.stamp) for s in states), tuple(s.com_x - s.foot_x for s in states),
+                   tuple(s.l_x / moving_mass for s in states), tuple(bool(s.fallen) for s in states),
+                   tuple(s.foot_pitch for s in states))
+
+    @property
+    def fell(self) -> bool:
+        return any(self.fallen)
+
+    @property
+    def max_foot_tilt_deg(self) -> float:
+        """The largest foot tilt of the run, degrees (0 without samples)."""
+        return max((abs(math.degrees(a)) for a in self.foot_tilt), default=0.0)
+
+
+@dataclass(frozen=True)
 class RecoveryCriteria:
     """A push is recovered when the robot never falls and, within `settle_time` s after the
     push ends, is back near rest: CoM speed below `max_com_speed` and the CoM within
@@ -53,20 +91,17 @@ class RecoveryCriteria:
     max_foot_tilt_deg: float | None = None
 
     def assess_ground_truth(self, truths, push_end: float, centre: float, moving_mass: float) -> tuple[bool, str]:
-        """`assess` on the simulator's ground truth samples (BalancerSim.ground_truth()): the
-        moving CoM relative to the foot, its speed from the linear momentum, the foot's tilt."""
-        return self.assess([g.time for g in truths], [g.com[0] - g.foot[0] for g in truths],
-                           [g.l[0] / moving_mass for g in truths], [g.fallen for g in truths],
-                           push_end, centre, [g.foot[2] for g in truths])
+        """`assess` on the simulator's ground truth samples (BalancerSim.ground_truth())."""
+        return self.assess_samples(RecoverySamples.from_ground_truth(truths, moving_mass), push_end, centre)
 
     def assess_states(self, states, push_end: float, centre: float, moving_mass: float) -> tuple[bool, str]:
-        """`assess` on the sim's /asim/robot_state messages: the CoM relative to the foot, its
-        speed from the linear momentum, the foot's tilt."""
-        from asim_ros.messages import seconds
+        """`assess` on the sim's /asim/robot_state messages."""
+        return self.assess_samples(RecoverySamples.from_states(states, moving_mass), push_end, centre)
 
-        return self.assess([seconds(s.header.stamp) for s in states],
-                           [s.com_x - s.foot_x for s in states], [s.l_x / moving_mass for s in states],
-                           [s.fallen for s in states], push_end, centre, [s.foot_pitch for s in states])
+    def assess_samples(self, samples: RecoverySamples, push_end: float, centre: float) -> tuple[bool, str]:
+        """`assess` on a run's RecoverySamples."""
+        return self.assess(samples.t, samples.com_x, samples.com_speed, samples.fallen, push_end, centre,
+                           samples.foot_tilt)
 
     def assess(self, t, com_x, com_speed, fallen, push_end: float, centre: float = 0.0,
                foot_tilt=None) -> tuple[bool, str]:
