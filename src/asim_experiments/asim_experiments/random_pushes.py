@@ -293,8 +293,12 @@ def run(args) -> int:
     started = time.monotonic()
     worker_settings = dict(settle=settle, max_tilt=max_tilt, sets=args.set, single_process=args.single_process)
     domains = domain_ids(len(args.frameworks))
-    results = in_parallel(random_framework, [(fw, pushes, worker_settings, d) for fw, d in zip(args.frameworks, domains)],
-                          started)
+    try:
+        results = in_parallel(random_framework,
+                              [(fw, pushes, worker_settings, d) for fw, d in zip(args.frameworks, domains)], started)
+    except RuntimeError as exc:         # a graph that died or went silent, with its log
+        print(f'push_sweep.py: error: {exc}', file=sys.stderr)
+        return 1
     results = {fw: results[fw] for fw in args.frameworks}
     elapsed = time.monotonic() - started
     settings['wall_time_s'] = round(elapsed, 1)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from asim_description import robot
-from asim_sim.balance import RecoveryCriteria
+from asim_sim.balance import RecoveryCriteria, RecoverySamples
 from asim_sim.simulation import BalancerSim, SimConfig
 from asim_ros.config import yaml_parameters
 
@@ -100,6 +100,28 @@ def test_recovery_criteria_read_the_simulators_ground_truth():
     assert strict.assess_ground_truth(truths, truths[0].time, 0.0, mass) == expected
     lenient = RecoveryCriteria(settle_time=0.0, max_com_speed=10.0, max_com_offset=1.0)
     assert lenient.assess_ground_truth(truths, truths[0].time, 0.0, mass)[0]
+
+
+def test_one_run_read_once_is_judged_by_several_criteria():
+    sim = BalancerSim(SIM_CONFIG)
+    truths = []
+    for _ in range(50):
+        sim.step(np.zeros(4))
+        truths.append(sim.ground_truth())
+    samples = RecoverySamples.from_ground_truth(truths, 4.0)
+    assert not samples.fell
+    assert samples.max_foot_tilt_deg == pytest.approx(max(abs(math.degrees(g.foot[2])) for g in truths))
+    for criteria in (RecoveryCriteria(settle_time=0.0, max_com_speed=1e-6, max_foot_tilt_deg=0.5),
+                     RecoveryCriteria(settle_time=0.0, max_com_speed=10.0, max_com_offset=1.0),
+                     RecoveryCriteria(settle_time=0.0, max_com_speed=10.0, max_com_offset=1.0,
+                                      max_foot_tilt_deg=samples.max_foot_tilt_deg / 2)):
+        assert (criteria.assess_samples(samples, truths[0].time, 0.0)
+                == criteria.assess_ground_truth(truths, truths[0].time, 0.0, 4.0))
+    # The tilt criterion alone separates a run whose sole tilted a little from a flat one.
+    assert samples.max_foot_tilt_deg > 0.0
+    assert not RecoveryCriteria(settle_time=0.0, max_com_speed=10.0, max_com_offset=1.0,
+                                max_foot_tilt_deg=samples.max_foot_tilt_deg / 2).assess_samples(
+        samples, truths[0].time, 0.0)[0]
 
 
 def test_uncontrolled_robot_falls_and_reset_restores(sim):
