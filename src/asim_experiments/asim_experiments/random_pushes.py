@@ -197,7 +197,7 @@ def plot(pushes: list[dict], results: dict, summary: dict, settings: dict, path:
 
     labels = criterion_labels(settings)
     frameworks = list(results)
-    fig, axes = plt.subplots(1, len(frameworks) + 1, figsize=(5.2 * (len(frameworks) + 1), 4.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(frameworks) + 1, figsize=(5.2 * (len(frameworks) + 1), 5.2), squeeze=False)
     impulse = np.array([p['impulse'] for p in pushes])
     height = np.array([p['height'] for p in pushes])
     for ax, fw in zip(axes[0], frameworks):
@@ -213,7 +213,8 @@ def plot(pushes: list[dict], results: dict, summary: dict, settings: dict, path:
         ax.set_xlabel('impulse (N·s)')
         ax.set_ylabel('push height at the nominal posture (m)')
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc='upper right')
+        # Below the axes: the failures gather at the top right, where a legend would hide them.
+        ax.legend(fontsize=8, loc='upper center', bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     ax = axes[0, -1]
     width = 0.8 / len(frameworks)
     colours = ('tab:blue', 'tab:purple')
