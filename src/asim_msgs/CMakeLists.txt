@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MomentumRate.msg"
   "msg/Certificate.msg"
   "msg/JointTorque.msg"
+  "msg/AnchorReport.msg"
   "srv/Push.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )

@@ -20,6 +20,7 @@ class ClosedLoop:
         from asim_mpc.template_mpc import MpcConfig, TemplateMpc
         from asim_ros.config import yaml_parameters
         from asim_sim.simulation import BalancerSim, SimConfig
+        from asim_wbc.anchors import check_anchor, contact_consistent_anchor
         from asim_wbc.feedback_linearization import FeedbackLinearization
         from asim_wbc.qp_tracker import QpTracker
 
@@ -39,12 +40,9 @@ class ClosedLoop:
         self.anchor, self.x_lip_used = None, None
         self.template_changed = 0            # control periods whose template input was moved
         self.not_exact = 0                   # control periods whose interface was not realised
-        if proposed and wbc_p.get('anchor', 'unconstrained') == 'contact_consistent':
-            from asim_wbc.contact_consistent import ContactConsistentAnchor
-            robot_contact = template_and_contact(mu=wbc_p['friction'])[1]
-            self.anchor = ContactConsistentAnchor.from_parameters(wbc_p, self.design, robot_contact)
-        elif wbc_p.get('anchor', 'unconstrained') not in ('unconstrained', 'contact_consistent'):
-            raise ValueError(f"unknown wbc.anchor {wbc_p['anchor']!r}")
+        anchor = check_anchor(wbc_p['anchor'])
+        if proposed and anchor == 'contact_consistent':
+            self.anchor = contact_consistent_anchor(wbc_p, self.design)
         # --- end wbc.anchor
         self.centroidal = CentroidalModel()
         self.period = self.sim.config.control_period

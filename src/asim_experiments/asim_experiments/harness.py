@@ -24,8 +24,18 @@ _domains = itertools.count()
 
 
 def unique_domain_id() -> int:
-    """A ROS domain no other test run (nor a developer's graph on domain 0) is using."""
-    return 101 + (os.getpid() * 13 + next(_domains)) % 100
+    """A ROS domain no other test run (nor a developer's graph on domain 0) is using: one of
+    101-200, or of ASIM_DOMAIN_RANGE=FIRST-LAST where users of one machine share out domains."""
+    first, last = 101, 200
+    chosen = os.environ.get('ASIM_DOMAIN_RANGE', '')
+    if chosen:
+        try:
+            first, last = (int(x) for x in chosen.split('-'))
+        except ValueError:
+            raise ValueError(f'ASIM_DOMAIN_RANGE={chosen!r} is not FIRST-LAST') from None
+        if not 0 <= first <= last <= 232:
+            raise ValueError(f'ASIM_DOMAIN_RANGE={chosen!r} is not a range of ROS domains (0-232)')
+    return first + (os.getpid() * 13 + next(_domains)) % (last - first + 1)
 
 
 def _default_sigint():

@@ -3,7 +3,8 @@ function V and the bound V(t0) exp(-lambda (t - t0)) it must stay under since th
 
 The guarantee holds while the task model really follows u_task, so the bound restarts (t0 = now,
 V(t0) = V) whenever something outside the theory acts: at start-up, on a template reset, during
-a push and at its end, while a contact constraint is violated, and while the plan is stale.
+a push and at its end, while a contact constraint is violated (the commanded u_task outside the
+exact CWC, or the anchor reporting that it did not realise u_task), and while the plan is stale.
 """
 from __future__ import annotations
 
@@ -52,3 +53,30 @@ class CertifiedBound:
         tol = self.tolerance
         holds = error <= v * (1 + tol) + tol and v <= bound * (1 + tol) + self.floor + tol
         return CertificateValue(error, v, bound, bool(holds), self.start_time, self.reason)
+
+
+class UnrealisedSteps:
+    """The anchor's reports that its torque did not realise the interface's u_task (the
+    contact-consistent anchor, /asim/anchor): each restarts the bound, with reason 'contact', at
+    the first certificate of a later state, since the step from the reported state is the one
+    outside the theory. A report that arrives after that certificate restarts the next one."""
+
+    # Reports of states not certified yet are few (the anchor answers what the interface sent);
+    # beyond this many, the newest is kept in place of the rest, which keeps a restart pending.
+    MAX_PENDING = 256
+
+    def __init__(self):
+        self.pending: list[int] = []      # stamps (ns) of unrealised steps not yet restarted for
+
+    def report(self, t_ns: int):
+        """The step from the state at `t_ns` did not realise the interface."""
+        self.pending.append(int(t_ns))
+        if len(self.pending) > self.MAX_PENDING:
+            self.pending = [max(self.pending)]
+
+    def restart_due(self, t_ns: int) -> bool:
+        """Whether the certificate at `t_ns` must restart the bound (each report counts once)."""
+        due = any(s < t_ns for s in self.pending)
+        if due:
+            self.pending = [s for s in self.pending if s >= t_ns]
+        return due

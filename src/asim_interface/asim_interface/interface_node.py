@@ -8,9 +8,11 @@ on /asim/momentum_rate, and the certificate (error, V, bound) on /asim/certifica
 In lockstep mode a state waits for the plan of its replanning period, so runs are deterministic.
 A plan older than `plan_timeout` is stale: the template is then held at rest where it was.
 
-The bound restarts where the theory does not apply: during a push (from /asim/push_event) and
+The bound restarts where the theory does not apply: during a push (from /asim/push_event),
 when the commanded u_task leaves the exact contact wrench cone at the measured CoM, so that the
-anchor cannot realise it (the first knot of a plan is softened, see the MPC).
+anchor cannot realise it (the first knot of a plan is softened, see the MPC), and after a step
+that the contact-consistent anchor reports it did not realise (/asim/anchor, exact false: on
+the first certificate of a later state; certificate.UnrealisedSteps).
 """
 from __future__ import annotations
 
@@ -18,24 +20,24 @@ import time
 from collections import deque
 
 import numpy as np
-from asim_msgs.msg import Certificate, LipTrajectory, MomentumRate, PushEvent
+from asim_msgs.msg import AnchorReport, Certificate, LipTrajectory, MomentumRate, PushEvent
 from sensor_msgs.msg import JointState
 
 from asim_ros.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
 from asim_ros.messages import (NS, control_qos, PLAN_QOS, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage,
-                               joint_vectors, stamp_from_ns, stamp_ns)
+                               finite, joint_vectors, stamp_from_ns, stamp_ns)
 from asim_ros.node_main import run_node
 from asim_ros.intra_process import Composable
 from asim_ros.params import ParameterError, declare
 
 from .centroidal import CentroidalModel
-from .certificate import CertifiedBound
+from .certificate import CertifiedBound, UnrealisedSteps
 from .cwc import satisfies_exact_cwc
 from .parameters import declare_design
 from .plan import Plan, PlanBook, plan_ready_for
 from .robot_models import template_and_contact
 from .template import IX, lip_state
-from asim_ros.topics import CERTIFICATE, JOINT_STATES, LIP_TRAJECTORY, MOMENTUM_RATE, PUSH_EVENT
+from asim_ros.topics import ANCHOR, CERTIFICATE, JOINT_STATES, LIP_TRAJECTORY, MOMENTUM_RATE, PUSH_EVENT
 
 
 class InterfaceNode(Composable):
@@ -64,8 +66,9 @@ class InterfaceNode(Composable):
         self.pending: dict[int, tuple[np.ndarray, float]] = {}    # states waiting for their plan
         self.last_command: MomentumRate | None = None
         self.pushes: list[tuple[int, int]] = []   # (start, end) of each push, ns
+        self.unrealised = UnrealisedSteps()
         self.latest_ns = -1
-        self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0}
+        self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0, 'unrealised_steps': 0}
         self.step_timer = StepTimer()
         self.diagnostics = Diagnostics(self, self.report)
         self.to_certify: deque = deque()
@@ -74,6 +77,8 @@ class InterfaceNode(Composable):
         self.create_subscription(JointState, JOINT_STATES, self.on_joint_state, control_qos(self.mode))
         self.create_subscription(LipTrajectory, LIP_TRAJECTORY, self.on_plan, PLAN_QOS)
         self.create_subscription(PushEvent, PUSH_EVENT, self.on_push, STATE_QOS)
+        # Every report counts: one lost would leave a bound standing over an unrealised step.
+        self.create_subscription(AnchorReport, ANCHOR, self.on_anchor_report, STATE_QOS)
         self.get_logger().info(
             f'interface ready: lambda={self.design.lam:.3f} 1/s, gamma gain {self.design.gamma_gain:.1e}, '
             f'K row l_x_dot = {np.array2string(self.design.K[1], precision=2)}')
@@ -115,6 +120,14 @@ class InterfaceNode(Composable):
             return
         start = stamp_ns(msg)
         self.pushes = [p for p in self.pushes if p[1] > self.latest_ns] + [(start, start + int(msg.duration * 1e9))]
+
+    def on_anchor_report(self, msg: AnchorReport):
+        if not (finite(*msg.u_task, *msg.u_task_interface) and msg.stage):
+            self.drops.drop(ANCHOR, 'anchor report without a stage or with a non-finite momentum rate')
+            return
+        if not msg.exact:
+            self.unrealised.report(stamp_ns(msg))
+            self.counts['unrealised_steps'] += 1
 
     # --- the interface ---------------------------------------------------------------------
     def process_pending(self):
@@ -187,7 +200,8 @@ class InterfaceNode(Composable):
 
     def certify(self, t: int, x_task: np.ndarray, x_lip: np.ndarray, u_task: np.ndarray, stale: bool,
                 plan: Plan):
-        restart = self.restart_reason(t, x_task, u_task, stale, plan)
+        unrealised = self.unrealised.restart_due(t)     # consumed whatever else restarts the bound
+        restart = self.restart_reason(t, x_task, u_task, stale, plan) or ('contact' if unrealised else '')
         self.plan_used_ns = plan.stamp_ns
         value = self.certifier.update(t / 1e9, x_task, x_lip, restart)
         self.counts['certificate_violations'] += int(not value.holds)

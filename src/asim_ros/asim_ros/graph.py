@@ -32,8 +32,9 @@ NODES = {
                      (ROBOT_CONFIG, ('asim_interface', 'interface'), ('asim_mpc', 'mpc'))),
     'interface': GraphNode('asim_interface', 'interface', 'asim_interface.interface_node:InterfaceNode',
                            'control', (ROBOT_CONFIG, ('asim_interface', 'interface'))),
+    # the contact-consistent anchor layer realises the same design's u_task
     'wbc': GraphNode('asim_wbc', 'wbc', 'asim_wbc.wbc_node:WbcNode', 'control',
-                     (ROBOT_CONFIG, ('asim_wbc', 'wbc'))),
+                     (ROBOT_CONFIG, ('asim_interface', 'interface'), ('asim_wbc', 'wbc'))),
     # The tools drain queues and poll on schedules of their own: each keeps its own process.
     'markers': GraphNode('asim_viz', 'markers', '', 'background', (ROBOT_CONFIG, ('asim_viz', 'markers'))),
     'recorder': GraphNode('asim_bag', 'recorder', '', 'background', (ROBOT_CONFIG, ('asim_bag', 'recorder'))),

@@ -13,6 +13,8 @@ LIP_TRAJECTORY = '/asim/lip_trajectory'
 MOMENTUM_RATE = '/asim/momentum_rate'
 CERTIFICATE = '/asim/certificate'
 JOINT_TORQUE = '/asim/joint_torque'
+# What the contact-consistent anchor did for each state (wbc.anchor: contact_consistent only).
+ANCHOR = '/asim/anchor'
 DIAGNOSTICS = '/diagnostics'
 MARKERS = '/asim/markers'
 # Written by the recorder into its bag, never published: what it could not record as it
@@ -32,6 +34,7 @@ TYPES = {
     MOMENTUM_RATE: 'asim_msgs/msg/MomentumRate',
     CERTIFICATE: 'asim_msgs/msg/Certificate',
     JOINT_TORQUE: 'asim_msgs/msg/JointTorque',
+    ANCHOR: 'asim_msgs/msg/AnchorReport',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     MARKERS: 'visualization_msgs/msg/MarkerArray',
     RECORDING_GAPS: 'diagnostic_msgs/msg/DiagnosticArray',

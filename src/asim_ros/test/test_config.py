@@ -10,8 +10,10 @@ def test_each_node_gets_the_shared_files_then_its_own():
     assert 'certificate_tolerance' not in mpc                    # the interface node's own section
     assert 'physics_dt' not in mpc                               # the sim node's own section
     wbc = yaml_parameters('wbc')
-    assert 'torque_limit' in wbc and 'design_decay_rate' not in wbc
-    assert wbc['torque_limit'] == mpc['torque_limit']
+    assert 'torque_limit' in wbc and wbc['torque_limit'] == mpc['torque_limit']
+    # the contact-consistent anchor realises the interface's design: the same file, the same K
+    assert wbc['design_moment_weight'] == mpc['design_moment_weight']
+    assert 'certificate_tolerance' not in wbc and 'horizon_steps' not in wbc
 
 
 def test_overrides_apply_to_their_node_or_to_all():

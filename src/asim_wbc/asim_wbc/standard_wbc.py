@@ -59,6 +59,9 @@ class StandardController:
             q, v, _ = node.pairing.take(t)
             node.answer(t, lambda: self.track(plan, t, q, v))
 
+    def answered(self, t: int, result):
+        pass    # nothing to report beyond the torque
+
     def track(self, plan: Plan, t: int, q, v):
         if plan.template_reset and plan.stamp_ns != self.tracker_reset_for:
             # A new episode (start-up, /asim/reset): no solver state from the last one.

@@ -2,7 +2,8 @@
 
 The node pairs each state with its command, publishes the answer, runs the watchdog and reports;
 what the command is and how it becomes a torque is the framework's controller, each in a module
-of its own: asim_wbc.proposed_wbc (feedback linearization of the interface's momentum rate) and
+of its own: asim_wbc.proposed_wbc (the interface's momentum rate realised by the anchor layer
+`anchor`: feedback linearization, or within the contact, reported on /asim/anchor) and
 asim_wbc.standard_wbc (the whole-body QP tracking the template plan). When the latest command
 is older than its timeout of sim time, the watchdog answers with joint damping instead.
 
@@ -93,6 +94,7 @@ class WbcNode(Composable):
         self.counts['qp_not_converged'] += int(not getattr(result, 'converged', True))
         self.publish(t, result.tau)
         self.step_timer.stop()
+        self.controller.answered(t, result)
 
     def publish(self, t: int, tau: np.ndarray):
         msg = self._torque      # kept and refilled: a publish serializes it at once

@@ -8,12 +8,17 @@ wbc:
                                      # minimising |u_task error|^2 + w |posture acceleration error|^2
     # Proposed framework: the anchor layer. unconstrained: the feedback linearization above;
     # contact_consistent: u_task realised within the exact CWC and the torque limits, the template
-    # CoP moved when that is not possible (asim_wbc/contact_consistent.py; single-process loop only).
+    # CoP moved when that is not possible (asim_wbc/contact_consistent.py). In the graph it takes
+    # the template state and input from /asim/momentum_rate, publishes what it did for each state
+    # on /asim/anchor (the interface restarts its bound where u_task was not realised), and moves
+    # no template CoP (anchor_max_template_change must be 0: only the single-process loop runs the
+    # template on the input used). The design comes from asim_interface/config/interface.yaml.
     anchor: unconstrained
     anchor_cop_margin: 0.02          # m, contact_consistent: the CoP keeps this far from heel and toe
     anchor_friction_margin: 0.0      # contact_consistent: friction coefficient scaled by (1 - this)
     anchor_max_template_change: 0.0  # m, contact_consistent: largest change of the template CoP per period
-                                     # (0: realised within the cone or the compromise; 0.1 and 1 measured worse)
+                                     # (0: realised within the cone or the compromise; 0.1 and 1 measured worse;
+                                     # > 0 in the single-process loop only, the graph refuses it)
     anchor_solver: daqp              # contact_consistent: QP solver (daqp, proxsuite, osqp)
     command_timeout: 0.05      # s of sim time; older commands are stale and the watchdog takes over
     watchdog_damping: 5.0      # N*m*s/rad, safe torque tau = -d * qdot while commands are stale
