@@ -16,7 +16,9 @@ Writes into DIR (default: <bag stem>_plots/ next to the bag):
   summary.json      max error, certificate compliance (% of certificates with holds), the bound's
                     restarts (count per reason, spans, the longest certified stretch), minimum
                     CoP margin while in contact, pushes, fallen and why, run duration, messages
-                    per topic, whether the bag is truncated, and why any figure was skipped
+                    per topic, whether the bag is truncated, and why any figure was skipped;
+                    with the contact-consistent anchor (/asim/anchor) its answers per stage
+                    and the share it answered exactly (anchor: null without the topic)
 
 After a fall the figures end AFTER_FALL_S past it, with the axes of the standing part.
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from asim_msgs.msg import JointTorque, LipTrajectory, MomentumRate, PushEvent, RobotState
+from asim_msgs.msg import AnchorReport, JointTorque, LipTrajectory, MomentumRate, PushEvent, RobotState
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -240,6 +240,13 @@ def malformed_messages(t_ns: int):
     negative = PushEvent(body='link3', duration=-1.0)
     negative.header.stamp = now
     out += [('/asim/push_event', push, 'NaN'), ('/asim/push_event', negative, 'negative duration')]
+
+    def anchor_report(stage, u):
+        m = AnchorReport(stage=stage, exact=False, u_task=u, u_task_interface=[0.0] * 3)
+        m.header.stamp = now
+        return m
+    out += [('/asim/anchor', anchor_report('relaxed', [math.nan, 0.0, 0.0]), 'NaN'),
+            ('/asim/anchor', anchor_report('', [0.0] * 3), 'no stage')]
     return out
 
 

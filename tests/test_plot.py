@@ -198,6 +198,7 @@ def test_figures_and_summary(full_bag, tmp_path):
                                   'z': pytest.approx(fz * duration)}
     assert s['fallen'] is True and s['fallen_reason'] == FALL_REASON
     assert s['fallen_at_s'] == pytest.approx(FALL_STEP * DT)
+    assert s['anchor'] is None                  # no /asim/anchor: the unconstrained anchor's run
     assert s['message_counts'] == counts
     assert s['message_count'] == sum(counts.values())
     assert s['duration_s'] == pytest.approx((N - 1) * DT, abs=1e-4)

@@ -18,7 +18,7 @@ from asim_ros.messages import seconds
 PROG = 'plot.py'
 
 T_ROBOT_STATE, T_CERTIFICATE, T_MOMENTUM_RATE = topics.ROBOT_STATE, topics.CERTIFICATE, topics.MOMENTUM_RATE
-T_JOINT_TORQUE, T_PUSH_EVENT = topics.JOINT_TORQUE, topics.PUSH_EVENT
+T_JOINT_TORQUE, T_PUSH_EVENT, T_ANCHOR = topics.JOINT_TORQUE, topics.PUSH_EVENT, topics.ANCHOR
 FIGURES = {   # name -> file
     'certificate': 'certificate.png',
     'com_cop': 'com_cop.png',
@@ -73,6 +73,9 @@ class Run:
         self.pushes = []
         # /asim/recording_gaps: what the recorder marked as recorded late or lost
         self.gaps = []
+        # /asim/anchor (the contact-consistent anchor layer only): answers per stage
+        self.anchor_stages: Counter = Counter()
+        self.anchor_exact = 0
 
     # one method per topic, given the deserialized message
     def robot_state(self, m):
@@ -123,6 +126,10 @@ class Run:
             'point': {'x': m.point.x, 'y': m.point.y, 'z': m.point.z},
         })
 
+    def anchor(self, m):
+        self.anchor_stages[m.stage] += 1
+        self.anchor_exact += bool(m.exact)
+
     def recording_gaps(self, m):
         self.gaps.extend(recording_gaps.from_message(m))
 
@@ -132,7 +139,8 @@ def read_run(bag_path: Path) -> tuple[Run, series.BagReport]:
     run = Run()
     report = series.read(bag_path, {T_ROBOT_STATE: run.robot_state, T_CERTIFICATE: run.certificate,
                                     T_MOMENTUM_RATE: run.momentum_rate, T_JOINT_TORQUE: run.joint_torque,
-                                    T_PUSH_EVENT: run.push_event, recording_gaps.TOPIC: run.recording_gaps})
+                                    T_PUSH_EVENT: run.push_event, recording_gaps.TOPIC: run.recording_gaps,
+                                    T_ANCHOR: run.anchor})
     run.counts = report.counts
     run.log_start, run.log_end = report.log_start, report.log_end
     run.undecodable, run.wrong_type, run.truncated = report.undecodable, report.wrong_type, report.truncated
@@ -375,6 +383,11 @@ def summarize(run: Run, bag_path: Path, out_dir: Path, truncated: bool, problem,
     else:
         summary['min_cop_margin'] = summary['min_cop_margin_at_s'] = None
     summary['pushes'] = run.pushes
+    answers = sum(run.anchor_stages.values())
+    summary['anchor'] = {
+        'reports': answers, 'stages': dict(sorted(run.anchor_stages.items())),
+        'exact_percent': 100.0 * run.anchor_exact / answers,
+    } if answers else None
     summary['recording_gaps'] = [dict(vars(g), text=g.describe()) for g in run.gaps]
     if run.rs_t:
         summary['fallen'] = run.fallen_any

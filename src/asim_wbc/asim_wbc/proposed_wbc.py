@@ -95,13 +95,14 @@ class ProposedController:
     def compute(self, q, v, command):
         if self.anchor is None:
             return self.controller.compute(q, v, command)
-        return self.anchor.compute(q, v, command[3:8], command[8])
+        result = self.anchor.compute(q, v, command[3:8], command[8])
+        count(self.node.counts, result)     # with the answer, as the node counts it
+        return result
 
     def answered(self, t: int, result):
-        """After the torque for the state at `t` is out: count and report the anchor's answer."""
+        """After the torque for the state at `t` is out: report the anchor's answer."""
         if self.anchor is None:
             return
-        count(self.node.counts, result)
         msg = self._report      # kept and refilled: a publish serializes it at once
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, NS)
         msg.stage = result.stage

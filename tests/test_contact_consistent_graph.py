@@ -1,0 +1,160 @@
+"""The contact-consistent anchor layer in the graph (wbc.anchor=contact_consistent), started
+through scripts/run.sh in lockstep and recorded: it balances and recovers a push; every answered
+state is reported on /asim/anchor and recorded, and the wbc's diagnostics count the stages; a
+push that sends the anchor out of its exact stage restarts the certified bound, with reason
+"contact", after each step it did not realise; the certificate on the bag; plot.py on the bag;
+a template change is refused in the graph."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from asim_msgs.msg import RobotState
+from asim_msgs.srv import Push
+from geometry_msgs.msg import Point, Vector3
+from sensor_msgs.msg import JointState
+
+from asim_bag import series
+from asim_experiments.certificate_check import check_bag
+from asim_interface.robot_models import template_and_contact
+from asim_ros import topics
+from asim_ros.config import yaml_parameters
+from asim_ros.diagnostics import latest_statuses
+from asim_ros.messages import ns_from_stamp, stamp_ns
+from asim_sim.balance import RecoveryCriteria
+
+ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
+PROBE = f'test_probe_{os.getpid()}'
+ANCHOR = 'wbc.anchor=contact_consistent'
+DURATION = 7.0          # s of sim time
+PUSH_AT = 2.0           # s of sim time
+PUSH_S = 0.1
+IMPULSE = 3.5           # N*s on the top of the trunk: recovered, with the anchor out of its exact stage
+PERIOD_NS = 1_000_000
+TEMPLATE, CONTACT = template_and_contact(yaml_parameters('sim')['friction'])
+
+
+@pytest.fixture(scope='module')
+def run(module_graphs):
+    """The recorded run: (bag path, messages of the bag by topic, the graph's log)."""
+    bags = module_graphs.tmp_path / 'bags'
+    graph, probe = module_graphs.start('--mode', 'lockstep', '--duration', str(DURATION),
+                                       '--set', ANCHOR, '--bag-dir', str(bags), '--wait-for', PROBE)
+    states = probe.record(RobotState, topics.ROBOT_STATE, depth=10000)
+    probe.record(JointState, topics.JOINT_STATES, depth=10)     # last: the sim waits for it
+    request = Push.Request(body='link3', force=Vector3(x=IMPULSE / PUSH_S), point=Point(z=1.0),
+                           duration=PUSH_S, start_time=PUSH_AT)
+    answer = probe.call(Push, topics.PUSH_SERVICE, request, timeout=60)
+    assert answer.accepted, answer.message
+    probe.spin_until(lambda: graph.proc.poll() is not None, 400, 'the run to end')
+    assert graph.proc.returncode == 0, graph.log()[-3000:]
+    assert states, 'no robot state received'
+    found = sorted(bags.glob('*.mcap'))
+    assert len(found) == 1, found
+    recorded = {t: [] for t in (topics.ROBOT_STATE, topics.JOINT_STATES, topics.JOINT_TORQUE,
+                                topics.ANCHOR, topics.CERTIFICATE, topics.DIAGNOSTICS)}
+    report = series.read(found[0], {t: recorded[t].append for t in recorded})
+    assert not report.truncated and not report.undecodable, report
+    return found[0], recorded, graph.log()
+
+
+def push_span(recorded) -> tuple[int, int]:
+    pushed = [stamp_ns(s) for s in recorded[topics.ROBOT_STATE] if s.push_active]
+    assert pushed, 'the push was never applied'
+    return pushed[0], pushed[-1] + PERIOD_NS
+
+
+def test_the_graph_balances_and_recovers_the_push(run):
+    _, recorded, _ = run
+    states = recorded[topics.ROBOT_STATE]
+    assert stamp_ns(states[-1]) >= (DURATION - 0.01) * 1e9
+    start, end = push_span(recorded)
+    assert start == pytest.approx(PUSH_AT * 1e9, abs=PERIOD_NS)
+    before = [s for s in states if stamp_ns(s) < start]
+    assert max(abs(s.com_x - (s.foot_x + CONTACT.sole_centre)) for s in before) < 0.02
+    recovered, why = RecoveryCriteria().assess_states(states, end / 1e9, CONTACT.sole_centre, TEMPLATE.mass)
+    assert recovered, why
+
+
+def test_every_answered_state_is_reported_recorded_and_counted(run):
+    _, recorded, log = run
+    reports = {stamp_ns(r): r for r in recorded[topics.ANCHOR]}
+    torques = [stamp_ns(m) for m in recorded[topics.JOINT_TORQUE]]
+    assert len(reports) == len(recorded[topics.ANCHOR])             # one report per state
+    assert set(reports) == set(torques)                              # for every answered state
+    # Every state the sim stepped from was answered (its last state ends the run unanswered).
+    states = sorted({stamp_ns(m) for m in recorded[topics.JOINT_STATES]})
+    assert set(states[:-1]) == set(torques) and len(torques) == round(DURATION * 1e9 / PERIOD_NS)
+    for r in reports.values():
+        assert r.stage in ('exact', 'template', 'relaxed', 'fallback')
+        assert r.exact == (r.stage in ('exact', 'template'))
+        assert not r.template_changed and r.u_lip_used == r.u_lip_plan   # the graph moves no template
+        if r.exact:
+            assert list(r.u_task) == pytest.approx(list(r.u_task_interface), abs=1e-6)
+    # The wbc's diagnostics count the stages of what it answered up to their stamp.
+    last = [a for a in recorded[topics.DIAGNOSTICS] if any(s.name == 'wbc' for s in a.status)][-1]
+    values = latest_statuses([last])['wbc']
+    upto = ns_from_stamp(last.header.stamp)
+    for stage in ('exact', 'template', 'relaxed', 'fallback'):
+        expected = sum(r.stage == stage for t, r in reports.items() if t <= upto)
+        assert int(values[f'anchor_{stage}']) == expected, (stage, values)
+    assert int(values['answered']) == sum(1 for t in reports if t <= upto)
+    assert "'anchor_exact': " in log and "'unrealised_steps': " in log      # the end-of-run summaries
+
+
+def test_each_unrealised_step_restarts_the_bound_with_reason_contact(run):
+    _, recorded, _ = run
+    start, end = push_span(recorded)
+    certificates = {stamp_ns(c): c for c in recorded[topics.CERTIFICATE]}
+    unrealised = sorted(stamp_ns(r) for r in recorded[topics.ANCHOR] if not r.exact)
+    after_push = [t for t in unrealised if t >= end]
+    assert len(after_push) > 10, 'the push did not send the anchor out of its exact stage'
+    assert all(t > start for t in unrealised)          # standing still, every answer was exact
+    for t in after_push:
+        following = certificates.get(t + PERIOD_NS)
+        if following is None:
+            continue                                   # the run ended on this step
+        # The certificate of the state the unrealised step led to starts a new bound there.
+        assert ns_from_stamp(following.bound_start) == t + PERIOD_NS, t
+        assert following.restart_reason == 'contact', (t, following.restart_reason)
+
+
+def test_the_certificate_on_the_recorded_run(run):
+    bag, recorded, _ = run
+    figures = check_bag(bag)
+    print(json.dumps(figures, indent=1))
+    assert figures['certificates'] == len(recorded[topics.CERTIFICATE]) == round(DURATION * 1e9 / PERIOD_NS)
+    assert figures['error_le_v_everywhere']
+    assert figures['stretches_checked'] > 5 and figures['longest_stretch_s'] >= PUSH_AT - 0.01
+    # The bound decays as certified wherever the foot stayed flat on the ground: its only
+    # violations follow a lost contact or a CoP on the sole's edge (the model's foot is fixed).
+    assert figures['decay_violations_with_foot_flat'] == 0, figures
+    anchor = figures['anchor']
+    assert anchor['answered_states'] == anchor['reports'] == figures['certificates']
+    assert 0.5 < anchor['exact_share'] < 1.0
+
+
+def test_plot_reads_the_bag_with_the_anchor_reports(run, tmp_path):
+    bag, recorded, _ = run
+    done = subprocess.run([sys.executable, str(ROOT / 'scripts' / 'plot.py'), str(bag), '-o', str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert 'Traceback' not in done.stderr
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    assert summary['message_counts'][topics.ANCHOR] == len(recorded[topics.ANCHOR])
+    assert set(summary['figures']) == {'certificate', 'com_cop', 'momentum', 'torques'}
+    stages = summary['anchor']['stages']
+    assert sum(stages.values()) == len(recorded[topics.ANCHOR])
+    assert 0 < summary['anchor']['exact_percent'] < 100
+
+
+def test_a_template_change_is_refused_in_the_graph(graph_factory):
+    graph, _ = graph_factory('--only', 'wbc', '--set', ANCHOR, '--set', 'wbc.anchor_max_template_change=0.1')
+    assert graph.wait(60) == 2
+    log = graph.log()
+    assert 'wbc.anchor_max_template_change=0.1' in log and 'single-process loop' in log, log[-2000:]
+    assert 'Traceback' not in log
