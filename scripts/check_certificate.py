@@ -4,6 +4,8 @@ each stretch between restarts (recomputed from the recorded V, classified by whe
 stayed flat), and the contact-consistent anchor's share of exact answers.
 
   scripts/check_certificate.py BAG [--json FILE]
+  scripts/check_certificate.py --record DIR [--set NODE.PARAM=VALUE] [--json FILE]
+                                 record a 16 s lockstep run with four pushes first (into DIR/bags)
 
 Prints the figures as JSON (asim_experiments.certificate_check); exit code 2 if BAG is not a bag.
 """

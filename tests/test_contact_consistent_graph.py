@@ -131,7 +131,9 @@ def test_the_certificate_on_the_recorded_run(run):
     assert figures['error_le_v_everywhere']
     assert figures['stretches_checked'] > 5 and figures['longest_stretch_s'] >= PUSH_AT - 0.01
     # The bound decays as certified wherever the foot stayed flat on the ground: its only
-    # violations follow a lost contact or a CoP on the sole's edge (the model's foot is fixed).
+    # violations come within 20 ms of a lost contact or a CoP on the sole's edge (the model's
+    # foot is fixed). The unconstrained anchor's bound, which stands over the steps it does not
+    # realise, breaks with the foot flat too.
     assert figures['decay_violations_with_foot_flat'] == 0, figures
     anchor = figures['anchor']
     assert anchor['answered_states'] == anchor['reports'] == figures['certificates']

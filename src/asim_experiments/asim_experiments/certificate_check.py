@@ -5,15 +5,20 @@ interface's slack (certificate_tolerance, certificate_floor). With the contact-c
 (/asim/anchor) also the share of steps it answered exactly.
 
 The theory holds for the fixed-foot model, so each decay violation is classified by the ground
-truth (/asim/robot_state): whether the foot stayed flat on the ground over its stretch so far,
-or lost contact or had its centre of pressure on the sole's edge (rocking) in it. Stretches that
-restart at every step of a push are not decay checks (one certificate each).
+truth (/asim/robot_state): whether the foot stayed flat on the ground over the FLAT_WINDOW_S
+before it, or lost contact or had its centre of pressure on the sole's edge (rocking) in it.
+Stretches that restart at every step of a push are not decay checks (one certificate each).
 
     python -m asim_experiments.certificate_check BAG [--json FILE]     (scripts/check_certificate.py)
+    python -m asim_experiments.certificate_check --record DIR [--set NODE.PARAM=VALUE] [--json FILE]
+
+--record first records a lockstep run of the proposed graph with the pushes of PUSHES, one
+after the other, into DIR/bags (record_pushed_run), then checks its bag.
 """
 from __future__ import annotations
 
 import argparse
+import bisect
 import json
 import math
 import sys
@@ -22,6 +27,16 @@ from pathlib import Path
 
 # A CoP closer than this to heel or toe (m) is on the edge: the sole is rocking, not held flat.
 EDGE = 1.0e-3
+# How long before a decay violation the foot must have stayed flat for the violation to count
+# against the anchor (s): an impact or a rock of the sole throws V up within a few steps and it
+# decays back within ~10 ms (recorded lockstep runs with pushes).
+FLAT_WINDOW_S = 0.02
+# The recorded run of --record: (body, force x N, point z m in the body frame, start s), 0.1 s
+# each, below the graph's limits from rest (results/contact_consistent_graph/push_sweep.md).
+PUSHES = (('link3', 35.0, 1.0, 2.0), ('link3', -40.0, 1.0, 6.0),
+          ('link4', 25.0, 1.05, 10.0), ('link4', -30.0, 1.05, 13.0))
+PUSH_DURATION = 0.1
+RECORD_DURATION = 16.0
 
 
 def _stamp(msg) -> int:
@@ -30,6 +45,11 @@ def _stamp(msg) -> int:
 
 def _ns(t) -> int:
     return int(t.sec) * 1_000_000_000 + int(t.nanosec)
+
+
+def foot_flat(state) -> bool:
+    """The foot of a RobotState on the ground with its CoP off the sole's edges."""
+    return bool(state.in_contact and math.isfinite(state.cop_margin) and state.cop_margin > EDGE)
 
 
 def check_bag(path: Path, tolerance: float | None = None, floor: float | None = None) -> dict:
@@ -55,15 +75,19 @@ def check_bag(path: Path, tolerance: float | None = None, floor: float | None = 
     result['error_above_v'] = len(above)
     result['error_le_v_everywhere'] = not above and bool(certs)
 
-    def foot_flat(state) -> bool:
-        return bool(state.in_contact and math.isfinite(state.cop_margin) and state.cop_margin > EDGE)
-
     stretches: dict[int, list] = {}
     for c in certs:
         stretches.setdefault(_ns(c.bound_start), []).append(c)
     checked, violations, flat_violations, worst = 0, 0, 0, 0.0
-    lengths = []
-    violation_times = []
+    lengths, violation_times, broken, steps_checked = [], [], 0, 0
+    window = round(FLAT_WINDOW_S * 1e9)
+
+    stamps = sorted(states)
+    flat = [foot_flat(states[u]) for u in stamps]
+
+    def flat_before(t: int) -> bool:
+        return all(flat[bisect.bisect_left(stamps, t - window):bisect.bisect_right(stamps, t)])
+
     for t0_ns, stretch in stretches.items():
         first = stretch[0]
         if _stamp(first) != t0_ns:
@@ -72,22 +96,23 @@ def check_bag(path: Path, tolerance: float | None = None, floor: float | None = 
             continue            # a restart at every step (a push, a run of unrealised steps)
         checked += 1
         lengths.append((_stamp(stretch[-1]) - t0_ns) / 1e9)
+        steps_checked += len(stretch)
         v0, lam = first.v, first.lambda_rate
-        flat = True
+        before = violations
         for c in stretch:
             t = _stamp(c)
-            state = states.get(t)
-            flat = flat and (state is None or foot_flat(state))
             bound = v0 * math.exp(-lam * (t - t0_ns) / 1e9)
             if bound > 0:
                 worst = max(worst, c.v / bound)
             if c.v > bound * (1 + tolerance) + floor:
                 violations += 1
                 violation_times.append(t / 1e9)
-                flat_violations += flat
+                flat_violations += flat_before(t)
+        broken += violations > before
     result.update(
         restarts_by_reason=dict(Counter(s[0].restart_reason for s in stretches.values())),
-        stretches=len(stretches), stretches_checked=checked,
+        stretches=len(stretches), stretches_checked=checked, stretches_with_violation=broken,
+        steps_in_checked_stretches=steps_checked,
         longest_stretch_s=max(lengths, default=0.0),
         median_stretch_s=sorted(lengths)[len(lengths) // 2] if lengths else 0.0,
         decay_violations=violations, decay_violations_with_foot_flat=flat_violations,
@@ -103,16 +128,75 @@ def check_bag(path: Path, tolerance: float | None = None, floor: float | None = 
     return result
 
 
+def record_pushed_run(out: Path, sets=(), pushes=PUSHES, duration: float = RECORD_DURATION) -> Path:
+    """A lockstep run of the proposed graph (scripts/run.sh with `--set` of `sets`) recorded
+    into out/bags, with `pushes` applied one after the other; the bag's path."""
+    import os
+
+    from asim_msgs.srv import Push
+    from geometry_msgs.msg import Point, Vector3
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from asim_ros.messages import ns_from_stamp
+    from .harness import Graph, Probe
+
+    out.mkdir(parents=True, exist_ok=True)
+    probe_name = f'test_probe_{os.getpid()}'      # the harness's probe name
+    args = ['--mode', 'lockstep', '--duration', f'{duration:g}', '--bag-dir', str(out / 'bags'),
+            '--wait-for', probe_name]
+    graph = Graph(out, *args, *(a for item in sets for a in ('--set', item)))
+    probe = Probe(graph.domain_id)
+    try:
+        clock = probe.record(Clock, '/clock', depth=100)
+        probe.record(JointState, '/joint_states', depth=10)     # last: the sim waits for it
+        for body, force, height, start in pushes:
+            # The sim takes one push at a time: ask for the next once the last has ended.
+            probe.spin_until(lambda: clock and ns_from_stamp(clock[-1].clock) >= (start - 1.0) * 1e9,
+                             600, f'sim time {start - 1.0:g} s')
+            request = Push.Request(body=body, force=Vector3(x=force), point=Point(z=height),
+                                   duration=PUSH_DURATION, start_time=start)
+            answer = probe.call(Push, '/asim/push', request, timeout=60)
+            if not answer.accepted:
+                raise RuntimeError(f'push on {body} at {start} s refused: {answer.message}')
+        probe.spin_until(lambda: graph.proc.poll() is not None, 900, 'the run to end')
+        if graph.proc.returncode != 0:
+            raise RuntimeError(f'the run failed ({graph.proc.returncode}); log: {graph.log_path}')
+    finally:
+        probe.close()
+        graph.stop()
+    bags = sorted((out / 'bags').glob('*.mcap'))
+    if len(bags) != 1:
+        raise RuntimeError(f'expected one bag in {out / "bags"}, found {len(bags)}')
+    return bags[0]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog='check_certificate.py', description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('bag', type=Path, help='a bag written by the recorder')
+    parser.add_argument('bag', type=Path, nargs='?', help='a bag written by the recorder')
+    parser.add_argument('--record', type=Path, metavar='DIR',
+                        help='record a lockstep run with pushes into DIR first, and check its bag')
+    parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                        help='with --record: a parameter of the run (repeatable)')
     parser.add_argument('--json', type=Path, help='also write the figures to this file')
     args = parser.parse_args(argv)
+    if (args.bag is None) == (args.record is None):
+        parser.error('give a BAG or --record DIR')
+    if args.set and args.record is None:
+        parser.error('--set needs --record')
     from asim_bag.bag import BagReadError
 
+    bag_path = args.bag
+    if args.record is not None:
+        from asim_ros.config import override_errors
+
+        errors = override_errors(args.set)
+        if errors:
+            parser.error('; '.join(errors))
+        bag_path = record_pushed_run(args.record, args.set)
     try:
-        result = check_bag(args.bag)
+        result = check_bag(bag_path)
     except BagReadError as exc:
         print(f'check_certificate.py: not a readable bag: {exc}', file=sys.stderr)
         return 2
