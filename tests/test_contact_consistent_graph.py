@@ -3,7 +3,7 @@ through scripts/run.sh in lockstep and recorded: it balances and recovers a push
 state is reported on /asim/anchor and recorded, and the wbc's diagnostics count the stages; a
 push that sends the anchor out of its exact stage restarts the certified bound, with reason
 "contact", after each step it did not realise; the certificate on the bag; plot.py on the bag;
-a template change is refused in the graph."""
+a template change is refused in the graph; check_certificate.py refuses bad input."""
 from __future__ import annotations
 
 import json
@@ -160,3 +160,18 @@ def test_a_template_change_is_refused_in_the_graph(graph_factory):
     log = graph.log()
     assert 'wbc.anchor_max_template_change=0.1' in log and 'single-process loop' in log, log[-2000:]
     assert 'Traceback' not in log
+
+
+def test_check_certificate_refuses_what_is_not_a_bag_and_a_set_without_a_run(tmp_path):
+    script = str(ROOT / 'scripts' / 'check_certificate.py')
+    not_a_bag = tmp_path / 'x.mcap'
+    not_a_bag.write_text('hello')
+    done = subprocess.run([sys.executable, script, str(not_a_bag)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and 'not a readable bag' in done.stderr, done.stderr
+    done = subprocess.run([sys.executable, script, str(not_a_bag), '--set', ANCHOR],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and '--set needs --record' in done.stderr, done.stderr
+    done = subprocess.run([sys.executable, script, '--record', str(tmp_path / 'run'), '--set', 'wbc.anchr=x'],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "wbc has no parameter 'anchr'" in done.stderr, done.stderr
+    assert not (tmp_path / 'run').exists()

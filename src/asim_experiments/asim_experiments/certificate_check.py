@@ -131,22 +131,20 @@ def check_bag(path: Path, tolerance: float | None = None, floor: float | None = 
 def record_pushed_run(out: Path, sets=(), pushes=PUSHES, duration: float = RECORD_DURATION) -> Path:
     """A lockstep run of the proposed graph (scripts/run.sh with `--set` of `sets`) recorded
     into out/bags, with `pushes` applied one after the other; the bag's path."""
-    import os
-
     from asim_msgs.srv import Push
     from geometry_msgs.msg import Point, Vector3
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
     from asim_ros.messages import ns_from_stamp
-    from .harness import Graph, Probe
+    from .harness import Graph, Probe, unique_domain_id
 
     out.mkdir(parents=True, exist_ok=True)
-    probe_name = f'test_probe_{os.getpid()}'      # the harness's probe name
+    domain = unique_domain_id()
+    probe = Probe(domain)
     args = ['--mode', 'lockstep', '--duration', f'{duration:g}', '--bag-dir', str(out / 'bags'),
-            '--wait-for', probe_name]
-    graph = Graph(out, *args, *(a for item in sets for a in ('--set', item)))
-    probe = Probe(graph.domain_id)
+            '--wait-for', probe.node.get_name()]
+    graph = Graph(out, *args, *(a for item in sets for a in ('--set', item)), domain_id=domain)
     try:
         clock = probe.record(Clock, '/clock', depth=100)
         probe.record(JointState, '/joint_states', depth=10)     # last: the sim waits for it
