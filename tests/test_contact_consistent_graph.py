@@ -154,11 +154,12 @@ def test_plot_reads_the_bag_with_the_anchor_reports(run, tmp_path):
     assert 0 < summary['anchor']['exact_percent'] < 100
 
 
-def test_a_template_change_is_refused_in_the_graph(graph_factory):
-    graph, _ = graph_factory('--only', 'wbc', '--set', ANCHOR, '--set', 'wbc.anchor_max_template_change=0.1')
+@pytest.mark.parametrize('parameter', ['anchor_max_template_change', 'anchor_flywheel_torque_limit'])
+def test_a_template_change_is_refused_in_the_graph(graph_factory, parameter):
+    graph, _ = graph_factory('--only', 'wbc', '--set', ANCHOR, '--set', f'wbc.{parameter}=0.1')
     assert graph.wait(60) == 2
     log = graph.log()
-    assert 'wbc.anchor_max_template_change=0.1' in log and 'single-process loop' in log, log[-2000:]
+    assert f'wbc.{parameter}=0.1' in log and 'single-process loop' in log, log[-2000:]
     assert 'Traceback' not in log
 
 

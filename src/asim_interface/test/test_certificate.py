@@ -45,8 +45,9 @@ def test_a_flood_of_reports_keeps_a_restart_pending():
 
 
 def test_a_contact_restart_starts_the_bound_at_the_current_v(template):
-    design = design_from_parameters(template, yaml_parameters('interface'))
-    bound = CertifiedBound(design)
+    params = yaml_parameters('interface')
+    bound = CertifiedBound(design_from_parameters(template, params), params['certificate_tolerance'],
+                           params['certificate_floor'])
     x_lip = np.array([0.0, template.com_height, 0.0, 0.0, 0.0])
     first = bound.update(0.0, x_lip + [0.05, 0, 0, 0, 0], x_lip)
     later = bound.update(0.5, x_lip + [0.10, 0, 0, 0, 0], x_lip, 'contact')

@@ -9,9 +9,9 @@ the same message carries. The contact-consistent anchor publishes what it did fo
 where the interface was not realised, and the wbc's diagnostics count its stages.
 
 In the graph the template state is the MPC's plan, which knows nothing of the input the anchor
-used: a template change (`anchor_max_template_change` > 0) would break the certificate's
-relation, so it is refused here (the single-process loop, which runs the template on the input
-used, supports it).
+used: a template change (`anchor_max_template_change` > 0, or a template flywheel,
+`anchor_flywheel_torque_limit` > 0) would break the certificate's relation, so it is refused here
+(the single-process loop, which runs the template on the input used, supports it).
 """
 from __future__ import annotations
 
@@ -60,14 +60,23 @@ class ProposedController:
                                            lambda v: 0 <= v < 1, 'must be in [0, 1)'),
             anchor_max_template_change=declare(node, 'anchor_max_template_change', float, 'm',
                                                lambda v: v >= 0),
+            anchor_flywheel_torque_limit=declare(node, 'anchor_flywheel_torque_limit', float, 'N*m',
+                                                 lambda v: v >= 0),
+            anchor_flywheel_momentum_limit=declare(node, 'anchor_flywheel_momentum_limit', float,
+                                                   'N*m*s', lambda v: v >= 0),
+            anchor_flywheel_return_rate=declare(node, 'anchor_flywheel_return_rate', float, '1/s',
+                                                lambda v: v >= 0),
+            anchor_momentum_cap=declare(node, 'anchor_momentum_cap', float, 'N*m*s', lambda v: v >= 0),
+            anchor_momentum_cap_rate=declare(node, 'anchor_momentum_cap_rate', float, '1/s',
+                                             lambda v: v >= 0),
             anchor_solver=declare(node, 'anchor_solver', str, 'QP solver: ' + ', '.join(SOLVERS),
                                   lambda v: v in SOLVERS, 'expected one of ' + ', '.join(SOLVERS)))
-        if params['anchor_max_template_change'] > 0:
-            raise ParameterError(
-                f"parameter wbc.anchor_max_template_change={params['anchor_max_template_change']} "
-                'is out of range: a template change needs the template state to follow the input '
-                'used, which only the single-process loop does (push_sweep.py --single-process); '
-                'the graph takes 0')
+        for name in ('anchor_max_template_change', 'anchor_flywheel_torque_limit'):
+            if params[name] > 0:
+                raise ParameterError(
+                    f'parameter wbc.{name}={params[name]} is out of range: a template change needs '
+                    'the template state to follow the input used, which only the single-process '
+                    'loop does (push_sweep.py --single-process); the graph takes 0')
         design = declare_design(node, template_and_contact(mu=params['friction'])[0])
         try:
             return contact_consistent_anchor(params, design)

@@ -1,4 +1,4 @@
-# Whole-body controller. The torque limit comes from the shared robot limits (asim_sim/config/sim.yaml).
+# Whole-body controller. The torque limit comes from the shared robot limits (asim_description/config/robot.yaml).
 wbc:
   ros__parameters:
     framework: proposed        # proposed: feedback linearization of u_task; standard: QP tracker of the LIP
@@ -19,6 +19,14 @@ wbc:
     anchor_max_template_change: 0.0  # m, contact_consistent: largest change of the template CoP per period
                                      # (0: realised within the cone or the compromise; 0.1 and 1 measured worse;
                                      # > 0 in the single-process loop only, the graph refuses it)
+    anchor_flywheel_torque_limit: 0.0      # N*m, contact_consistent: |template flywheel torque| the anchor
+                                           # may use to realise the interface (0: the plain LIP;
+                                           # > 0 in the single-process loop only, the graph refuses it)
+    anchor_flywheel_momentum_limit: 2.0    # N*m*s, |template k| beyond which the flywheel only returns
+    anchor_flywheel_return_rate: 2.0       # 1/s, the template flywheel's own torque -rate * k
+    anchor_momentum_cap: 0.0               # N*m*s, contact_consistent: angular momentum the limbs may store
+                                           # (0: no cap); beyond it k is returned at the rate below
+    anchor_momentum_cap_rate: 4.0          # 1/s
     anchor_solver: daqp              # contact_consistent: QP solver (daqp, proxsuite, osqp)
     command_timeout: 0.05      # s of sim time; older commands are stale and the watchdog takes over
     watchdog_damping: 5.0      # N*m*s/rad, safe torque tau = -d * qdot while commands are stale
