@@ -8,14 +8,20 @@ wbc:
                                      # minimising |u_task error|^2 + w |posture acceleration error|^2
     # Proposed framework: the anchor layer. unconstrained: the feedback linearization above;
     # contact_consistent: u_task realised within the exact CWC and the torque limits, the template
-    # CoP moved when that is not possible (asim_wbc/contact_consistent.py; single-process loop only).
+    # CoP moved when that is not possible (asim_wbc/contact_consistent.py). In the graph it takes
+    # the template state and input from /asim/momentum_rate, publishes what it did for each state
+    # on /asim/anchor (the interface restarts its bound where u_task was not realised), and moves
+    # no template CoP (anchor_max_template_change must be 0: only the single-process loop runs the
+    # template on the input used). The design comes from asim_interface/config/interface.yaml.
     anchor: unconstrained
     anchor_cop_margin: 0.02          # m, contact_consistent: the CoP keeps this far from heel and toe
     anchor_friction_margin: 0.0      # contact_consistent: friction coefficient scaled by (1 - this)
     anchor_max_template_change: 0.0  # m, contact_consistent: largest change of the template CoP per period
-                                     # (0: realised within the cone or the compromise; 0.1 and 1 measured worse)
+                                     # (0: realised within the cone or the compromise; 0.1 and 1 measured worse;
+                                     # > 0 in the single-process loop only, the graph refuses it)
     anchor_flywheel_torque_limit: 0.0      # N*m, contact_consistent: |template flywheel torque| the anchor
-                                           # may use to realise the interface (0: the plain LIP)
+                                           # may use to realise the interface (0: the plain LIP;
+                                           # > 0 in the single-process loop only, the graph refuses it)
     anchor_flywheel_momentum_limit: 2.0    # N*m*s, |template k| beyond which the flywheel only returns
     anchor_flywheel_return_rate: 2.0       # 1/s, the template flywheel's own torque -rate * k
     anchor_momentum_cap: 0.0               # N*m*s, contact_consistent: angular momentum the limbs may store
