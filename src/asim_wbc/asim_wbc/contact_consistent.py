@@ -222,6 +222,10 @@ class ContactConsistentAnchor:
                                               np.ones(3)])
         self._template_rows = np.eye(6)[1:3]        # the rows of delta's and tau's bounds
         self._no_lower = np.full(len(cwc.WRENCH_ROW_NAMES) + 1, -_INF)
+        self._upper = np.triu_indices(self.nv, 1)       # crba fills the upper triangle
+        # The rate rows' storage (the CWC rows, then the storage row), refilled per call.
+        self._rows = np.zeros((len(cwc.WRENCH_ROW_NAMES) + 1, 3))
+        self._bounds = np.zeros(len(cwc.WRENCH_ROW_NAMES) + 1)
 
     @classmethod
     def from_parameters(cls, params, design: InterfaceDesign, contact: ContactParams,
@@ -276,7 +280,7 @@ class ContactConsistentAnchor:
 
         # 2./3. the least template change, then the least unexplained change (QPs).
         mass_matrix = pin.crba(self.model, self.data, q).copy()
-        upper = np.triu_indices(self.nv, 1)
+        upper = self._upper
         mass_matrix.T[upper] = mass_matrix[upper]
         bias = pin.nle(self.model, self.data, q, v) + damping
         u_sv, sigma_a, vt = np.linalg.svd(A)
@@ -333,12 +337,13 @@ class ContactConsistentAnchor:
         the storage row sign(k) k_dot <= rate (cap - |k|), which lets the limbs store angular
         momentum up to the cap and returns what is beyond it (a row that always holds when
         there is no cap)."""
-        a_u, b_u = cwc.momentum_rate_rows(x_task[[IX, IZ]], self.limits)
+        rows, bounds = self._rows, self._bounds
+        rows[:-1], bounds[:-1] = cwc.momentum_rate_rows(x_task[[IX, IZ]], self.limits)
         k = float(x_task[IK])
-        row = np.array([np.sign(k) or 1.0, 0.0, 0.0])
-        bound = (self.momentum_cap_rate * (self.momentum_cap - abs(k)) if self.momentum_cap > 0.0
-                 else _INF)
-        return np.vstack([a_u, row]), np.r_[b_u, bound]
+        rows[-1, 0] = -1.0 if k < 0.0 else 1.0
+        bounds[-1] = (self.momentum_cap_rate * (self.momentum_cap - abs(k)) if self.momentum_cap > 0.0
+                      else _INF)
+        return rows, bounds
 
     def _flywheel_bounds(self, k_lip: float) -> tuple[float, float, float]:
         """(the flywheel's own torque, the least and the largest change of it) for the template's
