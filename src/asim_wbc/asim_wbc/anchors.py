@@ -22,8 +22,9 @@ def contact_consistent_anchor(wbc_params, design) -> ContactConsistentAnchor:
     the robot's `friction` and `torque_limit`) and the approximate-simulation design."""
     from asim_interface.robot_models import template_and_contact
 
-    contact = template_and_contact(mu=wbc_params['friction'])[1]
-    return ContactConsistentAnchor.from_parameters(wbc_params, design, contact)
+    # The template too, so that the anchor does not load the robot description again for it.
+    template, contact = template_and_contact(mu=wbc_params['friction'])
+    return ContactConsistentAnchor.from_parameters(wbc_params, design, contact, template=template)
 
 
 def stage_counts() -> dict:
