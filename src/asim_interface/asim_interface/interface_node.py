@@ -24,8 +24,8 @@ from asim_msgs.msg import AnchorReport, Certificate, LipTrajectory, MomentumRate
 from sensor_msgs.msg import JointState
 
 from asim_ros.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
-from asim_ros.messages import (NS, control_qos, PLAN_QOS, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage,
-                               finite, joint_vectors, stamp_from_ns, stamp_ns)
+from asim_ros.messages import (NS, control_qos, plan_qos, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage,
+                               finite, joint_vectors, stamp_from_ns, stamp_ns, take_waiting)
 from asim_ros.node_main import run_node
 from asim_ros.intra_process import Composable
 from asim_ros.params import ParameterError, declare
@@ -75,7 +75,7 @@ class InterfaceNode(Composable):
         self.command_pub = self.create_publisher(MomentumRate, MOMENTUM_RATE, PUBLISH_QOS)
         self.certificate_pub = self.create_publisher(Certificate, CERTIFICATE, PUBLISH_QOS)
         self.create_subscription(JointState, JOINT_STATES, self.on_joint_state, control_qos(self.mode))
-        self.create_subscription(LipTrajectory, LIP_TRAJECTORY, self.on_plan, PLAN_QOS)
+        self.plan_sub = self.create_subscription(LipTrajectory, LIP_TRAJECTORY, self.on_plan, plan_qos(self.mode))
         self.create_subscription(PushEvent, PUSH_EVENT, self.on_push, STATE_QOS)
         # Every report counts: one lost would leave a bound standing over an unrealised step.
         self.create_subscription(AnchorReport, ANCHOR, self.on_anchor_report, STATE_QOS)
@@ -97,6 +97,8 @@ class InterfaceNode(Composable):
         self.process_pending()
 
     def on_joint_state(self, msg: JointState):
+        for plan in take_waiting(self.plan_sub, LipTrajectory):
+            self.on_plan(plan)
         try:
             q, v = joint_vectors(msg)
         except MalformedMessage as exc:

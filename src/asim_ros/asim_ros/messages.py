@@ -124,7 +124,35 @@ def control_qos(mode: str) -> QoSProfile:
 # Events where every one counts (pushes).
 STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 # Plans come ten times less often and each one matters to the states of its period: keep a few.
+# In lockstep the states wait for their period's plan, so every plan must arrive: reliable. In
+# realtime only the newest matters, and a reliable reader that lost one (a datagram dropped on a
+# link) would hold every newer plan back until the writer's next heartbeat repaired it: best
+# effort, one deep, the next plan replaces a lost one a replanning period later.
 PLAN_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def plan_qos(mode: str) -> QoSProfile:
+    if mode == 'realtime':
+        return QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+    return PLAN_QOS
+
+
+def take_waiting(subscription, msg_type) -> list:
+    """Every message waiting in `subscription`'s reader, oldest first, taken now. A node whose
+    control step needs a slower input (the plan) takes it at the start of the step, as a
+    ros2_control controller reads its reference at the start of its update: in a composed
+    process the events executor dispatched the plans late or not at all (measured: 9% of realtime
+    steps on a stale plan, plans reaching the interface up to 160 ms after they were published),
+    whereas the reader held them in time."""
+    handle, taken = subscription.handle, []
+    with handle:
+        while True:
+            got = handle.take_message(msg_type, subscription.raw)
+            if got is None:
+                return taken
+            taken.append(got[0])
+
+
 # Every publisher of the graph keeps its last seconds of messages for late readers: discovery
 # between two given processes sometimes takes seconds here, and a recorder (or a probe) that
 # matches a publisher late still receives what it missed. Volatile readers (the controllers)

@@ -126,5 +126,8 @@ class ProposedController:
         msg.iterations = result.iterations
         self.report_pub.publish(msg)
 
+    def before_state(self):
+        pass    # its command, the momentum rate, is paired with the state as it comes
+
     def after_state(self):
         pass    # a state is answered when its momentum rate arrives

@@ -9,7 +9,7 @@ from asim_msgs.msg import LipTrajectory
 from asim_interface.plan import Plan, PlanBook, plan_ready_for
 from asim_interface.robot_models import template_and_contact
 from asim_ros import topics
-from asim_ros.messages import PLAN_QOS, MalformedMessage
+from asim_ros.messages import MalformedMessage, plan_qos, take_waiting
 from asim_ros.params import declare
 
 from .qp_tracker import QpTracker
@@ -32,7 +32,12 @@ class StandardController:
         self.command_timeout = declare(node, 'plan_timeout', float, 's', lambda v: v > 0)
 
     def subscribe(self):
-        self.node.create_subscription(LipTrajectory, topics.LIP_TRAJECTORY, self.on_plan, PLAN_QOS)
+        self.plan_sub = self.node.create_subscription(LipTrajectory, topics.LIP_TRAJECTORY, self.on_plan,
+                                                      plan_qos(self.node.mode))
+
+    def before_state(self):
+        for msg in take_waiting(self.plan_sub, LipTrajectory):
+            self.on_plan(msg)
 
     def on_plan(self, msg: LipTrajectory):
         try:

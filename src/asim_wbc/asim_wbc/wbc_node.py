@@ -63,6 +63,7 @@ class WbcNode(Composable):
         self.get_logger().info(f'wbc ready: framework={self.framework}, torque limit {torque_limit} N*m')
 
     def on_joint_state(self, msg: JointState):
+        self.controller.before_state()
         try:
             q, v = joint_vectors(msg)
         except MalformedMessage as exc:
