@@ -308,13 +308,15 @@ def test_a_parameter_out_of_range_stops_the_node_naming_it(graph_factory, node, 
 
 
 def test_the_parameters_run_sh_writes_pass_its_own_check():
-    # run.sh writes some parameters itself (framework, mode, the bag path...); a --set of one
-    # of them must not be refused, so the check has to know each.
-    import re
+    # The launcher writes some parameters itself (framework, mode, the bag path...); a --set of
+    # one of them must not be refused, so the check has to know each.
     from asim_ros.config import known_parameters
-    written = set(re.findall(r'echo "    ([a-z_]+): ', (ROOT / 'scripts' / 'run.sh').read_text()))
-    assert {'framework', 'mode', 'duration', 'bag_path'} <= written
-    known = set().union(*(known_parameters(n, ROOT)[0] for n in ('sim', 'mpc', 'interface', 'wbc', 'markers', 'recorder')))
+    from asim_ros.graph import NODES
+    from asim_ros.launch import Options, run_parameters
+    nodes = list(NODES)
+    written = set().union(*(p.keys() for p in run_parameters(Options(viewer=True), nodes, ROOT / 'x.mcap').values()))
+    assert {'framework', 'mode', 'duration', 'bag_path', 'lockstep_nodes', 'viewer'} <= written
+    known = set().union(*(known_parameters(n, ROOT)[0] for n in nodes))
     assert written <= known, written - known
 
 

@@ -1,13 +1,11 @@
 """The one table of the asim graph: its nodes, where each lives, what it reads, how it runs.
 
-scripts/run.sh asks this module which processes to start and with which parameter files
-(``python -m asim_ros.graph``); the container loads node classes from it; asim_ros.config reads
-the parameter files it names. Plain Python: no ROS import.
+The launcher (asim_ros.launch, behind scripts/run.sh) asks it which processes to start and with
+which parameter files; the container loads node classes from it; asim_ros.config reads the
+parameter files it names. Plain Python: no ROS import.
 """
 from __future__ import annotations
 
-import argparse
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,12 +43,12 @@ FRAMEWORK_NODES = {'proposed': ('sim', 'mpc', 'interface', 'wbc'), 'standard': (
 # The 1 kHz chain, which shares one process in the composed deployment.
 CONTROL_CHAIN = ('sim', 'interface', 'wbc')
 CONTAINER = ('asim_ros', 'container')
-# Parameters that run.sh gives every node from its own options, whether or not its YAML has them.
+# Parameters that the launcher gives every node from its own options, whether or not its YAML has them.
 RUN_PARAMETERS = ('framework', 'mode', 'use_sim_time')
 
 
 def nodes_of(framework: str, markers: bool = True, record: bool = True, only: str = '') -> list[str]:
-    """The nodes run.sh starts: the framework's graph and the tools, or exactly `only`."""
+    """The nodes a run starts: the framework's graph and the tools, or exactly `only`."""
     if only:
         names = [n for n in only.split(',') if n]
         unknown = [n for n in names if n not in NODES]
@@ -68,35 +66,3 @@ def processes(nodes: list[str], compose: str) -> list[tuple[str, str, str, str, 
         out.append(('control', 'control', *CONTAINER, composed))
     out += [(n, NODES[n].role, NODES[n].package, NODES[n].executable, [n]) for n in nodes if n not in composed]
     return out
-
-
-def main(argv=None) -> int:
-    """Print the processes run.sh starts and the parameter files of each node, tab-separated:
-
-        node NAME FILE...
-        process KEY ROLE PACKAGE EXECUTABLE NODE...
-    """
-    parser = argparse.ArgumentParser(prog='python -m asim_ros.graph', description=main.__doc__)
-    parser.add_argument('--root', type=Path, help='read the YAML files of this checkout')
-    parser.add_argument('--framework', choices=sorted(FRAMEWORK_NODES), default='proposed')
-    parser.add_argument('--compose', choices=('control', 'none'), default='control')
-    parser.add_argument('--only', default='')
-    parser.add_argument('--no-markers', action='store_true')
-    parser.add_argument('--no-record', action='store_true')
-    args = parser.parse_args(argv)
-    try:
-        nodes = nodes_of(args.framework, not args.no_markers, not args.no_record, args.only)
-    except ValueError as exc:
-        print(f'run.sh: {exc}', file=sys.stderr)
-        return 2
-    from asim_ros.config import parameter_files
-
-    for node in nodes:
-        print('\t'.join(['node', node, *map(str, parameter_files(node, args.root))]))
-    for key, role, package, executable, members in processes(nodes, args.compose):
-        print('\t'.join(['process', key, role, package, executable, *members]))
-    return 0
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())

@@ -217,7 +217,12 @@ class ContactConsistentAnchor:
                                     np.full(3, WEIGHT_UNEXPLAINED)])
         self._solve = _SOLVE[solver]
         self._solve(np.eye(1), np.zeros(1), np.eye(1), -np.ones(1), np.ones(1))  # imports it
-        self._identity3, self._zero3 = np.eye(3), np.zeros(3)
+        # Without a flywheel its torque change tau is no variable of the QPs (nor its bound row).
+        flywheel = self.flywheel_torque_limit > 0.0
+        self._vars = np.arange(6) if flywheel else np.array([0, 1, 3, 4, 5])
+        self._template_vars = self._vars[:3] if flywheel else self._vars[:2]
+        self._kept_rows = slice(None) if flywheel else slice(0, -1)
+        self._identity_t, self._zero_t = np.eye(len(self._template_vars)), np.zeros(len(self._template_vars))
         self._relaxed_weights = np.diag(np.r_[0.0, template_force ** 2, flywheel_force ** 2,
                                               np.ones(3)])
         self._template_rows = np.eye(6)[1:3]        # the rows of delta's and tau's bounds
@@ -295,27 +300,33 @@ class ContactConsistentAnchor:
             c_cols = np.column_stack([np.zeros(a_u.shape[0]), a_u @ self.r, a_u @ self.r_fw, a_u])
             lo_d = min(max(self.contact.x_heel - u_lip, -self.max_template_change), 0.0)
             hi_d = max(min(self.contact.x_toe - u_lip, self.max_template_change), 0.0)
-            rows = np.vstack([t_cols, c_cols, self._template_rows])
-            lower = np.concatenate([-self._torque_bound - tau_p, self._no_lower, [lo_d, fw_lo]])
-            upper_b = np.concatenate([self._torque_bound - tau_p, b_u - a_u @ u_plan, [hi_d, fw_hi]])
+            kept = self._kept_rows
+            rows = np.vstack([t_cols, c_cols, self._template_rows])[kept]
+            lower = np.concatenate([-self._torque_bound - tau_p, self._no_lower, [lo_d, fw_lo]])[kept]
+            upper_b = np.concatenate([self._torque_bound - tau_p, b_u - a_u @ u_plan, [hi_d, fw_hi]])[kept]
             # template: min w_s s^2 + w_d (r delta)^2 + w_f (r_fw tau)^2 with sigma = 0, on
             # scaled variables.
-            scaled = rows[:, :3] / self._scale[:3]
-            y, iterations = self._solve(self._identity3, self._zero3, scaled, lower, upper_b)
+            tv = self._template_vars
+            scaled = rows[:, tv] / self._scale[tv]
+            y, iterations = self._solve(self._identity_t, self._zero_t, scaled, lower, upper_b)
             stage = 'template'
+            x = np.zeros(6)
             if y is not None:
-                x = np.zeros(6)
-                x[:3] = y / self._scale[:3]
+                x[tv] = y / self._scale[tv]
             else:
                 # relaxed: the compromise of the plain feedback linearization's saturated
                 # answer, |u - u_interface|^2 + w |q_ddot - p|^2, here with the template's share
                 # of the change (r delta) paid as the rest (sigma), within the CWC.
-                w = self.posture_weight
-                hess = w * cols.T @ cols + self._relaxed_weights
-                grad = w * cols.T @ (q_exact - p)
-                x, its = self._solve(hess, grad, rows, lower, upper_b)
+                w, v_ = self.posture_weight, self._vars
+                hess = (w * cols.T @ cols + self._relaxed_weights)[np.ix_(v_, v_)]
+                grad = w * cols[:, v_].T @ (q_exact - p)
+                xr, its = self._solve(hess, grad, rows[:, v_], lower, upper_b)
                 iterations += its
                 stage = 'relaxed'
+                if xr is None:
+                    x = None
+                else:
+                    x[v_] = xr
             if x is not None:
                 if stage == 'relaxed' and np.all(np.abs(x[3:]) < SIGMA_TOLERANCE):
                     x[3:] = 0.0
