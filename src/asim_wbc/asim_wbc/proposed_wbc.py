@@ -52,25 +52,14 @@ class ProposedController:
 
         from .anchors import contact_consistent_anchor
 
-        params = dict(
-            params,
-            friction=declare(node, 'friction', float, '', lambda v: 0 < v <= 5),
-            anchor_cop_margin=declare(node, 'anchor_cop_margin', float, 'm', lambda v: v >= 0),
-            anchor_friction_margin=declare(node, 'anchor_friction_margin', float, '',
-                                           lambda v: 0 <= v < 1, 'must be in [0, 1)'),
-            anchor_max_template_change=declare(node, 'anchor_max_template_change', float, 'm',
-                                               lambda v: v >= 0),
-            anchor_flywheel_torque_limit=declare(node, 'anchor_flywheel_torque_limit', float, 'N*m',
-                                                 lambda v: v >= 0),
-            anchor_flywheel_momentum_limit=declare(node, 'anchor_flywheel_momentum_limit', float,
-                                                   'N*m*s', lambda v: v >= 0),
-            anchor_flywheel_return_rate=declare(node, 'anchor_flywheel_return_rate', float, '1/s',
-                                                lambda v: v >= 0),
-            anchor_momentum_cap=declare(node, 'anchor_momentum_cap', float, 'N*m*s', lambda v: v >= 0),
-            anchor_momentum_cap_rate=declare(node, 'anchor_momentum_cap_rate', float, '1/s',
-                                             lambda v: v >= 0),
-            anchor_solver=declare(node, 'anchor_solver', str, 'QP solver: ' + ', '.join(SOLVERS),
-                                  lambda v: v in SOLVERS, 'expected one of ' + ', '.join(SOLVERS)))
+        # Their ranges are the anchor's to check (its constructor says which value is wrong):
+        # declared here as finite numbers only, so that each range has one definition.
+        numbers = ('anchor_cop_margin', 'anchor_friction_margin', 'anchor_max_template_change',
+                   'anchor_flywheel_torque_limit', 'anchor_flywheel_momentum_limit',
+                   'anchor_flywheel_return_rate', 'anchor_momentum_cap', 'anchor_momentum_cap_rate')
+        params = dict(params, friction=declare(node, 'friction', float, '', lambda v: 0 < v <= 5),
+                      anchor_solver=declare(node, 'anchor_solver', str, 'QP solver: ' + ', '.join(SOLVERS)),
+                      **{name: declare(node, name, float) for name in numbers})
         for name in ('anchor_max_template_change', 'anchor_flywheel_torque_limit'):
             if params[name] > 0:
                 raise ParameterError(
@@ -80,7 +69,7 @@ class ProposedController:
         design = declare_design(node, template_and_contact(mu=params['friction'])[0])
         try:
             return contact_consistent_anchor(params, design)
-        except ValueError as exc:   # a margin the sole cannot take
+        except ValueError as exc:   # a value out of its range, named by the anchor
             raise ParameterError(f'parameter wbc.anchor_*: {exc}') from exc
 
     def subscribe(self):
