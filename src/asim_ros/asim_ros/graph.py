@@ -7,7 +7,6 @@ parameter files it names. Plain Python: no ROS import.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 # The robot's physical limits (friction, torque limit) reach every node from this file.
 ROBOT_CONFIG = ('asim_description', 'robot')
