@@ -19,6 +19,7 @@ explore parameters before measuring them in the graph (the results are not the g
   scripts/push_sweep.py --body link3 --point 0 0 1.0 --directions +x --frameworks proposed
   scripts/push_sweep.py --single-process --set mpc.horizon_steps=25 --out /tmp/sweep
   scripts/push_sweep.py --single-process --max-tilt 0.5 --out results/flat_sole
+  scripts/push_sweep.py --mode realtime       the same trials with the graph paced to the wall clock
 
 --max-tilt DEG adds a stricter criterion: the sole must stay flat, never tilting more than DEG
 (both controllers assume a flat foot, while the fall threshold lets a robot rock on its toe).
@@ -83,6 +84,9 @@ def parse():
                    help='also write the JSON here (default: OUT/push_sweep.json, with --random OUT/random_pushes.json)')
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                    help='parameter override passed to run.sh (repeatable)')
+    p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
+                   help='the graph\'s mode (default lockstep: deterministic trials; realtime: paced to '
+                        'the wall clock, one framework after the other; default output: results/realtime/)')
     p.add_argument('--single-process', action='store_true',
                    help='run the trials without ROS, in one process per framework (default output: '
                         'results/single_process/)')
@@ -98,13 +102,15 @@ def parse():
     def changed(*dests):
         return ', '.join('--' + d.replace('_', '-') for d in dests if getattr(args, d) != p.get_default(d))
 
+    if args.mode == 'realtime' and args.single_process:
+        p.error('--mode realtime: the single-process loop has no wall clock (it is lockstep)')
     if args.random is None:
         if changed('seed', 'impulse_range', 'duration_range'):
             p.error(f'{changed("seed", "impulse_range", "duration_range")}: only with --random')
-        if args.single_process and args.out == ROOT / 'results':
-            args.out = ROOT / 'results' / 'single_process'
+        if args.out == ROOT / 'results' and (args.single_process or args.mode == 'realtime'):
+            args.out = ROOT / 'results' / ('single_process' if args.single_process else 'realtime')
         return args
-    bisection_only = ('body', 'point', 'duration', 'directions', 'resolution', 'max_impulse')
+    bisection_only = ('body', 'point', 'duration', 'directions', 'resolution', 'max_impulse', 'mode')
     if changed(*bisection_only):
         p.error(f'{changed(*bisection_only)}: not with --random (it draws the pushes)')
     if args.random < 1:

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 SWEEP = ROOT / 'scripts' / 'push_sweep.py'
 FIELDS = {'body', 'point', 'direction', 'duration', 'proposed_max_impulse', 'standard_max_impulse',
@@ -26,15 +28,19 @@ def sweep(tmp_path: Path, *args: str, timeout: float) -> dict:
     assert len(result['cases']) == 1 and FIELDS <= set(result['cases'][0])
     case = result['cases'][0]
     assert result['settings'] == {'single_process': '--single-process' in args,
+                                  'mode': 'realtime' if 'realtime' in args else 'lockstep',
                                   'overrides': [args[i + 1] for i, a in enumerate(args) if a == '--set']}
     # The top of link3 (2.25 m at the nominal posture) is above the CoM (1.93 m).
     assert 0.8 * case['j_lip'] < case['j_lip_at_point'] < case['j_lip']
     return case
 
 
-def test_graph_sweep_of_one_trial(tmp_path):
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_graph_sweep_of_one_trial(tmp_path, mode):
     # 2 N*s is recovered and the next probe (4) is above --max-impulse: one trial on a real graph.
-    case = sweep(tmp_path, '--frameworks', 'standard', '--max-impulse', '3', timeout=600)
+    case = sweep(tmp_path, '--frameworks', 'standard', '--max-impulse', '3', '--mode', mode, timeout=600)
+    if mode == 'realtime':
+        assert 'Realtime trials' in (tmp_path / 'out' / 'push_sweep.md').read_text()
     assert case['standard_max_impulse'] == 2.0
     assert case['standard_trials'] == [[2.0, True]]
     assert case['proposed_max_impulse'] is None
@@ -44,6 +50,14 @@ def test_an_unknown_body_is_refused_before_any_trial(tmp_path):
     run = subprocess.run([sys.executable, str(SWEEP), '--body', 'tail', '--single-process',
                           '--out', str(tmp_path / 'out')], capture_output=True, text=True, timeout=300)
     assert run.returncode == 2 and 'tail' in run.stderr, run.stdout + run.stderr
+    assert not (tmp_path / 'out').exists()
+
+
+def test_realtime_is_refused_where_there_is_no_wall_clock(tmp_path):
+    for extra in (['--single-process'], ['--random', '3']):
+        run = subprocess.run([sys.executable, str(SWEEP), '--mode', 'realtime', *extra,
+                              '--out', str(tmp_path / 'out')], capture_output=True, text=True, timeout=300)
+        assert run.returncode == 2 and '--mode' in run.stderr, run.stdout + run.stderr
     assert not (tmp_path / 'out').exists()
 
 

@@ -77,7 +77,8 @@ class Trials:
 
     A graph that stops, or stops publishing, raises RuntimeError with the end of its log."""
 
-    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str], domain_id: int | None = None):
+    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str], domain_id: int | None = None,
+                 mode: str = 'lockstep'):
         from asim_msgs.msg import RobotState
 
         from asim_interface.robot_models import template_and_contact
@@ -88,7 +89,7 @@ class Trials:
         self.template, self.contact = template_and_contact(yaml_parameters('sim', sets)['friction'])  # judges trials
         extra = [x for s in sets for x in ('--set', s)]
         # Nothing is recorded or watched: no markers either (they would only cost CPU).
-        self.graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--no-record',
+        self.graph = Graph(log_dir, '--framework', framework, '--mode', mode, '--no-record',
                            '--no-markers', '--wait-for', f'test_probe_{os.getpid()}', *extra,
                            domain_id=domain_id)
         self.probe = Probe(self.graph.domain_id)
@@ -192,7 +193,8 @@ class InProcessTrials:
     """The trials of `Trials` without ROS (asim_experiments.closed_loop), on a closed loop built
     afresh for every trial (so no trial depends on the one before)."""
 
-    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str], domain_id: int | None = None):
+    def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str], domain_id: int | None = None,
+                 mode: str = 'lockstep'):
         self.framework, self.criteria, self.sets = framework, criteria, sets
 
     def close(self):
@@ -258,7 +260,7 @@ def sweep_framework(framework: str, cases: list[dict], args_dict: dict, domain_i
     with tempfile.TemporaryDirectory(prefix=f'asim-sweep-{framework}-') as tmp:
         make = InProcessTrials if args_dict['single_process'] else Trials
         criteria = RecoveryCriteria(settle_time=args_dict['settle'], max_foot_tilt_deg=args_dict['max_tilt'])
-        trials = make(framework, Path(tmp), criteria, args_dict['sets'], domain_id)
+        trials = make(framework, Path(tmp), criteria, args_dict['sets'], domain_id, args_dict['mode'])
         try:
             out = []
             for case in cases:
@@ -319,7 +321,7 @@ def write_outputs(cases, results, args, j_lip, j_lip_at_points):
             row[f'{fw}_trials'] = results[fw][i]['history'] if fw in results else []
         rows.append(row)
     json_path = args.json or args.out / 'push_sweep.json'
-    how = {'single_process': bool(args.single_process), 'overrides': list(args.set)}
+    how = {'single_process': bool(args.single_process), 'mode': args.mode, 'overrides': list(args.set)}
     json_path.write_text(json.dumps({'cases': rows, 'settings': how}, indent=2) + '\n')
 
     lines = ['| body | point (m, body frame) | direction | duration (s) | proposed (N·s) | standard (N·s) '
@@ -340,6 +342,10 @@ def write_outputs(cases, results, args, j_lip, j_lip_at_points):
     if args.single_process:
         lines.append('')
         lines.append('Single-process trials (`--single-process`: the same controllers without ROS).')
+    if args.mode == 'realtime':
+        lines.append('')
+        lines.append('Realtime trials (`--mode realtime`: the graph paced to the wall clock, one framework '
+                     'after the other; a trial depends on the machine\'s load, so a rerun may differ).')
     if args.set:
         lines.append('')
         lines.append('Parameters changed from the packages\' YAML: '
@@ -410,10 +416,16 @@ def run(args) -> int:
     print(f'{len(cases)} case(s) x {len(args.frameworks)} framework(s); J_LIP = {j_lip:.2f} N*s', flush=True)
     started = time.monotonic()
     settings = dict(settle=args.settle, max_tilt=args.max_tilt, resolution=args.resolution,
-                    max_impulse=args.max_impulse, sets=args.set, single_process=args.single_process)
+                    max_impulse=args.max_impulse, sets=args.set, single_process=args.single_process,
+                    mode=args.mode)
     domains = domain_ids(len(args.frameworks))
-    results = in_parallel(sweep_framework, [(fw, cases, settings, d) for fw, d in zip(args.frameworks, domains)],
-                          started)
+    jobs = [(fw, cases, settings, d) for fw, d in zip(args.frameworks, domains)]
+    if args.mode == 'realtime':     # two realtime graphs would compete for the cores
+        results = {}
+        for job in jobs:
+            results.update(in_parallel(sweep_framework, [job], started))
+    else:
+        results = in_parallel(sweep_framework, jobs, started)
     rows, json_path = write_outputs(cases, results, args, j_lip, j_lip_at_points)
     print((args.out / 'push_sweep.md').read_text())
     print(f'wrote {json_path}, {args.out / "push_sweep.md"}, {args.out / "push_sweep.png"} '
