@@ -84,7 +84,7 @@ def test_the_default_network_sends_nothing_over_the_link(link, tmp_path):
 
 def test_balances_20_s_and_recovers_a_push_sent_from_host_b_recorded_completely(link, tmp_path):
     run = multihost.run_split(link, tmp_path, 'realtime', 20.0,
-                              [multihost.Event('mark', 4.0), multihost.Event('push', 5.0),
+                              [multihost.Event('mark', 4.0), multihost.Event('push', 4.0),
                                multihost.Event('mark', 16.0)])
     assert_ran(run)
     figures = multihost.figures(run)

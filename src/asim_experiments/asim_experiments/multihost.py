@@ -339,8 +339,10 @@ def _probe_main(domain_id: int, out: Path) -> int:
 
 
 # push.sh on host B takes a few seconds to start and find the sim's service across the link: its
-# push is scheduled this far ahead (s of simulation time), so that it starts when asked.
-PUSH_LEAD_S = 5.0
+# push is scheduled this far ahead (s of simulation time), so that it starts when asked. Its
+# request reached the sim 4-6 s after it was started on a loaded 2-core machine (with 5 s ahead,
+# some pushes came after their start time and were refused).
+PUSH_LEAD_S = 8.0
 
 
 @dataclass
