@@ -7,7 +7,7 @@ push scheduled 0.5 s of simulation time into its trial's episode (so each trial 
 deterministic). A trial is recovered when the robot never falls and is back near
 rest `--settle` seconds after the push (asim_sim.balance.RecoveryCriteria). The largest
 recovered impulse is found to `--resolution` N*s. One graph per framework runs in parallel, each
-in its own ROS domain.
+in its own ROS domain (with --mode realtime one after the other, paced to the wall clock).
 
 With --single-process the same trials run without ROS, in one process per framework: the same
 modules (template MPC, interface design, feedback linearization or QP tracker, MuJoCo) with the
@@ -24,14 +24,8 @@ explore parameters before measuring them in the graph (the results are not the g
 --max-tilt DEG adds a stricter criterion: the sole must stay flat, never tilting more than DEG
 (both controllers assume a flat foot, while the fall threshold lets a robot rock on its toe).
 
-Writes a markdown table, a PNG (recovered and failed trials against impulse, J_LIP marked) and,
-with --json, {"cases": [{"body", "point", "direction", "duration", "proposed_max_impulse",
-"standard_max_impulse", "j_lip", "j_lip_at_point", "resolution", "max_foot_tilt_deg"}],
-"settings": {"single_process", "overrides"}} (impulses in N*s; j_lip_at_point = J_LIP h / H,
-the impulse at the push point's height H that gives the robot as much angular momentum about
-the ground as J_LIP at the CoM height h; max_foot_tilt_deg is --max-tilt, null without it;
-overrides: the --set options). The table says so too when the trials were single-process or
-parameters were changed.
+Writes push_sweep.md (a table), push_sweep.png and push_sweep.json in --out (the fields:
+docs/results.md, "Output files").
 
 --random N: the random-push benchmark instead of the bisection (asim_experiments.random_pushes).
 N pushes drawn from --seed S (numpy's seeded Generator: the same pushes on any machine): the
@@ -42,15 +36,9 @@ joint to the tip), +x or -x with equal probability, the duration uniform in --du
 one trial of the bisection's protocol (from rest at the nominal posture, after /asim/reset,
 0.5 s into its episode; graph or --single-process, --set as above), run once and judged twice:
 by the fall threshold alone and with the sole flat (--max-tilt, default 0.5 deg with --random).
-Writes random_pushes.md (recovered counts per framework and criterion with 95% Wilson
-intervals, counts per body), random_pushes.png (impulse against push height per framework,
-recovered and failed; the rates with their intervals) and random_pushes.json ({"settings":
-{"seed", "pushes", "impulse_range", "duration_range", "max_tilt_deg", "fall_threshold_deg",
-"single_process", "overrides", "wall_time_s", ...}, "summary": {framework: {criterion:
-{"recovered", "pushes", "rate", "ci95"}}}, "pushes": [{"body", "point", "direction",
-"duration", "impulse", "force", "height", "frameworks": {framework: {"fell", "max_tilt_deg",
-"recovered": {"fall_threshold", "flat_sole"}, "why": {...}}}}]}) in --out (default
-results/random_pushes/, with --single-process results/random_pushes/single_process/).
+Writes random_pushes.md, random_pushes.png and random_pushes.json in --out (default
+results/random_pushes/, with --single-process results/random_pushes/single_process/; the fields:
+docs/results.md, "Output files").
 
   scripts/push_sweep.py --random 100 --seed 1                        graph, both frameworks
   scripts/push_sweep.py --random 100 --seed 1 --single-process --set wbc.anchor=contact_consistent
