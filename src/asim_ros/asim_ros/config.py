@@ -5,8 +5,8 @@ closed loop, the experiments, the unit tests) takes its values from here, the no
 
     python -m asim_ros.config [--root CHECKOUT] NODE.PARAM=VALUE ...
 
-exits 2 with the reasons when an override names no parameter (run.sh checks its --set options
-this way, against the YAML files of its checkout).
+exits 2 with the reasons when an override names no parameter (the launcher, asim_ros.launch,
+checks run.sh's --set options with the same function, against the YAML files of its checkout).
 """
 from __future__ import annotations
 
