@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState
 
 from asim_ros.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
 from asim_ros.messages import (NS, control_qos, plan_qos, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage,
-                               finite, joint_vectors, stamp_from_ns, stamp_ns, take_waiting)
+                               finite, joint_vectors, stamp_ns, take_waiting)
 from asim_ros.node_main import run_node
 from asim_ros.intra_process import Composable
 from asim_ros.params import ParameterError, declare
@@ -65,6 +65,9 @@ class InterfaceNode(Composable):
         self.held: tuple[np.ndarray, float] | None = None
         self.pending: dict[int, tuple[np.ndarray, float]] = {}    # states waiting for their plan
         self.last_command: MomentumRate | None = None
+        self._command = MomentumRate()
+        self._command.header.frame_id = 'foot'
+        self._certificate = Certificate(lambda_rate=self.design.lam)
         self.pushes: list[tuple[int, int]] = []   # (start, end) of each push, ns
         self.unrealised = UnrealisedSteps()
         self.latest_ns = -1
@@ -157,14 +160,13 @@ class InterfaceNode(Composable):
         self.step_timer.start()
         x_lip, u_lip, stale = self.template_now(t)
         u_task = self.design.u_task(x_task, x_lip, u_lip)
-        msg = MomentumRate()
+        msg = self._command      # kept and refilled, as the sim's and the wbc's messages
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, NS)
-        msg.header.frame_id = 'foot'
         msg.k_dot, msg.l_x_dot, msg.l_z_dot = u_task.tolist()
         msg.x_task = x_task.tolist()
         msg.x_lip = x_lip.tolist()
         msg.u_lip = float(u_lip)
-        msg.plan_stamp = stamp_from_ns(self.plan.stamp_ns)
+        msg.plan_stamp.sec, msg.plan_stamp.nanosec = divmod(self.plan.stamp_ns, NS)
         msg.plan_stale = stale
         self.command_pub.publish(msg)
         self.last_command = msg
@@ -207,12 +209,11 @@ class InterfaceNode(Composable):
         self.plan_used_ns = plan.stamp_ns
         value = self.certifier.update(t / 1e9, x_task, x_lip, restart)
         self.counts['certificate_violations'] += int(not value.holds)
-        msg = Certificate()
+        msg = self._certificate
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, NS)
         msg.error, msg.v, msg.bound = value.error, value.v, value.bound
-        msg.lambda_rate = self.design.lam
         msg.holds = value.holds
-        msg.bound_start = stamp_from_ns(int(round(value.start_time * 1e9)))
+        msg.bound_start.sec, msg.bound_start.nanosec = divmod(int(round(value.start_time * 1e9)), NS)
         msg.restart_reason = value.reason
         self.certificate_pub.publish(msg)
 

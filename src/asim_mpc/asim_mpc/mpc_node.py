@@ -180,7 +180,7 @@ class MpcNode(Composable):
         self.plan, self.plan_stamp_ns = plan, t
         self.last_message = self.to_message(plan, t, restarted, state.episode)
         self.plan_pub.publish(self.last_message)
-        self.diagnostics.maybe_publish(stamp_from_ns(t))
+        self.diagnostics.maybe_publish(t)
 
     def to_message(self, plan: MpcPlan, t: int, restarted: bool, episode: int) -> LipTrajectory:
         msg = LipTrajectory()

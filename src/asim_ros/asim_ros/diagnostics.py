@@ -9,7 +9,7 @@ from collections import deque
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from asim_ros.messages import history_qos
+from asim_ros.messages import NS, history_qos
 from asim_ros.topics import DIAGNOSTICS
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -48,6 +48,8 @@ class Diagnostics:
         self._next = time.monotonic() + period
 
     def maybe_publish(self, stamp=None):
+        """Publish if `period` has passed; `stamp` (a Time, or integer ns of the node's clock so
+        that a per-step caller builds no message when nothing is due) goes into the header."""
         now = time.monotonic()
         if now < self._next:
             return
@@ -61,7 +63,9 @@ class Diagnostics:
         status.values = [KeyValue(key=k, value=f'{v:.4g}' if isinstance(v, float) else str(v))
                          for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
-        if stamp is not None:
+        if isinstance(stamp, int):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, NS)
+        elif stamp is not None:
             msg.header.stamp = stamp
         self.pub.publish(msg)
 

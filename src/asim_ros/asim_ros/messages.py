@@ -58,7 +58,7 @@ def joint_vectors(msg, joint_names=robot.ACTUATED_JOINTS) -> tuple[np.ndarray, n
     index = joint_order(names, joint_names)
     if index is not None:
         q, v = q[index], v[index]
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+    if not (np.isfinite(q).all() and np.isfinite(v).all()):
         raise MalformedMessage('joint state has non-finite values')
     return q, v
 

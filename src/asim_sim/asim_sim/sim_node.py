@@ -62,7 +62,7 @@ class TorqueInbox:
         tau = np.array(msg.effort, dtype=float)
         if index is not None:
             tau = tau[index]
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             return self._reject('non-finite effort')
         stamp = ns_from_stamp(msg.header.stamp)
         if stamp > current_stamp_ns:
@@ -276,7 +276,7 @@ class SimNode(Composable):
             # Otherwise the ground truth goes out once the answer is in (drive), off the chain's
             # path: the torque of this step does not wait for it.
             self.publish_joint_state()
-        self.diagnostics.maybe_publish(stamp_from_ns(self.stamp_ns))
+        self.diagnostics.maybe_publish(self.stamp_ns)
 
     def publish_state(self):
         """The state after the last step: /joint_states (and /clock when due), then the ground

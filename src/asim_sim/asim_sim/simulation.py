@@ -293,28 +293,33 @@ class BalancerSim:
 
     def contact_wrench(self) -> tuple[np.ndarray, float, bool]:
         """Total ground force on the sole (world [fx, fz]) and its moment about +y at the foot
-        origin O, with whether the sole touches the ground."""
+        origin O, with whether the sole touches the ground. Scalar arithmetic over the few sole
+        contacts: it runs at every step, and numpy's per-call cost on 3-vectors was most of it."""
         d, m = self.data, self.model
-        origin = d.xpos[self._foot_body]
-        force = np.zeros(2)
-        moment = 0.0
+        ox, _, oz = d.xpos[self._foot_body].tolist()
+        sole, ground, f6 = self._sole_geom, self._ground_geom, self._force6
+        fx = fz = moment = 0.0
         touching = False
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
-            if {g1, g2} != {self._sole_geom, self._ground_geom}:
+            if not ((g1 == sole and g2 == ground) or (g1 == ground and g2 == sole)):
                 continue
-            mujoco.mj_contactForce(m, d, i, self._force6)
-            # The contact frame's first row is the normal, pointing from geom1 to geom2; the
-            # force acts on geom2, so flip it when the sole is geom1.
-            f_world = c.frame.reshape(3, 3).T @ self._force6[:3]
-            if g1 == self._sole_geom:
-                f_world = -f_world
-            r = c.pos - origin
-            force += f_world[[0, 2]]
-            moment += r[2] * f_world[0] - r[0] * f_world[2]
+            mujoco.mj_contactForce(m, d, i, f6)
+            # The contact frame's rows are the normal (from geom1 to geom2) and two tangents:
+            # the world force is frame^T f. It acts on geom2, so flip it when the sole is geom1.
+            n, t1, t2 = f6[0], f6[1], f6[2]
+            fr = c.frame.tolist()
+            wx = fr[0] * n + fr[3] * t1 + fr[6] * t2
+            wz = fr[2] * n + fr[5] * t1 + fr[8] * t2
+            if g1 == sole:
+                wx, wz = -wx, -wz
+            px, _, pz = c.pos.tolist()
+            fx += wx
+            fz += wz
+            moment += (pz - oz) * wx - (px - ox) * wz
             touching = True
-        return force, moment, touching
+        return np.array([fx, fz]), moment, touching
 
     def ground_truth(self) -> GroundTruth:
         d = self.data
