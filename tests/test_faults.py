@@ -314,8 +314,8 @@ def test_the_parameters_run_sh_writes_pass_its_own_check():
     from asim_ros.graph import NODES
     from asim_ros.launch import Options, run_parameters
     nodes = list(NODES)
-    written = set().union(*(p.keys() for p in run_parameters(Options(viewer=True), nodes, ROOT / 'x.mcap').values()))
-    assert {'framework', 'mode', 'duration', 'bag_path', 'lockstep_nodes', 'viewer'} <= written
+    written = set().union(*(p.keys() for p in run_parameters(Options(viewer=True), nodes, ROOT / 'bags').values()))
+    assert {'framework', 'mode', 'duration', 'bag_dir', 'lockstep_nodes', 'viewer'} <= written
     known = set().union(*(known_parameters(n, ROOT)[0] for n in nodes))
     assert written <= known, written - known
 

@@ -54,7 +54,6 @@ import subprocess
 import sys
 import tempfile
 import threading
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -125,7 +124,7 @@ def with_yaml_defaults(o: Options, root: Path | None = None) -> Options:
     return o
 
 
-def run_parameters(o: Options, nodes: list[str], bag_path: Path) -> dict[str, dict[str, str]]:
+def run_parameters(o: Options, nodes: list[str], bag_dir: Path) -> dict[str, dict[str, str]]:
     """The parameters this run gives each node from its options (YAML text of each value), before
     the --set overrides: they go into a last parameter file, so that they win over the packages'
     YAML (a command-line -p is a wildcard rule, and a node's own YAML section would outrank it)."""
@@ -138,19 +137,19 @@ def run_parameters(o: Options, nodes: list[str], bag_path: Path) -> dict[str, di
             if o.viewer:
                 p['viewer'] = 'true'
         elif node == 'recorder':
-            p['bag_path'] = f'"{bag_path}"'
+            p['bag_dir'] = f'"{bag_dir}"'     # the recorder names the bag (asim_bag.bag)
         elif node != 'markers':     # markers is not spun: it stamps from the states it draws
             p['use_sim_time'] = 'true'
         out[node] = p
     return out
 
 
-def overrides_yaml(o: Options, nodes: list[str], bag_path: Path) -> str:
+def overrides_yaml(o: Options, nodes: list[str], bag_dir: Path) -> str:
     lines = []
     shared = [s.split('.', 1)[1] for s in o.sets if s.split('.', 1)[0] == 'all']
     if shared:
         lines += ['/**:', '  ros__parameters:'] + [f'    {kv.split("=", 1)[0]}: {kv.split("=", 1)[1]}' for kv in shared]
-    for node, params in run_parameters(o, nodes, bag_path).items():
+    for node, params in run_parameters(o, nodes, bag_dir).items():
         lines += [f'{node}:', '  ros__parameters:'] + [f'    {k}: {v}' for k, v in params.items()]
         for s in o.sets:
             who, kv = s.split('.', 1)
@@ -244,14 +243,13 @@ def launch(o: Options, root: Path) -> int:
 
     bag_dir = o.bag_dir or root / 'bags'
     bag_dir.mkdir(parents=True, exist_ok=True)
-    bag_path = bag_dir / f'{time.strftime("%Y%m%d-%H%M%S")}_{o.framework}.mcap'
     if o.viewer and not (os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')):
         say('--viewer: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set), so no viewer window; '
             'the graph runs headless. Render the recorded bag instead: scripts/render.py BAG -o run.mp4')
         o.viewer = False
     fd, overrides = tempfile.mkstemp(prefix='asim-run-', suffix='.yaml')
     with os.fdopen(fd, 'w') as f:
-        f.write(overrides_yaml(o, nodes, bag_path))
+        f.write(overrides_yaml(o, nodes, bag_dir.resolve()))
 
     def node_args(node: str) -> list[str]:
         files = [str(p) for p in parameter_files(node, root) if p.exists()]
@@ -283,7 +281,7 @@ def launch(o: Options, root: Path) -> int:
                 with open(pid_file, 'a') as f:
                     f.writelines(f'{node} {graph.procs[key].pid}\n' for node in members)
         if o.record and not o.only:
-            say(f'recording to {bag_path}')
+            say(f'recording into {bag_dir}/')
         parent = os.environ.get('ASIM_PARENT_PID')
         if parent:
             threading.Thread(target=_watch_parent, args=(int(parent), graph), daemon=True).start()

@@ -35,14 +35,14 @@ def test_the_parameter_file_gives_each_node_the_run_and_the_overrides_win():
     o = parse(['--mode', 'lockstep', '--duration', '2.5', '--wait-for', 'probe',
                '--set', 'all.friction=0.3', '--set', 'mpc.horizon=40', '--set', 'sim.initial_posture=[0.1,0,-0.78,0.78]'])
     nodes = ['sim', 'mpc', 'interface', 'wbc', 'recorder', 'markers']
-    written = yaml.safe_load(overrides_yaml(o, nodes, Path('/bags/run.mcap')))
+    written = yaml.safe_load(overrides_yaml(o, nodes, Path('/bags')))
     assert written['/**']['ros__parameters'] == {'friction': 0.3}
     sim = written['sim']['ros__parameters']
     assert sim['mode'] == 'lockstep' and sim['duration'] == 2.5
     assert sim['lockstep_nodes'] == ['mpc', 'interface', 'wbc', 'recorder', 'markers', 'probe']
     assert sim['initial_posture'] == [0.1, 0, -0.78, 0.78]
     assert written['mpc']['ros__parameters']['horizon'] == 40
-    assert written['recorder']['ros__parameters']['bag_path'] == '/bags/run.mcap'
+    assert written['recorder']['ros__parameters']['bag_dir'] == '/bags'
     assert written['interface']['ros__parameters']['use_sim_time'] is True
     assert 'use_sim_time' not in written['markers']['ros__parameters']
 
