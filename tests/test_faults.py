@@ -98,7 +98,10 @@ def test_a_killed_mpc_restarted_rejoins_and_the_robot_keeps_balancing(graph_fact
         graph_factory, ['sim', 'interface', 'wbc', 'mpc'], domain, 'lockstep')
     commands = probe.record(MomentumRate, '/asim/momentum_rate', depth=20000)
     plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=2000)
-    probe.spin_until(lambda: states and stamp_ns(states[-1]) > 1.5e9, 120, '1.5 s of simulation')
+    # The probe's plan reader is matched some time after the graph is up, and lockstep may run
+    # 1.5 s of simulation before that: wait for plans too.
+    probe.spin_until(lambda: plans and states and stamp_ns(states[-1]) > 1.5e9, 120,
+                     '1.5 s of simulation and plans at the probe')
     kill_node(graphs['mpc'], 'mpc')
     pause(probe, 0.5)                                       # the outage
     # The probe sees the graph a little late: what the killed mpc sent has arrived by now, and

@@ -155,26 +155,35 @@ def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, ex
     return results
 
 
+# Lockstep runs per deployment: one run's real-time factor varied from 1.1 to 2.2 on this
+# shared machine with the same code, so the figure is the median of a few.
+LOCKSTEP_RUNS = 3
+
+
 def lockstep_run(log_dir: Path, framework: str, compose: str, seconds: float) -> dict:
-    """Wall time of `seconds` of lockstep simulation of the whole graph (recorder, markers)."""
+    """Wall time of `seconds` of lockstep simulation of the whole graph (recorder, markers):
+    the median real-time factor of LOCKSTEP_RUNS runs, and each run's."""
     import numpy as np
     from rosgraph_msgs.msg import Clock
 
     from asim_experiments.harness import Graph, Probe
 
-    graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--duration', str(seconds),
-                  '--compose', compose, '--bag-dir', str(log_dir))
-    probe = Probe(graph.domain_id)
-    try:
-        ticks = []
-        probe.node.create_subscription(
-            Clock, CLOCK, lambda c: ticks.append((time.monotonic(), stamp_seconds(c.clock))), 100)
-        probe.spin_until(lambda: graph.proc.poll() is not None, seconds * 20 + 60, 'the lockstep run')
-        t = np.array(ticks)
-        return {'rtf_lockstep': round(float((t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0])), 3)}
-    finally:
-        probe.close()
-        graph.stop()
+    factors = []
+    for _ in range(LOCKSTEP_RUNS):
+        graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--duration', str(seconds),
+                      '--compose', compose, '--bag-dir', str(log_dir))
+        probe = Probe(graph.domain_id)
+        try:
+            ticks = []
+            probe.node.create_subscription(
+                Clock, CLOCK, lambda c: ticks.append((time.monotonic(), stamp_seconds(c.clock))), 100)
+            probe.spin_until(lambda: graph.proc.poll() is not None, seconds * 20 + 60, 'the lockstep run')
+            t = np.array(ticks)
+            factors.append(round(float((t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0])), 3))
+        finally:
+            probe.close()
+            graph.stop()
+    return {'rtf_lockstep': float(np.median(factors)), 'rtf_lockstep_runs': factors}
 
 
 def bench_graph(seconds: float, lockstep_seconds: float, framework: str, deployments, log_dir: Path) -> dict:
@@ -253,7 +262,8 @@ TABLE_ROWS = (
     ('with an extra 1 kHz subscriber: late (< 1%)', 'extra_subscriber_late_step_fraction', '{:.2%}'),
     ('with an extra 1 kHz subscriber: latency p99', 'extra_subscriber_latency_ms_p99', '{:.2f} ms'),
     ('with an extra 1 kHz subscriber: fell', 'extra_subscriber_fallen', '{}'),
-    ('lockstep: real-time factor, whole graph (≥ 2)', 'rtf_lockstep', '{:.2f}'),
+    ('lockstep: real-time factor, whole graph, median of 3 runs (≥ 2)', 'rtf_lockstep', '{:.2f}'),
+    ('lockstep: each run', 'rtf_lockstep_runs', '{}'),
 )
 
 
