@@ -24,8 +24,8 @@ from asim_msgs.msg import AnchorReport, Certificate, LipTrajectory, MomentumRate
 from sensor_msgs.msg import JointState
 
 from asim_ros.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
-from asim_ros.messages import (NS, control_qos, plan_qos, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage,
-                               finite, joint_vectors, stamp_ns, take_waiting)
+from asim_ros.messages import (control_qos, plan_qos, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage,
+                               finite, joint_vectors, set_stamp, stamp_ns, take_waiting)
 from asim_ros.node_main import run_node
 from asim_ros.intra_process import Composable
 from asim_ros.params import ParameterError, declare
@@ -161,12 +161,12 @@ class InterfaceNode(Composable):
         x_lip, u_lip, stale = self.template_now(t)
         u_task = self.design.u_task(x_task, x_lip, u_lip)
         msg = self._command      # kept and refilled, as the sim's and the wbc's messages
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, NS)
+        set_stamp(msg.header.stamp, t)
         msg.k_dot, msg.l_x_dot, msg.l_z_dot = u_task.tolist()
         msg.x_task = x_task.tolist()
         msg.x_lip = x_lip.tolist()
         msg.u_lip = float(u_lip)
-        msg.plan_stamp.sec, msg.plan_stamp.nanosec = divmod(self.plan.stamp_ns, NS)
+        set_stamp(msg.plan_stamp, self.plan.stamp_ns)
         msg.plan_stale = stale
         self.command_pub.publish(msg)
         self.last_command = msg
@@ -184,7 +184,7 @@ class InterfaceNode(Composable):
             return
         while self.to_certify:
             self.certify(*self.to_certify.popleft())
-        self.diagnostics.maybe_publish(self.last_command.header.stamp if self.last_command else None)
+        self.diagnostics.maybe_publish(stamp_ns(self.last_command) if self.last_command else None)
 
     # --- the certificate -------------------------------------------------------------------
     def restart_reason(self, t: int, x_task: np.ndarray, u_task: np.ndarray, stale: bool, plan: Plan) -> str:
@@ -210,10 +210,10 @@ class InterfaceNode(Composable):
         value = self.certifier.update(t / 1e9, x_task, x_lip, restart)
         self.counts['certificate_violations'] += int(not value.holds)
         msg = self._certificate
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, NS)
+        set_stamp(msg.header.stamp, t)
         msg.error, msg.v, msg.bound = value.error, value.v, value.bound
         msg.holds = value.holds
-        msg.bound_start.sec, msg.bound_start.nanosec = divmod(int(round(value.start_time * 1e9)), NS)
+        set_stamp(msg.bound_start, int(round(value.start_time * 1e9)))
         msg.restart_reason = value.reason
         self.certificate_pub.publish(msg)
 

@@ -9,7 +9,7 @@ from collections import deque
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from asim_ros.messages import NS, history_qos
+from asim_ros.messages import history_qos, set_stamp
 from asim_ros.topics import DIAGNOSTICS
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -47,26 +47,24 @@ class Diagnostics:
         self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, history_qos(100))
         self._next = time.monotonic() + period
 
-    def maybe_publish(self, stamp=None):
-        """Publish if `period` has passed; `stamp` (a Time, or integer ns of the node's clock so
-        that a per-step caller builds no message when nothing is due) goes into the header."""
+    def maybe_publish(self, stamp_ns: int | None = None):
+        """Publish if `period` has passed; `stamp_ns` (the node's time, integer ns) goes into the
+        header: a per-step caller builds no message when nothing is due."""
         now = time.monotonic()
         if now < self._next:
             return
         self._next = now + self.period
-        self.publish(stamp)
+        self.publish(stamp_ns)
 
-    def publish(self, stamp=None):
+    def publish(self, stamp_ns: int | None = None):
         level, message, values = self.report()
         status = DiagnosticStatus(level=level, name=self.node.get_name(), message=message,
                                   hardware_id='asim')
         status.values = [KeyValue(key=k, value=f'{v:.4g}' if isinstance(v, float) else str(v))
                          for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
-        if isinstance(stamp, int):
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, NS)
-        elif stamp is not None:
-            msg.header.stamp = stamp
+        if stamp_ns is not None:
+            set_stamp(msg.header.stamp, stamp_ns)
         self.pub.publish(msg)
 
 

@@ -19,6 +19,11 @@ def stamp_from_ns(ns: int) -> Time:
     return Time(sec=ns // NS, nanosec=ns % NS)
 
 
+def set_stamp(stamp: Time, ns: int) -> None:
+    """Refill `stamp` in place: the per-step messages are kept and refilled, not rebuilt."""
+    stamp.sec, stamp.nanosec = divmod(ns, NS)
+
+
 def ns_from_stamp(stamp: Time) -> int:
     return stamp.sec * NS + stamp.nanosec
 

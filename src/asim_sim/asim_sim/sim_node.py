@@ -24,8 +24,8 @@ from asim_description import robot
 from asim_ros.diagnostics import ERROR, OK, WARN, Diagnostics
 from asim_ros.node_main import run_node
 from asim_ros.intra_process import Composable
-from asim_ros.messages import (NS, control_qos, PUBLISH_QOS, MalformedMessage, Throttle, joint_order, ns_from_stamp,
-                               stamp_from_ns)
+from asim_ros.messages import (control_qos, PUBLISH_QOS, MalformedMessage, Throttle, joint_order, ns_from_stamp,
+                               set_stamp, stamp_from_ns)
 from asim_ros.params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
 from .viewer import open_viewer
@@ -288,12 +288,11 @@ class SimNode(Composable):
         """What the chain answers: /joint_states, first, so that the controllers start at once.
         The message objects are kept and refilled: building them was a fifth of a step."""
         ns = self.stamp_ns
-        sec, nanosec = divmod(ns, NS)
         if self.step_index % self.clock_every == 0:
-            self._clock.clock.sec, self._clock.clock.nanosec = sec, nanosec
+            set_stamp(self._clock.clock, ns)
             self.clock_pub.publish(self._clock)
         js = self._joint_state
-        js.header.stamp.sec, js.header.stamp.nanosec = sec, nanosec
+        set_stamp(js.header.stamp, ns)
         js.position = self._q = self.sim.joint_positions().tolist()
         js.velocity = self._v = self.sim.joint_velocities().tolist()
         js.effort = self.sim.applied_torque.tolist()
@@ -312,7 +311,7 @@ class SimNode(Composable):
         self.robot_state_due = False
         gt = self.sim.ground_truth()
         s = self._robot_state
-        s.header.stamp.sec, s.header.stamp.nanosec = divmod(self.stamp_ns, NS)
+        set_stamp(s.header.stamp, self.stamp_ns)
         s.joint_position, s.joint_velocity = self._q, self._v
         s.foot_x, s.foot_z, s.foot_pitch = gt.foot.tolist()
         s.foot_vx, s.foot_vz, s.foot_pitch_rate = gt.foot_vel.tolist()

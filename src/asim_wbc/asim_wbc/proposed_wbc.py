@@ -19,7 +19,7 @@ from asim_msgs.msg import AnchorReport, MomentumRate
 import numpy as np
 
 from asim_ros import topics
-from asim_ros.messages import NS, PUBLISH_QOS, control_qos, finite, stamp_ns
+from asim_ros.messages import PUBLISH_QOS, control_qos, finite, set_stamp, stamp_ns
 from asim_ros.params import ParameterError, declare
 
 from .anchors import ANCHORS, count, stage_counts
@@ -102,7 +102,7 @@ class ProposedController:
         if self.anchor is None:
             return
         msg = self._report      # kept and refilled: a publish serializes it at once
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, NS)
+        set_stamp(msg.header.stamp, t)
         msg.stage = result.stage
         msg.exact = result.exact
         msg.template_changed = result.template_changed

@@ -21,7 +21,8 @@ from asim_description import robot
 from asim_ros import topics
 from asim_ros.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
 from asim_ros.intra_process import Composable
-from asim_ros.messages import NS, PUBLISH_QOS, DropCounter, MalformedMessage, control_qos, joint_vectors, stamp_ns
+from asim_ros.messages import (PUBLISH_QOS, DropCounter, MalformedMessage, control_qos, joint_vectors, set_stamp,
+                               stamp_ns)
 from asim_ros.node_main import run_node
 from asim_ros.params import declare
 
@@ -99,11 +100,11 @@ class WbcNode(Composable):
 
     def publish(self, t: int, tau: np.ndarray):
         msg = self._torque      # kept and refilled: a publish serializes it at once
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, NS)
+        set_stamp(msg.header.stamp, t)
         msg.effort = tau.tolist()
         self.torque_pub.publish(msg)
         self.last_answer = msg
-        self.diagnostics.maybe_publish(msg.header.stamp)
+        self.diagnostics.maybe_publish(t)
 
     def report(self):
         values = dict(self.counts, dropped=self.drops.total, **timer_values('step', self.step_timer))
