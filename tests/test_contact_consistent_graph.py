@@ -135,6 +135,7 @@ def test_the_certificate_on_the_recorded_run(run):
     # foot is fixed). The unconstrained anchor's bound, which stands over the steps it does not
     # realise, breaks with the foot flat too.
     assert figures['decay_violations_with_foot_flat'] == 0, figures
+    assert figures['decay_violations_with_foot_still'] <= figures['decay_violations_with_foot_flat']
     anchor = figures['anchor']
     assert anchor['answered_states'] == anchor['reports'] == figures['certificates']
     assert 0.5 < anchor['exact_share'] < 1.0

@@ -6,7 +6,9 @@ interface's slack (certificate_tolerance, certificate_floor). With the contact-c
 
 The theory holds for the fixed-foot model, so each decay violation is classified by the ground
 truth (/asim/robot_state): whether the foot stayed flat on the ground over the FLAT_WINDOW_S
-before it, or lost contact or had its centre of pressure on the sole's edge (rocking) in it.
+before it, or lost contact or had its centre of pressure on the sole's edge (rocking) in it,
+and, stricter, whether it also stayed still (neither sliding nor turning: the fixed-foot model
+assumes both; a sole that bounced slides for a few tens of ms while flat).
 Stretches that restart at every step of a push are not decay checks (one certificate each).
 
     python -m asim_experiments.certificate_check BAG [--json FILE]     (scripts/check_certificate.py)
@@ -31,6 +33,11 @@ EDGE = 1.0e-3
 # against the anchor (s): an impact or a rock of the sole throws V up within a few steps and it
 # decays back within ~10 ms (recorded lockstep runs with pushes).
 FLAT_WINDOW_S = 0.02
+# A flat foot moving faster than this (m/s, rad/s) slides or turns: the fixed-foot model does
+# not hold. Standing, the sole moves by less than 1e-8 m/s in the recorded runs; in the 3 s after
+# a push (friction 0.2) it slides faster than 1 mm/s on 18-54% of the steps.
+SLIP_SPEED = 1.0e-3
+TURN_RATE = 1.0e-2
 # The recorded run of --record: (body, force x N, point z m in the body frame, start s), 0.1 s
 # each, below the graph's limits from rest (results/contact_consistent_graph/push_sweep.md).
 PUSHES = (('link3', 35.0, 1.0, 2.0), ('link3', -40.0, 1.0, 6.0),
@@ -52,6 +59,12 @@ def foot_flat(state) -> bool:
     return bool(state.in_contact and math.isfinite(state.cop_margin) and state.cop_margin > EDGE)
 
 
+def foot_still(state) -> bool:
+    """The foot flat (foot_flat) and neither sliding nor turning."""
+    return (foot_flat(state) and math.hypot(state.foot_vx, state.foot_vz) <= SLIP_SPEED
+            and abs(state.foot_pitch_rate) <= TURN_RATE)
+
+
 def check_bag(path: Path, tolerance: float | None = None, floor: float | None = None) -> dict:
     """The figures of the module docstring for the bag at `path`; tolerance and floor default
     to the interface's parameters (asim_interface/config/interface.yaml)."""
@@ -70,7 +83,7 @@ def check_bag(path: Path, tolerance: float | None = None, floor: float | None = 
         topics.ANCHOR: reports.append,
     })
     certs.sort(key=_stamp)
-    result = {'bag': str(path), 'certificates': len(certs), 'tolerance': tolerance, 'floor': floor}
+    result = {'bag': Path(path).name, 'certificates': len(certs), 'tolerance': tolerance, 'floor': floor}
     above = [c for c in certs if not c.error <= c.v * (1 + 1e-9) + 1e-12]
     result['error_above_v'] = len(above)
     result['error_le_v_everywhere'] = not above and bool(certs)
@@ -78,15 +91,16 @@ def check_bag(path: Path, tolerance: float | None = None, floor: float | None = 
     stretches: dict[int, list] = {}
     for c in certs:
         stretches.setdefault(_ns(c.bound_start), []).append(c)
-    checked, violations, flat_violations, worst = 0, 0, 0, 0.0
+    checked, violations, flat_violations, still_violations, worst = 0, 0, 0, 0, 0.0
     lengths, violation_times, broken, steps_checked = [], [], 0, 0
     window = round(FLAT_WINDOW_S * 1e9)
 
     stamps = sorted(states)
     flat = [foot_flat(states[u]) for u in stamps]
+    still = [foot_still(states[u]) for u in stamps]
 
-    def flat_before(t: int) -> bool:
-        return all(flat[bisect.bisect_left(stamps, t - window):bisect.bisect_right(stamps, t)])
+    def held_before(held: list, t: int) -> bool:
+        return all(held[bisect.bisect_left(stamps, t - window):bisect.bisect_right(stamps, t)])
 
     for t0_ns, stretch in stretches.items():
         first = stretch[0]
@@ -107,7 +121,8 @@ def check_bag(path: Path, tolerance: float | None = None, floor: float | None = 
             if c.v > bound * (1 + tolerance) + floor:
                 violations += 1
                 violation_times.append(t / 1e9)
-                flat_violations += flat_before(t)
+                flat_violations += held_before(flat, t)
+                still_violations += held_before(still, t)
         broken += violations > before
     result.update(
         restarts_by_reason=dict(Counter(s[0].restart_reason for s in stretches.values())),
@@ -116,6 +131,7 @@ def check_bag(path: Path, tolerance: float | None = None, floor: float | None = 
         longest_stretch_s=max(lengths, default=0.0),
         median_stretch_s=sorted(lengths)[len(lengths) // 2] if lengths else 0.0,
         decay_violations=violations, decay_violations_with_foot_flat=flat_violations,
+        decay_violations_with_foot_still=still_violations,
         decay_violations_at_s=violation_times[:20], worst_v_over_bound=worst)
     if reports:
         stages = Counter(r.stage for r in reports)
