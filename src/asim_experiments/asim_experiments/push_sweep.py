@@ -191,10 +191,14 @@ class Trials:
 
 class InProcessTrials:
     """The trials of `Trials` without ROS (asim_experiments.closed_loop), on a closed loop built
-    afresh for every trial (so no trial depends on the one before)."""
+    afresh for every trial (so no trial depends on the one before). It takes `Trials`' arguments;
+    log_dir and domain_id have no use here, and the loop has no wall clock, so mode must be
+    lockstep."""
 
     def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str], domain_id: int | None = None,
                  mode: str = 'lockstep'):
+        if mode != 'lockstep':
+            raise ValueError(f'the single-process loop runs in lockstep only (it has no wall clock), not {mode!r}')
         self.framework, self.criteria, self.sets = framework, criteria, sets
 
     def close(self):
