@@ -64,8 +64,7 @@ class InterfaceNode(Composable):
         self.plan_used_ns = -1
         self.held: tuple[np.ndarray, float] | None = None
         self.pending: dict[int, tuple[np.ndarray, float]] = {}    # states waiting for their plan
-        self.last_command: MomentumRate | None = None
-        self._command = MomentumRate()
+        self._command = MomentumRate()     # the last command sent once counts['commands'] > 0
         self._command.header.frame_id = 'foot'
         self._certificate = Certificate(lambda_rate=self.design.lam)
         self.pushes: list[tuple[int, int]] = []   # (start, end) of each push, ns
@@ -108,9 +107,9 @@ class InterfaceNode(Composable):
             self.drops.drop(JOINT_STATES, str(exc))
             return
         t = stamp_ns(msg)
-        if t == self.latest_ns and self.last_command is not None and stamp_ns(self.last_command) == t:
+        if t == self.latest_ns and self.counts['commands'] and stamp_ns(self._command) == t:
             # The sim repeats its first state until it is answered: answer it again.
-            self.command_pub.publish(self.last_command)
+            self.command_pub.publish(self._command)
             return
         if t <= self.latest_ns:
             self.drops.drop(JOINT_STATES, 'stamp not newer than the last state')
@@ -169,7 +168,6 @@ class InterfaceNode(Composable):
         set_stamp(msg.plan_stamp, self.plan.stamp_ns)
         msg.plan_stale = stale
         self.command_pub.publish(msg)
-        self.last_command = msg
         self.step_timer.stop()
         self.counts['commands'] += 1
         self.counts['stale_plan'] += int(stale)
@@ -184,7 +182,7 @@ class InterfaceNode(Composable):
             return
         while self.to_certify:
             self.certify(*self.to_certify.popleft())
-        self.diagnostics.maybe_publish(stamp_ns(self.last_command) if self.last_command else None)
+        self.diagnostics.maybe_publish(stamp_ns(self._command))     # to_certify implies a command
 
     # --- the certificate -------------------------------------------------------------------
     def restart_reason(self, t: int, x_task: np.ndarray, u_task: np.ndarray, stale: bool, plan: Plan) -> str:
