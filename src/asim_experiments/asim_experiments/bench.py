@@ -84,6 +84,74 @@ def peak_rss_mb(pid: int) -> float:
     return float('nan')
 
 
+_CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
+
+
+def _stat_cpu_seconds(stat_path: str) -> float:
+    # Fields after the command name (which may contain spaces): utime and stime are the 12th
+    # and 13th, in clock ticks.
+    fields = Path(stat_path).read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS
+
+
+def cpu_seconds(pid: int) -> float:
+    """CPU time (user + system, s) a running process has used, all its threads together."""
+    return _stat_cpu_seconds(f'/proc/{pid}/stat')
+
+
+def thread_cpu_seconds(pid: int) -> dict[int, float]:
+    """CPU time (s) of each live thread of a running process, by thread id."""
+    out = {}
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        try:
+            out[int(tid)] = _stat_cpu_seconds(f'/proc/{pid}/task/{tid}/stat')
+        except (FileNotFoundError, ProcessLookupError):
+            pass    # the thread ended meanwhile
+    return out
+
+
+def graph_processes(node_pids: dict[str, int]) -> dict[str, int]:
+    """{process: pid} from the graph's {node: pid}: the nodes that share a process (the composed
+    control chain) are one process, named 'control'."""
+    names: dict[int, list[str]] = {}
+    for name, pid in node_pids.items():
+        names.setdefault(pid, []).append(name)
+    return {('control' if len(group) > 1 else group[0]): pid for pid, group in names.items()}
+
+
+class CpuWindow:
+    """CPU time each process of a graph uses between two instants of simulation time, per
+    simulated second; for the process that steps the sim, also its busiest thread (the loop)."""
+
+    def __init__(self, processes: dict[str, int], loop_process: str):
+        self.processes, self.loop_process = processes, loop_process
+        self.marks: list[tuple[float, dict, dict]] = []
+
+    def mark(self, sim_time: float):
+        cpu = {}
+        for name, pid in self.processes.items():
+            try:
+                cpu[name] = cpu_seconds(pid)
+            except (FileNotFoundError, ProcessLookupError):
+                pass
+        try:
+            threads = thread_cpu_seconds(self.processes[self.loop_process])
+        except (KeyError, FileNotFoundError, ProcessLookupError):
+            threads = {}
+        self.marks.append((sim_time, cpu, threads))
+
+    def ms_per_sim_second(self) -> dict:
+        """{process: CPU ms per simulated second} between the first and the last mark, with
+        'total' and 'loop_thread'."""
+        (t0, cpu0, th0), (t1, cpu1, th1) = self.marks[0], self.marks[-1]
+        span = t1 - t0
+        out = {name: round(1e3 * (cpu1[name] - cpu0[name]) / span, 1) for name in cpu1 if name in cpu0}
+        out['total'] = round(sum(out.values()), 1)
+        if th1:
+            out['loop_thread'] = round(1e3 * max(c - th0.get(tid, 0.0) for tid, c in th1.items()) / span, 1)
+        return out
+
+
 def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, extra_subscriber: bool) -> dict:
     """One realtime run of the whole graph (recorder and markers included); the figures the sim,
     the mpc and the controllers report, and, with `extra_subscriber`, this process also takes
@@ -168,22 +236,44 @@ def lockstep_run(log_dir: Path, framework: str, compose: str, seconds: float) ->
 
     from asim_experiments.harness import Graph, Probe
 
-    factors = []
+    factors, cpu = [], []
+    # CPU is counted from 1 s of simulation (start-up and the first plans are over) to 0.5 s
+    # before the end (the graph is still whole).
+    first_mark, last_mark = min(1.0, seconds / 4), seconds - min(0.5, seconds / 4)
     for _ in range(LOCKSTEP_RUNS):
         graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--duration', str(seconds),
                       '--compose', compose, '--bag-dir', str(log_dir))
         probe = Probe(graph.domain_id)
+        window = None
         try:
             ticks = []
-            probe.node.create_subscription(
-                Clock, CLOCK, lambda c: ticks.append((time.monotonic(), stamp_seconds(c.clock))), 100)
+
+            def on_clock(c):
+                nonlocal window
+                t = stamp_seconds(c.clock)
+                ticks.append((time.monotonic(), t))
+                if window is None and t >= first_mark:
+                    processes = graph_processes(graph.node_pids())
+                    window = CpuWindow(processes, 'control' if 'control' in processes else 'sim')
+                    window.mark(t)
+                elif window is not None and len(window.marks) == 1 and t >= last_mark:
+                    window.mark(t)
+
+            probe.node.create_subscription(Clock, CLOCK, on_clock, 100)
             probe.spin_until(lambda: graph.proc.poll() is not None, seconds * 20 + 60, 'the lockstep run')
             t = np.array(ticks)
             factors.append(round(float((t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0])), 3))
+            if window is not None and len(window.marks) == 2:
+                cpu.append(window.ms_per_sim_second())
         finally:
             probe.close()
             graph.stop()
-    return {'rtf_lockstep': float(np.median(factors)), 'rtf_lockstep_runs': factors}
+    figures = {'rtf_lockstep': float(np.median(factors)), 'rtf_lockstep_runs': factors}
+    if cpu:
+        figures['lockstep_cpu_ms_per_sim_s'] = {name: float(np.median([c[name] for c in cpu if name in c]))
+                                                for name in cpu[0]}
+        figures['lockstep_cpu_ms_per_sim_s_runs'] = [c['total'] for c in cpu]
+    return figures
 
 
 def bench_graph(seconds: float, lockstep_seconds: float, framework: str, deployments, log_dir: Path) -> dict:
@@ -264,6 +354,11 @@ TABLE_ROWS = (
     ('with an extra 1 kHz subscriber: fell', 'extra_subscriber_fallen', '{}'),
     ('lockstep: real-time factor, whole graph, median of 3 runs (≥ 2)', 'rtf_lockstep', '{:.2f}'),
     ('lockstep: each run', 'rtf_lockstep_runs', '{}'),
+    ('lockstep: CPU ms per simulated second, whole graph (≤ 1000 for 2× on 2 cores)',
+     'lockstep_cpu_ms_per_sim_s.total', '{:.0f}'),
+    ('lockstep: … of which the loop thread of the sim (≤ 500 for 2×)', 'lockstep_cpu_ms_per_sim_s.loop_thread',
+     '{:.0f}'),
+    ('lockstep: … by process', 'lockstep_cpu_ms_per_sim_s', '{}'),
 )
 
 
@@ -275,7 +370,11 @@ def markdown_table(results: dict) -> str:
     for label, key, fmt in TABLE_ROWS:
         cells = []
         for column in columns:
-            value = results[column].get(key)
+            value = results[column]
+            for part in key.split('.'):      # 'a.b': the figure b inside the figures a
+                value = value.get(part) if isinstance(value, dict) else None
+            if isinstance(value, dict):
+                value = ', '.join(f'{k} {v:.0f}' for k, v in value.items() if k not in ('total', 'loop_thread'))
             try:
                 cells.append(fmt.format(float(value) if fmt != '{}' else value) if value is not None else '—')
             except (TypeError, ValueError):

@@ -1,0 +1,49 @@
+"""The CPU accounting of bench.py's lockstep runs, on this test's own process."""
+import os
+import threading
+import time
+
+from asim_experiments.bench import CpuWindow, cpu_seconds, graph_processes, thread_cpu_seconds
+
+
+def _spin(seconds: float, clock=time.process_time):
+    end = clock() + seconds
+    while clock() < end:
+        pass
+
+
+def test_cpu_seconds_grow_with_work():
+    before = cpu_seconds(os.getpid())
+    _spin(0.2)
+    assert cpu_seconds(os.getpid()) - before >= 0.15
+
+
+def test_the_busiest_thread_is_the_one_that_worked():
+    worked, release = threading.Event(), threading.Event()
+
+    def work():
+        _spin(0.4, time.thread_time)
+        worked.set()
+        release.wait(10)     # alive at the second mark, as the graph's loop thread is
+
+    busy = threading.Thread(target=work)
+    window = CpuWindow({'control': os.getpid()}, 'control')
+    window.mark(0.0)
+    busy.start()
+    try:
+        assert worked.wait(10)
+        assert thread_cpu_seconds(os.getpid())[busy.native_id] >= 0.35
+        window.mark(2.0)         # "2 s of simulation" went by
+    finally:
+        release.set()
+        busy.join(10)
+    figures = window.ms_per_sim_second()
+    # 0.4 s of CPU in 2 s of simulation: 200 ms per simulated second, most of it that thread's
+    assert 150 <= figures['loop_thread'] <= figures['control']
+    assert figures['total'] == figures['control']
+
+
+def test_composed_nodes_are_one_process():
+    assert graph_processes({'sim': 10, 'interface': 10, 'wbc': 10, 'mpc': 11, 'recorder': 12}) == \
+        {'control': 10, 'mpc': 11, 'recorder': 12}
+    assert graph_processes({'sim': 10, 'wbc': 13}) == {'sim': 10, 'wbc': 13}
