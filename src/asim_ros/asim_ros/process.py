@@ -7,8 +7,10 @@ Roles (`ASIM_ROLE`, set by scripts/run.sh per process):
   more cores it gets the last core of its affinity set to itself and real-time scheduling
   (SCHED_FIFO, as ros2_control's controller manager asks for) where the system permits it; a
   log line says what was granted.
-- `planner` (the mpc) and `background` (recorder, markers): the other cores; background also
-  runs at a lower priority (nice), so that on any core count the chain and the planner come first.
+- `planner` (the mpc) and `background` (recorder, markers): the other cores. With two or more
+  cores the planner's loop thread (its solves) also gets SCHED_FIFO, below every thread of the
+  chain; background runs at a lower priority (nice), so that on any core count the chain and
+  the planner come first.
 Without a role (a node started by hand) nothing is changed.
 
 Orphans: a node started by run.sh (`ASIM_LAUNCHER_PID`) asks the kernel for SIGTERM when its
@@ -28,6 +30,8 @@ PR_SET_PDEATHSIG = 1
 CONTROL_FIFO_PRIORITY = 40
 # ... and of the process's DDS threads, on the other cores.
 DDS_FIFO_PRIORITY = 30
+# ... and of the planner's loop thread there, below the chain's DDS threads that take its plans in.
+PLANNER_FIFO_PRIORITY = 20
 BACKGROUND_NICE = 10
 
 
@@ -89,6 +93,8 @@ class Role:
     def enter_loop(self) -> list[str]:
         """Called by the thread that runs the loop (sched_setaffinity(0) and sched_setscheduler(0)
         act on the calling thread only)."""
+        if self.role == 'planner' and self.allowed:
+            return self._planner_priority()
         if self.role != 'control' or not self.allowed:
             return []
         os.sched_setaffinity(0, self.control_cores)
@@ -120,6 +126,21 @@ class Role:
             notes.append(f'control: real-time scheduling not permitted here ({exc}); '
                          'running at normal priority')
         return notes
+
+    def _planner_priority(self) -> list[str]:
+        """The planner's loop thread at SCHED_FIFO. At normal priority, on the other cores, the
+        recorder, the markers node and the mpc's own DDS threads took turns inside its solves:
+        measured in 30 s realtime runs of the graph, the solve's p99 was 1.9-2.6 ms, and 0.72-0.75 ms
+        with the priority (three runs each; the chain's late steps unchanged). A solve is bounded
+        (OSQP's iteration limit), so the others still get the core between plans. Its DDS threads
+        keep normal priority: they only queue the states for it."""
+        if len(self.allowed) < 2:
+            return ['planner: one core only, so no real-time scheduling (the chain comes first)']
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PLANNER_FIFO_PRIORITY))
+        except (AttributeError, PermissionError, OSError) as exc:
+            return [f'planner: real-time scheduling not permitted here ({exc}); running at normal priority']
+        return [f'planner: loop thread SCHED_FIFO priority {PLANNER_FIFO_PRIORITY}']
 
 
 def _stays_normal(tid: int, environ=os.environ) -> bool:

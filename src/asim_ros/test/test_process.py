@@ -69,6 +69,25 @@ def test_the_control_loop_thread_alone_takes_the_chain_core():
         assert 'one core only' in notes
 
 
+def test_the_planner_loop_thread_gets_real_time_priority_below_the_chain():
+    allowed = sorted(os.sched_getaffinity(0))
+    out = json.loads(run_python('''
+        import json, os
+        from asim_ros.process import CONTROL_FIFO_PRIORITY, DDS_FIFO_PRIORITY, Role
+        role = Role('planner')
+        notes = role.prepare() + role.enter_loop()
+        fifo = os.sched_getscheduler(0) == os.SCHED_FIFO
+        print(json.dumps({'cores': sorted(os.sched_getaffinity(0)), 'fifo': fifo, 'notes': notes,
+                          'below': os.sched_getparam(0).sched_priority < min(CONTROL_FIFO_PRIORITY, DDS_FIFO_PRIORITY)}))
+    ''', ASIM_ROLE='planner'))
+    notes = ' '.join(out['notes'])
+    if len(allowed) >= 2:
+        assert allowed[-1] not in out['cores']          # the chain's core stays the chain's
+        assert (out['fifo'] and out['below']) or 'not permitted' in notes
+    else:
+        assert not out['fifo'] and 'one core only' in notes
+
+
 def running(pid: int) -> bool:
     """Runs (a zombie has exited and only waits to be reaped)."""
     try:
@@ -119,18 +138,19 @@ def test_a_node_whose_starter_is_already_gone_exits_at_once():
     assert out.returncode != 0 and 'is gone' in out.stderr
 
 
-def test_on_one_core_the_chain_shares_it_at_normal_priority():
+@pytest.mark.parametrize('role_name', ['control', 'planner'])
+def test_on_one_core_the_chain_shares_it_at_normal_priority(role_name):
     if not os.path.exists('/usr/bin/taskset'):
         pytest.skip('taskset (util-linux) is not installed')
     first = min(os.sched_getaffinity(0))
     out = subprocess.run(['taskset', '-c', str(first), sys.executable, '-c', textwrap.dedent('''
-        import json, os
+        import json, os, sys
         from asim_ros.process import Role
-        role = Role('control')
+        role = Role(sys.argv[1])
         notes = role.prepare() + role.enter_loop()
         print(json.dumps({'cores': sorted(os.sched_getaffinity(0)),
                           'policy': os.sched_getscheduler(0) == os.SCHED_OTHER, 'notes': notes}))
-    ''')], capture_output=True, text=True, timeout=60)
+    '''), role_name], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)
     assert result['cores'] == [first] and result['policy']
