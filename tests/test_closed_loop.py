@@ -15,7 +15,7 @@ from asim_interface.robot_models import template_and_contact
 from asim_ros.config import yaml_parameters
 from asim_interface.template import capture_impulse_limit
 from asim_sim.balance import RecoveryCriteria
-from asim_ros.messages import ns_from_stamp, stamp_ns
+from asim_ros.messages import PUBLISH_QOS, ns_from_stamp, stamp_ns
 
 PROBE = f'test_probe_{os.getpid()}'
 TEMPLATE, CONTACT = template_and_contact(yaml_parameters('sim')['friction'])
@@ -27,7 +27,11 @@ def start(graph_factory, mode: str, seconds: float, *extra: str, record=()):
     the first step. Returns the graph, the probe and the recorded lists."""
     graph, probe = graph_factory('--mode', mode, '--duration', str(seconds), '--no-record',
                                  '--wait-for', PROBE, *extra)
-    lists = [probe.record(msg_type, topic, depth=1000) for msg_type, topic in record]
+    # The sim waits for this probe, but the other nodes' writers may match it a little later (in
+    # lockstep at 2x, seconds of simulation later): they then send what they kept (their 5000 deep
+    # history) at once, and a reader shallower than that would keep only the end of the burst.
+    depth = 2 * PUBLISH_QOS.depth
+    lists = [probe.record(msg_type, topic, depth=depth) for msg_type, topic in record]
     probe.record(JointState, '/joint_states', depth=1000)
     return graph, probe, lists
 
