@@ -95,17 +95,21 @@ def test_push_of_half_the_lip_capture_impulse_is_recovered(graph_factory, compos
     assert 4.0 < j_lip < 5.5
     graph, probe, (states, plans) = start(graph_factory, 'lockstep', 7.0, '--compose', compose, record=[
         (RobotState, '/asim/robot_state'), (LipTrajectory, '/asim/lip_trajectory')])
-    probe.spin_until(lambda: states and stamp_ns(states[-1]) > 1e9, 120, 'one second of balance')
     request = Push.Request()
     request.body = 'link3'
     request.point.z = 1.0          # the top of the trunk, at the arms' joint
     request.duration = 0.1
     request.force.x = 0.5 * j_lip / request.duration
+    # Scheduled in simulation time: at 2x lockstep the probe may see the states seconds late,
+    # and a push sent "now" would then land too late to settle before the run ends.
+    request.start_time = 2.0
     response = probe.call(Push, '/asim/push', request)
     assert response.accepted, response.message
     probe.spin_until(lambda: graph.proc.poll() is not None, 300, 'the run to end')
     pushed = [s for s in states if s.push_active]
     assert pushed, 'the push was never applied'
+    assert abs(stamp_ns(pushed[0]) - 2.0e9) <= 1e6, stamp_ns(pushed[0])
+    assert not any(s.fallen for s in states if stamp_ns(s) < 2.0e9), 'fell before the push'
     push_end = stamp_ns(pushed[-1]) / 1e9 + 0.001
     recovered, why = RecoveryCriteria().assess_states(states, push_end, CONTACT.sole_centre, TEMPLATE.mass)
     assert recovered, why
