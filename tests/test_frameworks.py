@@ -31,7 +31,8 @@ def push_after_a_reset(graph_factory, framework: str, body: str, point_z: float,
     episode (or later, see PUSH_DELAYS). Returns (recovered, why, the states from the push on, the plans)."""
     graph, probe = graph_factory('--framework', framework, '--mode', 'lockstep', '--no-record',
                                  '--wait-for', PROBE)
-    states = probe.record(RobotState, '/asim/robot_state', depth=1000)
+    # Deep enough for the whole run: a probe lagging behind a fast lockstep must not lose the push.
+    states = probe.record(RobotState, '/asim/robot_state', depth=30000)
     plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=100)
     # Last: lockstep starts once this probe is on /joint_states. Shallow: the states are what is
     # judged, and a probe that takes every joint state as well falls behind a fast lockstep.
@@ -63,6 +64,8 @@ def push_after_a_reset(graph_factory, framework: str, body: str, point_z: float,
     end = push_at + int((0.1 + criteria.settle_time + 0.05) * 1e9)
     probe.spin_until(lambda: stamp_ns(states[-1]) > end or states[-1].fallen, 300, 'the push to settle')
     window = [s for s in states if stamp_ns(s) >= push_at and s.episode == episode]
+    steps = [stamp_ns(s) for s in window]
+    assert steps == list(range(push_at, push_at + len(steps) * 1_000_000, 1_000_000)), 'states missing after the push'
     recovered, why = criteria.assess_states(window, push_at / 1e9 + 0.1, CONTACT.sole_centre, TEMPLATE.mass)
     return recovered, why, window, plans
 
