@@ -31,9 +31,10 @@ def push_after_a_reset(graph_factory, framework: str, body: str, point_z: float,
     episode (or later, see PUSH_DELAYS). Returns (recovered, why, the states from the push on, the plans)."""
     graph, probe = graph_factory('--framework', framework, '--mode', 'lockstep', '--no-record',
                                  '--wait-for', PROBE)
-    # Deep enough for the whole run: a probe lagging behind a fast lockstep must not lose the push.
+    # Deep enough for the whole run: a probe lagging behind a fast lockstep must lose neither the
+    # push nor the plan that reset the template.
     states = probe.record(RobotState, '/asim/robot_state', depth=30000)
-    plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=100)
+    plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=3000)
     # Last: lockstep starts once this probe is on /joint_states. Shallow: the states are what is
     # judged, and a probe that takes every joint state as well falls behind a fast lockstep.
     probe.record(JointState, '/joint_states', depth=10)
