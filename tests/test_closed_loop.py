@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from asim_msgs.msg import Certificate, LipTrajectory, MomentumRate, RobotState
 from asim_msgs.srv import Push
-from sensor_msgs.msg import JointState
 
 from asim_interface.robot_models import template_and_contact
 from asim_ros.config import yaml_parameters
 from asim_interface.template import capture_impulse_limit
 from asim_sim.balance import RecoveryCriteria
+from asim_ros import topics
 from asim_ros.messages import PUBLISH_QOS, ns_from_stamp, stamp_ns
 
 PROBE = f'test_probe_{os.getpid()}'
@@ -23,17 +23,20 @@ TEMPLATE, CONTACT = template_and_contact(yaml_parameters('sim')['friction'])
 
 def start(graph_factory, mode: str, seconds: float, *extra: str, record=()):
     """The proposed graph for `seconds` of sim time, recording the `(type, topic)` pairs; it
-    waits for this probe, which subscribes /joint_states last, so that it sees every topic from
-    the first step. Returns the graph, the probe and the recorded lists."""
+    waits for this probe, which subscribes the robot state last, so that it sees every topic
+    from the first step. Returns the graph, the probe and the recorded lists."""
     graph, probe = graph_factory('--mode', mode, '--duration', str(seconds), '--no-record',
                                  '--wait-for', PROBE, *extra)
     # The sim waits for this probe, but the other nodes' writers may match it a little later (in
     # lockstep at 2x, seconds of simulation later): they then send what they kept (their 5000 deep
     # history) at once, and a reader shallower than that would keep only the end of the burst.
     depth = 2 * PUBLISH_QOS.depth
-    lists = [probe.record(msg_type, topic, depth=depth) for msg_type, topic in record]
-    probe.record(JointState, '/joint_states', depth=1000)
-    return graph, probe, lists
+    lists = {}
+    for msg_type, topic in sorted(record, key=lambda r: r[1] == topics.ROBOT_STATE):
+        lists[topic] = probe.record(msg_type, topic, depth=depth)
+    if topics.ROBOT_STATE not in lists:
+        probe.announce(RobotState, topics.ROBOT_STATE)
+    return graph, probe, [lists[topic] for _, topic in record]
 
 
 def assert_standing_at_the_centre(state: RobotState):
@@ -50,7 +53,8 @@ def test_balances_for_30_s(graph_factory, mode, compose):
                                     record=[(RobotState, '/asim/robot_state')])
     probe.spin_until(lambda: graph.proc.poll() is not None, 400, 'the 30 s run to end')
     assert graph.proc.returncode == 0, graph.log()
-    assert stamp_ns(states[-1]) >= 29.9e9
+    # The last states may still be on their way to the probe when the graph has exited.
+    probe.spin_until(lambda: states and stamp_ns(states[-1]) >= 29.9e9, 30, 'the last states')
     assert not any(s.fallen for s in states)
     assert_standing_at_the_centre(states[-1])
 
@@ -106,6 +110,7 @@ def test_push_of_half_the_lip_capture_impulse_is_recovered(graph_factory, compos
     response = probe.call(Push, '/asim/push', request)
     assert response.accepted, response.message
     probe.spin_until(lambda: graph.proc.poll() is not None, 300, 'the run to end')
+    probe.spin_until(lambda: stamp_ns(states[-1]) >= 6.99e9, 30, 'the last states')
     pushed = [s for s in states if s.push_active]
     assert pushed, 'the push was never applied'
     assert abs(stamp_ns(pushed[0]) - 2.0e9) <= 1e6, stamp_ns(pushed[0])

@@ -16,7 +16,6 @@ import pytest
 from asim_msgs.msg import RobotState
 from asim_msgs.srv import Push
 from geometry_msgs.msg import Point, Vector3
-from sensor_msgs.msg import JointState
 
 from asim_bag import series
 from asim_experiments.certificate_check import check_bag
@@ -44,8 +43,7 @@ def run(module_graphs):
     bags = module_graphs.tmp_path / 'bags'
     graph, probe = module_graphs.start('--mode', 'lockstep', '--duration', str(DURATION),
                                        '--set', ANCHOR, '--bag-dir', str(bags), '--wait-for', PROBE)
-    states = probe.record(RobotState, topics.ROBOT_STATE, depth=10000)
-    probe.record(JointState, topics.JOINT_STATES, depth=10)     # last: the sim waits for it
+    states = probe.record(RobotState, topics.ROBOT_STATE, depth=10000)     # the sim waits for it
     request = Push.Request(body='link3', force=Vector3(x=IMPULSE / PUSH_S), point=Point(z=1.0),
                            duration=PUSH_S, start_time=PUSH_AT)
     answer = probe.call(Push, topics.PUSH_SERVICE, request, timeout=60)

@@ -49,9 +49,8 @@ def start_graph(graph_factory, order, domain, mode, sim_args=()):
         graphs[node] = graph
         if probe is None:
             probe = p
-            states = probe.record(RobotState, '/asim/robot_state', depth=20000)
             diagnostics = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
-            probe.record(JointState, '/joint_states', depth=10)
+            states = probe.record(RobotState, '/asim/robot_state', depth=20000)   # last: the sim waits for it
     return graphs, probe, states, diagnostics
 
 
@@ -255,9 +254,8 @@ def malformed_messages(t_ns: int):
 
 def test_malformed_messages_on_every_topic_are_dropped_and_counted(graph_factory, tmp_path):
     graph, probe = graph_factory('--mode', 'lockstep', '--duration', '4', '--no-record', '--wait-for', PROBE)
-    states = probe.record(RobotState, '/asim/robot_state', depth=20000)
     diagnostics = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
-    probe.record(JointState, '/joint_states', depth=10)
+    states = probe.record(RobotState, '/asim/robot_state', depth=20000)   # last: the sim waits for it
     probe.spin_until(lambda: states and stamp_ns(states[-1]) > 1.0e9, 120, '1 s of simulation')
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     kinds = malformed_messages(0)
@@ -279,9 +277,9 @@ def test_malformed_messages_on_every_topic_are_dropped_and_counted(graph_factory
     assert rounds >= 20, 'too few rounds to judge the counters'
     probe.spin_until(lambda: graph.proc.poll() is not None, 120, 'the run to end')
     assert graph.proc.returncode == 0, graph.log()[-3000:]
+    probe.spin_until(lambda: stamp_ns(states[-1]) >= 3.99e9, 30, 'the last states')
     states = [m for m in states if m.header.frame_id == 'world']   # the sim's, not the fuzzed ones
     never_fell(states)
-    assert stamp_ns(states[-1]) >= 3.99e9
     assert max(abs(m.com_x - states[0].com_x) for m in states) < 0.02
     diag = latest_statuses(diagnostics)
     # Every node counted what it dropped. How many of the fuzzed messages each one read is not

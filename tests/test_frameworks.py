@@ -9,7 +9,6 @@ import os
 import pytest
 from asim_msgs.msg import LipTrajectory, RobotState
 from asim_msgs.srv import Push
-from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from asim_interface.robot_models import template_and_contact
@@ -33,11 +32,8 @@ def push_after_a_reset(graph_factory, framework: str, body: str, point_z: float,
                                  '--wait-for', PROBE)
     # Deep enough for the whole run: a probe lagging behind a fast lockstep must lose neither the
     # push nor the plan that reset the template.
-    states = probe.record(RobotState, '/asim/robot_state', depth=30000)
     plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=3000)
-    # Last: lockstep starts once this probe is on /joint_states. Shallow: the states are what is
-    # judged, and a probe that takes every joint state as well falls behind a fast lockstep.
-    probe.record(JointState, '/joint_states', depth=10)
+    states = probe.record(RobotState, '/asim/robot_state', depth=30000)   # last: lockstep waits for it
     probe.spin_until(lambda: states and stamp_ns(states[-1]) > 0.5e9, 120, 'the graph to run')
     probe.spin_until(lambda: plans, 60, 'a template plan')
     assert plans[-1].framework == framework

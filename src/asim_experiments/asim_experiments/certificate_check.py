@@ -163,7 +163,7 @@ def record_pushed_run(out: Path, sets=(), pushes=PUSHES, duration: float = RECOR
     graph = Graph(out, *args, *(a for item in sets for a in ('--set', item)), domain_id=domain)
     try:
         clock = probe.record(Clock, '/clock', depth=100)
-        probe.record(JointState, '/joint_states', depth=10)     # last: the sim waits for it
+        probe.announce(JointState, '/joint_states')     # last: the sim waits for it
         for body, force, height, start in pushes:
             # The sim takes one push at a time: ask for the next once the last has ended.
             probe.spin_until(lambda: clock and ns_from_stamp(clock[-1].clock) >= (start - 1.0) * 1e9,

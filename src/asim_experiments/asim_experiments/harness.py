@@ -124,6 +124,15 @@ class Probe:
         self.node.create_subscription(msg_type, topic, self.received[topic].append, qos)
         return self.received[topic]
 
+    def announce(self, msg_type, topic: str):
+        """Subscribes `topic` at the least cost, so that this probe counts as its subscriber (what
+        `run.sh --wait-for` waits for): raw, best effort, one deep, every message discarded. A
+        probe that took every message of a 1 kHz topic it does not need would fall behind a fast
+        lockstep, and the writers' histories would then overwrite what it had not yet received
+        of the topics it records."""
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.node.create_subscription(msg_type, topic, lambda _: None, qos, raw=True)
+
     def spin_until(self, predicate, timeout: float, what: str = 'condition'):
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:

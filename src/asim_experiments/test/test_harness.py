@@ -20,3 +20,27 @@ def test_a_malformed_domain_range_is_refused(monkeypatch, text):
     monkeypatch.setenv('ASIM_DOMAIN_RANGE', text)
     with pytest.raises(ValueError, match='ASIM_DOMAIN_RANGE'):
         harness.domain_range()
+
+
+def test_an_announced_topic_counts_the_probe_as_a_subscriber_that_never_holds_a_writer_back():
+    from rclpy.qos import ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    domain = harness.unique_domain_id()
+    probe, other = harness.Probe(domain), harness.Probe(domain)
+    try:
+        pub = other.node.create_publisher(JointState, '/joint_states', harness.history_qos(10))
+        probe.announce(JointState, '/joint_states')
+
+        def probe_readers():
+            return [i for i in other.node.get_subscriptions_info_by_topic('/joint_states')
+                    if i.node_name == probe.node.get_name()]
+        # What the sim's --wait-for looks for: the probe's name among the topic's subscribers.
+        other.spin_until(probe_readers, 30, 'the probe')
+        assert pub.get_subscription_count() == 1
+        # Best effort: a reliable writer never repairs, nor waits for, what the probe skips.
+        assert probe_readers()[0].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+        assert probe.received == {}
+    finally:
+        probe.close()
+        other.close()
