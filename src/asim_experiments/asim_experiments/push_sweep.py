@@ -25,7 +25,7 @@ from pathlib import Path
 
 from asim_experiments.harness import ROOT
 from asim_ros.config import yaml_parameters
-from asim_ros.messages import seconds
+from asim_ros.messages import seconds, stamp_ns
 from asim_ros.topics import PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE
 
 # s of simulation time from the start of a trial's episode (its reset) to the push.
@@ -86,7 +86,9 @@ class Trials:
 
         self.framework = framework
         self.criteria = criteria
-        self.template, self.contact = template_and_contact(yaml_parameters('sim', sets)['friction'])  # judges trials
+        sim = yaml_parameters('sim', sets)
+        self.template, self.contact = template_and_contact(sim['friction'])  # judges trials
+        self.period_ns = int(round(sim['control_period'] * 1e9))
         extra = [x for s in sets for x in ('--set', s)]
         # Nothing is recorded or watched: no markers either (they would only cost CPU).
         self.graph = Graph(log_dir, '--framework', framework, '--mode', mode, '--no-record',
@@ -184,6 +186,11 @@ class Trials:
         push_end = push_at + case['duration']
         self.run_until(push_end + self.criteria.settle_time + 0.01, stop=lambda s: s.fallen)
         window = [s for s in self.states[start:] if s.episode == self.states[-1].episode]
+        # A probe that fell behind the graph would lose states to the writer's history: a trial
+        # judged on what is left could miss its fall or its tilt.
+        stamps = [stamp_ns(s) for s in window]
+        if any(b - a != self.period_ns for a, b in zip(stamps, stamps[1:])):
+            raise self.failure(f'robot states missing in the trial of {impulse:.2f} N*s')
         from asim_sim.balance import RecoverySamples
 
         return Observation(RecoverySamples.from_states(window, self.template.mass), push_end, self.contact.sole_centre)
