@@ -11,12 +11,12 @@
 #                the network stack, also between processes that Fast DDS takes to be on one
 #                host, e.g. network namespaces of one machine)
 #
-# With localhost rmw_fastrtps uses transports of its own (shared memory and UDP to 127.0.0.1
-# only) and nothing here changes: neither ROS_STATIC_PEERS, nor FASTDDS_BUILTIN_TRANSPORTS, nor a
-# DDS profile is set. Beyond the host every process gets the profile
-# asim_ros/profiles/network_participant.xml (faster repair of what a link lost) and non-blocking
-# sends; a FASTDDS_BUILTIN_TRANSPORTS or FASTRTPS_DEFAULT_PROFILES_FILE of the caller's is kept
-# (a profile of one's own turns the composed process's intra-process delivery off).
+# Every process gets the DDS profile asim_ros/profiles/participant.xml (heartbeats every 100 ms:
+# what a reader missed is repaired at once). With localhost rmw_fastrtps uses transports of its
+# own (shared memory and UDP to 127.0.0.1 only): neither ROS_STATIC_PEERS nor
+# FASTDDS_BUILTIN_TRANSPORTS is set. Beyond the host sends are non-blocking. A
+# FASTDDS_BUILTIN_TRANSPORTS or FASTRTPS_DEFAULT_PROFILES_FILE of the caller's is kept (a profile
+# of one's own turns the composed process's intra-process delivery off).
 
 asim_network() {
   local network="$1" peers="$2" transport="$3"
@@ -41,6 +41,7 @@ asim_network() {
     fi
     export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
     unset ROS_STATIC_PEERS
+    asim_dds_profile
     return 0
   fi
   export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
@@ -52,12 +53,16 @@ asim_network() {
   elif [ -z "${FASTDDS_BUILTIN_TRANSPORTS:-}" ]; then
     export FASTDDS_BUILTIN_TRANSPORTS='DEFAULT?non_blocking=true'
   fi
-  # Heartbeats every 100 ms instead of 3 s: what a link lost is repaired at once when it is back.
-  # (A composed process takes the same profile with its own endpoints ignored: intra_process.)
-  if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ]; then
-    export FASTRTPS_DEFAULT_PROFILES_FILE="$ASIM_ROOT/src/asim_ros/asim_ros/profiles/network_participant.xml"
-  fi
+  asim_dds_profile
   return 0
+}
+
+# Heartbeats every 100 ms instead of 3 s, unless the caller has a profile of their own; a composed
+# process takes the same profile with its own endpoints ignored (asim_ros.intra_process).
+asim_dds_profile() {
+  if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ]; then
+    export FASTRTPS_DEFAULT_PROFILES_FILE="$ASIM_ROOT/src/asim_ros/asim_ros/profiles/participant.xml"
+  fi
 }
 
 # One line for run.sh's start-up message.

@@ -23,11 +23,10 @@ from pathlib import Path
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
 
-PROFILE = Path(__file__).with_name('profiles') / 'composed_participant.xml'
-# A graph across hosts (run.sh --network subnet) gives every process network_participant.xml;
-# a composed process takes the same with its own endpoints ignored.
-NETWORK_PROFILE = PROFILE.with_name('network_participant.xml')
-COMPOSED_NETWORK_PROFILE = PROFILE.with_name('composed_network_participant.xml')
+# Every asim process gets profiles/participant.xml (scripts/network.sh); a composed process takes
+# composed_participant.xml instead, the same with its own endpoints ignored.
+PARTICIPANT_PROFILE = Path(__file__).with_name('profiles') / 'participant.xml'
+PROFILE = PARTICIPANT_PROFILE.with_name('composed_participant.xml')
 
 
 class _Process:
@@ -45,11 +44,7 @@ def enable(environ=os.environ) -> str:
     made; returns a line saying what was done. A DDS profile file of the user's own is left in
     place, and then delivery stays with DDS."""
     own = environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')
-    if own and _same_file(own, NETWORK_PROFILE):
-        environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(COMPOSED_NETWORK_PROFILE)
-        _PROCESS.enabled = True
-        return 'intra-process delivery on (with the network profile): the nodes of this process reach each other directly'
-    if own:
+    if own and not _same_file(own, PARTICIPANT_PROFILE):
         return ('intra-process delivery off: FASTRTPS_DEFAULT_PROFILES_FILE is set, so the nodes of this '
                 'process reach each other through DDS')
     environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(PROFILE)

@@ -53,10 +53,14 @@ SCRIPT = textwrap.dedent('''
 ''')
 
 
-@pytest.fixture
-def result(tmp_path):
+@pytest.fixture(params=['no profile', 'participant.xml'])
+def result(request, tmp_path):
+    # As a container started by hand, and as run.sh starts one (scripts/network.sh sets the profile).
     env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+    if request.param == 'participant.xml':
+        from asim_ros.intra_process import PARTICIPANT_PROFILE
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(PARTICIPANT_PROFILE)
     run = subprocess.run([sys.executable, '-c', SCRIPT], capture_output=True, text=True, env=env, timeout=120)
     assert run.returncode == 0, run.stderr
     return json.loads(run.stdout.strip().splitlines()[-1])
@@ -72,6 +76,21 @@ def test_a_local_subscriber_gets_each_message_once_inside_publish(result):
 
 def test_another_process_still_gets_every_message_through_dds(result):
     assert sorted(result['outside']) == [1, 2, 3, 4, 5]
+
+
+def test_the_composed_profile_is_the_participant_profile_with_its_own_endpoints_ignored():
+    # Fast DDS takes one profile file, so the writers' settings stand in both files: the same.
+    import xml.etree.ElementTree as ET
+    from asim_ros.intra_process import PARTICIPANT_PROFILE, PROFILE
+
+    ns = {'dds': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    every, composed = (ET.parse(path).getroot().find('dds:profiles', ns) for path in (PARTICIPANT_PROFILE, PROFILE))
+    writers = [[ET.tostring(w) for w in root.findall('dds:data_writer', ns)] for root in (every, composed)]
+    assert writers[0] and writers[0] == writers[1]
+    assert every.find('dds:participant', ns) is None
+    names = [(p.findtext('dds:name', namespaces=ns), p.findtext('dds:value', namespaces=ns))
+             for p in composed.iter('{%s}property' % ns['dds'])]
+    assert names == [('fastdds.ignore_local_endpoints', 'true')]
 
 
 def test_a_profile_file_of_the_users_own_is_left_in_place():
