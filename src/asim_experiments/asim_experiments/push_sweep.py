@@ -20,8 +20,10 @@ import signal
 import sys
 import tempfile
 import time
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
+from queue import Empty
 
 from asim_experiments.harness import ROOT
 from asim_ros.config import yaml_parameters
@@ -267,7 +269,6 @@ def sweep_framework(framework: str, cases: list[dict], args_dict: dict, domain_i
     """Run in a child process: all cases for one framework on one graph."""
     from asim_sim.balance import RecoveryCriteria
 
-    stop_on_sigterm()
     with tempfile.TemporaryDirectory(prefix=f'asim-sweep-{framework}-') as tmp:
         make = InProcessTrials if args_dict['single_process'] else Trials
         criteria = RecoveryCriteria(settle_time=args_dict['settle'], max_foot_tilt_deg=args_dict['max_tilt'])
@@ -291,32 +292,97 @@ def domain_ids(count: int) -> list:
     return [unique_domain_id() for _ in range(count)]
 
 
+WORKER_STOP_TIMEOUT = 60.0   # s a stopped worker gets to tear its graph down before it is killed
+
+
+class _Lines:
+    """The `queue` a worker puts its progress lines on: the queue its result goes back on too."""
+
+    def __init__(self, queue, index: int):
+        self._queue, self._index = queue, index
+
+    def put(self, line: str):
+        self._queue.put(('line', self._index, line))
+
+
+def _work(worker, job: tuple, index: int, queue):
+    # The process ends as soon as its job does: a signal finds it either at work (where it
+    # unwinds and stops its graph) or on its way out, never idle and waiting for more work.
+    unwind_on_signals()
+    try:
+        queue.put(('result', index, worker(*job, _Lines(queue, index))))
+    except BaseException as exc:     # Ctrl-C and SIGTERM too: the parent learns why it ended
+        queue.put(('error', index, (type(exc).__name__, str(exc), traceback.format_exc())))
+    finally:
+        # Its graph is down: a signal from here on only ends the process.
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def in_parallel(worker, jobs: list[tuple], started: float) -> dict:
     """worker(*job, queue) for every job, each in a process of its own (one graph per framework);
     the lines the workers put on `queue` are printed as they come, with the time since `started`.
-    Returns the union of the workers' dicts; a worker's exception is raised here."""
+    Returns the union of the workers' dicts. A worker that fails raises RuntimeError here (with
+    its message if it raised RuntimeError, else with its traceback), as does one that dies
+    without a word; the other workers are then stopped (SIGTERM, which tears their graphs down)."""
     ctx = multiprocessing.get_context('spawn')
-    results = {}
-    # Both as context managers: on Ctrl-C or SIGTERM the workers (and their graphs) and the
-    # manager's server process are stopped too.
-    with ctx.Manager() as manager:
-        queue = manager.Queue()
-        with ctx.Pool(len(jobs)) as pool:
-            pending = [pool.apply_async(worker, (*job, queue)) for job in jobs]
-            while pending:
-                while not queue.empty():
-                    print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
-                for job in [j for j in pending if j.ready()]:
-                    results.update(job.get())
-                    pending.remove(job)
-                time.sleep(0.2)
-            # Let the idle workers exit on their own: leaving the block terminates the pool
-            # (SIGTERM), which in a worker still shutting down printed a KeyboardInterrupt.
-            pool.close()
-            pool.join()
-            while not queue.empty():
-                print(f'[{time.monotonic() - started:6.0f} s] {queue.get()}', flush=True)
+    queue = ctx.Queue()
+    procs = [ctx.Process(target=_work, args=(worker, job, i, queue), name=f'worker-{job[0]}')
+             for i, job in enumerate(jobs)]
+
+    def show(line):
+        print(f'[{time.monotonic() - started:6.0f} s] {line}', flush=True)
+
+    results, pending = {}, set(range(len(jobs)))
+    failed = True
+    try:
+        for p in procs:
+            p.start()
+        while pending:
+            # Exited before the read: whatever such a worker sent is already in the pipe.
+            exited = {i for i in pending if procs[i].exitcode is not None}
+            try:
+                kind, i, payload = queue.get(timeout=0.2)
+            except Empty:
+                silent = sorted(exited & pending)
+                if silent:
+                    raise RuntimeError(f'the {jobs[silent[0]][0]} worker exited with status '
+                                       f'{procs[silent[0]].exitcode} without a result') from None
+                continue
+            if kind == 'line':
+                show(payload)
+            elif kind == 'result':
+                results.update(payload)
+                pending.discard(i)
+            else:
+                name, message, trace = payload
+                raise RuntimeError(message if name == 'RuntimeError' else f'the {jobs[i][0]} worker failed:\n{trace}')
+        failed = False
+    finally:
+        _stop_workers(procs, queue, show, terminate=failed)
     return results
+
+
+def _stop_workers(procs, queue, show, terminate: bool):
+    # With `terminate`, SIGTERM to those still running (a KeyboardInterrupt in them that stops
+    # their graphs); SIGKILL to any left after WORKER_STOP_TIMEOUT. The queue is read meanwhile: a
+    # process that still has data for it cannot exit until that is read.
+    for p in procs:
+        if terminate and p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + WORKER_STOP_TIMEOUT
+    while any(p.is_alive() for p in procs) and time.monotonic() < deadline:
+        try:
+            kind, _, payload = queue.get(timeout=0.2)
+            if kind == 'line':
+                show(payload)
+        except Empty:
+            pass
+    for p in procs:
+        if p.is_alive():
+            p.kill()
+        p.join()
+    queue.close()
 
 
 def write_outputs(cases, results, args, j_lip, j_lip_at_points):
@@ -387,18 +453,23 @@ def write_outputs(cases, results, args, j_lip, j_lip_at_points):
     return rows, json_path
 
 
-def stop_on_sigterm():
-    """SIGTERM unwinds like Ctrl-C, so that every graph is torn down on the way out (the pool
-    sends it to its workers when the parent stops)."""
+def unwind_on_signals():
+    """The first SIGINT or SIGTERM unwinds (KeyboardInterrupt), so that every graph is torn down
+    on the way out; later ones are ignored, since they would break off that teardown half done
+    (a worker gets Ctrl-C's SIGINT and then in_parallel's SIGTERM). The teardown is bounded by its
+    own timeouts (Graph.stop, WORKER_STOP_TIMEOUT)."""
     def interrupt(*_):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         raise KeyboardInterrupt
+    signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
 
 
 def run(args) -> int:
     """The sweep of the command line `args` (scripts/push_sweep.py): bisect every case for every
     framework, one worker process per framework, then write the reports; the exit status."""
-    stop_on_sigterm()
+    unwind_on_signals()
     from asim_interface.robot_models import template_and_contact
     from asim_interface.template import capture_impulse_at_height, capture_impulse_limit
     from asim_sim.simulation import BalancerSim, SimConfig

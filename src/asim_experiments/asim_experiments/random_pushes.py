@@ -111,10 +111,9 @@ def summarise(pushes: list[dict], results: dict) -> dict:
 
 def random_framework(framework: str, pushes: list[dict], settings: dict, domain_id, queue) -> dict:
     """Run in a child process: every push for one framework, on one graph (or without ROS)."""
-    from asim_experiments.push_sweep import InProcessTrials, Trials, stop_on_sigterm
+    from asim_experiments.push_sweep import InProcessTrials, Trials
     from asim_sim.balance import RecoveryCriteria
 
-    stop_on_sigterm()
     criteria = {'fall_threshold': RecoveryCriteria(settle_time=settings['settle']),
                 'flat_sole': RecoveryCriteria(settle_time=settings['settle'],
                                               max_foot_tilt_deg=settings['max_tilt'])}
@@ -256,12 +255,12 @@ def run(args) -> int:
     every framework, one worker process per framework, then the reports; the exit status."""
     from asim_description.robot import link_length, load_mujoco
     from asim_experiments.harness import ROOT
-    from asim_experiments.push_sweep import PUSH_DELAY, domain_ids, in_parallel, stop_on_sigterm
+    from asim_experiments.push_sweep import PUSH_DELAY, domain_ids, in_parallel, unwind_on_signals
     from asim_ros.config import override_errors, yaml_parameters
     from asim_sim.balance import RecoveryCriteria
     from asim_sim.simulation import BalancerSim, SimConfig
 
-    stop_on_sigterm()
+    unwind_on_signals()
     errors = override_errors(args.set, ROOT)
     if errors:
         print('\n'.join(f'push_sweep.py: error: {e}' for e in errors), file=sys.stderr)
