@@ -15,6 +15,8 @@ from asim_ros.messages import ns_from_stamp, stamp_ns
 from asim_ros.messages import seconds as stamp_seconds
 from asim_ros.topics import CLOCK, DIAGNOSTICS, JOINT_STATES, JOINT_TORQUE, LIP_TRAJECTORY, ROBOT_STATE
 
+from .procfs import cpu_seconds, graph_processes, status_mb, thread_cpu_seconds
+
 
 def bench_sim(seconds: float, log_dir: Path) -> dict:
     import numpy as np
@@ -74,49 +76,6 @@ def bench_sim(seconds: float, log_dir: Path) -> dict:
         probe.close()
         graph.stop()
     return results
-
-
-def peak_rss_mb(pid: int) -> float:
-    """Peak resident memory (VmHWM) of a running process, MB."""
-    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
-        if line.startswith('VmHWM:'):
-            return round(int(line.split()[1]) / 1024, 1)
-    return float('nan')
-
-
-_CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
-
-
-def _stat_cpu_seconds(stat_path: str) -> float:
-    # Fields after the command name (which may contain spaces): utime and stime are the 12th
-    # and 13th, in clock ticks.
-    fields = Path(stat_path).read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS
-
-
-def cpu_seconds(pid: int) -> float:
-    """CPU time (user + system, s) a running process has used, all its threads together."""
-    return _stat_cpu_seconds(f'/proc/{pid}/stat')
-
-
-def thread_cpu_seconds(pid: int) -> dict[int, float]:
-    """CPU time (s) of each live thread of a running process, by thread id."""
-    out = {}
-    for tid in os.listdir(f'/proc/{pid}/task'):
-        try:
-            out[int(tid)] = _stat_cpu_seconds(f'/proc/{pid}/task/{tid}/stat')
-        except (FileNotFoundError, ProcessLookupError):
-            pass    # the thread ended meanwhile
-    return out
-
-
-def graph_processes(node_pids: dict[str, int]) -> dict[str, int]:
-    """{process: pid} from the graph's {node: pid}: the nodes that share a process (the composed
-    control chain) are one process, named 'control'."""
-    names: dict[int, list[str]] = {}
-    for name, pid in node_pids.items():
-        names.setdefault(pid, []).append(name)
-    return {('control' if len(group) > 1 else group[0]): pid for pid, group in names.items()}
 
 
 class CpuWindow:
@@ -190,7 +149,8 @@ def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, ex
             probe.node.create_subscription(RobotState, ROBOT_STATE, count(ROBOT_STATE), 1000)
         probe.spin_until(lambda: len(ticks) > 10, 120, 'the realtime run to start')
         probe.spin_until(lambda: ticks[-1][1] >= seconds - 0.5, seconds * 3 + 30, 'the end of the realtime run')
-        rss = {name: peak_rss_mb(pid) for name, pid in graph.node_pids().items()}
+        # Per process: the composed nodes share one (COMPOSED_PROCESS), counted once.
+        rss = {name: status_mb(pid, 'VmHWM') for name, pid in graph_processes(graph.node_pids()).items()}
         probe.spin_until(lambda: graph.proc.poll() is not None, 60, 'the graph to stop')
         t = np.array(ticks)
         wall = t[-1, 0] - t[0, 0]
@@ -215,8 +175,7 @@ def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, ex
         results['fallen'] = sim.get('fallen', 'unknown')
         if extra_subscriber:
             results['extra_subscriber_received'] = dict(counts)
-        for name, mb in rss.items():
-            results[f'peak_rss_mb_{name}'] = mb
+        results['peak_rss_mb'] = rss
     finally:
         probe.close()
         graph.stop()
@@ -349,6 +308,7 @@ TABLE_ROWS = (
     ('MPC solve in the graph, p99 (≤ 5 ms)', 'mpc_solve_ms_p99', '{:.2f} ms'),
     ('steps on a stale plan', 'stale_plan_steps', '{}'),
     ('fell', 'fallen', '{}'),
+    ('realtime: peak resident memory by process, MB', 'peak_rss_mb', '{}'),
     ('with an extra 1 kHz subscriber: late (< 1%)', 'extra_subscriber_late_step_fraction', '{:.2%}'),
     ('with an extra 1 kHz subscriber: latency p99', 'extra_subscriber_latency_ms_p99', '{:.2f} ms'),
     ('with an extra 1 kHz subscriber: fell', 'extra_subscriber_fallen', '{}'),
@@ -409,6 +369,7 @@ def bench_mpc(framework: str, sets=()) -> dict:
     if loop.anchor is not None:     # wbc.anchor: contact_consistent
         results['alone_anchor_template_changed'] = loop.template_changed
         results['alone_anchor_not_exact'] = loop.not_exact
+        results['alone_anchor_not_certified'] = loop.not_certified
     results.update({f'alone_control_ms_{q}': round(float(np.percentile(control, p)), 3)
                     for q, p in (('p50', 50), ('p99', 99))})
     results['alone_fallen'] = str(fell)

@@ -28,16 +28,7 @@ import time
 from pathlib import Path
 from asim_ros.topics import DIAGNOSTICS, PUSH_SERVICE, RESET_SERVICE
 
-
-def rss_mb(pid: int) -> float:
-    """Current resident memory (VmRSS) of a process, MB; NaN once it is gone."""
-    try:
-        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
-            if line.startswith('VmRSS:'):
-                return round(int(line.split()[1]) / 1024, 1)
-    except OSError:
-        pass
-    return float('nan')
+from .procfs import graph_processes, status_mb
 
 
 def push_gap(rng) -> float:
@@ -86,9 +77,8 @@ def soak_in(args, work: Path) -> dict:
     try:
         diags = probe.record(DiagnosticArray, DIAGNOSTICS, depth=200)
         probe.spin_until(lambda: latest_status(diags, 'sim').get('steps'), 120, 'the graph to run')
-        # One memory figure per process: composed nodes (sim+interface+wbc) share theirs.
-        by_node = graph.node_pids()
-        pids = {'+'.join(n for n, p in by_node.items() if p == pid): pid for pid in dict.fromkeys(by_node.values())}
+        # One memory figure per process: the composed control chain shares one.
+        pids = graph_processes(graph.node_pids())
         start = time.monotonic()
         next_sample = start
         next_push = start + push_gap(rng)
@@ -121,7 +111,7 @@ def soak_in(args, work: Path) -> dict:
             if now >= next_sample and sim:
                 counts = {k: int(float(sim.get(k, 0))) for k in ('steps', 'late', 'missing', 'overruns')}
                 sample = {'wall_s': round(now - start, 1), 'sim_time_s': float(sim.get('sim_time', 'nan')),
-                          'rss_mb': {name: rss_mb(pid) for name, pid in pids.items()}, **counts}
+                          'rss_mb': {name: status_mb(pid, 'VmRSS') for name, pid in pids.items()}, **counts}
                 if previous is not None and counts['steps'] > previous['steps']:
                     d_steps = counts['steps'] - previous['steps']
                     d_late = counts['late'] + counts['missing'] - previous['late'] - previous['missing']
@@ -173,7 +163,7 @@ def summarise(args, samples, pushes, falls, bag, returncode) -> dict:
 def markdown(result: dict) -> str:
     lines = [f'Soak: {result["minutes"]} min realtime, {result["framework"]} framework, seed {result["seed"]}; '
              f'{result["pushes"]} pushes ({result["pushes_accepted"]} accepted), {result["falls"]} falls.', '',
-             '| node | RSS after warm-up (MB) | RSS at the end (MB) | growth |', '|---|---|---|---|']
+             '| process | RSS after warm-up (MB) | RSS at the end (MB) | growth |', '|---|---|---|---|']
     for name, g in result['memory_growth_after_warmup'].items():
         lines.append(f'| {name} | {g["after_warmup_mb"]:.0f} | {g["end_mb"]:.0f} | {g["growth_percent"]:+.1f}% |')
     lines += ['', f'Late-step fraction per {result["samples"][1]["wall_s"] - result["samples"][0]["wall_s"]:.0f} s sample: '

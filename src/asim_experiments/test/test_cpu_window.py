@@ -1,9 +1,14 @@
-"""The CPU accounting of bench.py's lockstep runs, on this test's own process."""
+"""The CPU and memory accounting of bench.py and the soak (asim_experiments.procfs), on this
+test's own process."""
+import math
 import os
+import subprocess
+import sys
 import threading
 import time
 
-from asim_experiments.bench import CpuWindow, cpu_seconds, graph_processes, thread_cpu_seconds
+from asim_experiments.bench import CpuWindow
+from asim_experiments.procfs import cpu_seconds, graph_processes, status_mb, thread_cpu_seconds
 
 
 def _spin(seconds: float, clock=time.process_time):
@@ -47,3 +52,12 @@ def test_composed_nodes_are_one_process():
     assert graph_processes({'sim': 10, 'interface': 10, 'wbc': 10, 'mpc': 11, 'recorder': 12}) == \
         {'control': 10, 'mpc': 11, 'recorder': 12}
     assert graph_processes({'sim': 10, 'wbc': 13}) == {'sim': 10, 'wbc': 13}
+
+
+def test_memory_of_a_process_and_of_none():
+    resident, peak = status_mb(os.getpid(), 'VmRSS'), status_mb(os.getpid(), 'VmHWM')
+    assert 0 < resident <= peak
+    assert math.isnan(status_mb(os.getpid(), 'NoSuchField'))
+    gone = subprocess.Popen([sys.executable, '-c', 'pass'])
+    gone.wait()
+    assert math.isnan(status_mb(gone.pid, 'VmRSS'))       # reaped: no /proc entry any more
