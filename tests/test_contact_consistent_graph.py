@@ -2,8 +2,9 @@
 through scripts/run.sh in lockstep and recorded: it balances and recovers a push; every answered
 state is reported on /asim/anchor and recorded, and the wbc's diagnostics count the stages; a
 push that sends the anchor out of its exact stage restarts the certified bound, with reason
-"contact", after each step it did not realise; the certificate on the bag; plot.py on the bag;
-a template change is refused in the graph; check_certificate.py refuses bad input."""
+"contact", after each step it did not certify; the certificate on the bag; plot.py on the bag;
+a template change is refused in the graph; check_certificate.py refuses bad input. Both ways of
+realising the interface (wbc.anchor_realisation: decay, the default, and interface) are run."""
 from __future__ import annotations
 
 import json
@@ -25,6 +26,7 @@ from asim_ros.config import yaml_parameters
 from asim_ros.diagnostics import latest_statuses
 from asim_ros.messages import ns_from_stamp, stamp_ns
 from asim_sim.balance import RecoveryCriteria
+from asim_wbc.contact_consistent import REALISATIONS, STAGES
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 PROBE = f'test_probe_{os.getpid()}'
@@ -37,12 +39,18 @@ PERIOD_NS = 1_000_000
 TEMPLATE, CONTACT = template_and_contact(yaml_parameters('sim')['friction'])
 
 
+@pytest.fixture(scope='module', params=REALISATIONS)
+def realisation(request):
+    return request.param
+
+
 @pytest.fixture(scope='module')
-def run(module_graphs):
+def run(module_graphs, realisation):
     """The recorded run: (bag path, messages of the bag by topic, the graph's log)."""
-    bags = module_graphs.tmp_path / 'bags'
+    bags = module_graphs.tmp_path / f'bags_{realisation}'
     graph, probe = module_graphs.start('--mode', 'lockstep', '--duration', str(DURATION),
-                                       '--set', ANCHOR, '--bag-dir', str(bags), '--wait-for', PROBE)
+                                       '--set', ANCHOR, '--set', f'wbc.anchor_realisation={realisation}',
+                                       '--bag-dir', str(bags), '--wait-for', PROBE)
     states = probe.record(RobotState, topics.ROBOT_STATE, depth=10000)     # the sim waits for it
     request = Push.Request(body='link3', force=Vector3(x=IMPULSE / PUSH_S), point=Point(z=1.0),
                            duration=PUSH_S, start_time=PUSH_AT)
@@ -88,8 +96,9 @@ def test_every_answered_state_is_reported_recorded_and_counted(run):
     states = sorted({stamp_ns(m) for m in recorded[topics.JOINT_STATES]})
     assert set(states[:-1]) == set(torques) and len(torques) == round(DURATION * 1e9 / PERIOD_NS)
     for r in reports.values():
-        assert r.stage in ('exact', 'template', 'relaxed', 'fallback')
-        assert r.exact == (r.stage in ('exact', 'template'))
+        assert r.stage in STAGES
+        assert r.certified == (r.exact or r.stage == 'decay')
+        assert r.exact <= (r.stage in ('exact', 'template', 'decay'))
         assert not r.template_changed and r.u_lip_used == r.u_lip_plan   # the graph moves no template
         if r.exact:
             assert list(r.u_task) == pytest.approx(list(r.u_task_interface), abs=1e-6)
@@ -97,37 +106,46 @@ def test_every_answered_state_is_reported_recorded_and_counted(run):
     last = [a for a in recorded[topics.DIAGNOSTICS] if any(s.name == 'wbc' for s in a.status)][-1]
     values = latest_statuses([last])['wbc']
     upto = ns_from_stamp(last.header.stamp)
-    for stage in ('exact', 'template', 'relaxed', 'fallback'):
+    for stage in STAGES:
         expected = sum(r.stage == stage for t, r in reports.items() if t <= upto)
         assert int(values[f'anchor_{stage}']) == expected, (stage, values)
     assert int(values['answered']) == sum(1 for t in reports if t <= upto)
-    assert "'anchor_exact': " in log and "'unrealised_steps': " in log      # the end-of-run summaries
+    assert "'anchor_exact': " in log and "'uncertified_steps': " in log      # the end-of-run summaries
 
 
-def test_each_unrealised_step_restarts_the_bound_with_reason_contact(run):
+def test_each_uncertified_step_restarts_the_bound_with_reason_contact(run, realisation):
     _, recorded, _ = run
     start, end = push_span(recorded)
     certificates = {stamp_ns(c): c for c in recorded[topics.CERTIFICATE]}
-    unrealised = sorted(stamp_ns(r) for r in recorded[topics.ANCHOR] if not r.exact)
-    after_push = [t for t in unrealised if t >= end]
-    assert len(after_push) > 10, 'the push did not send the anchor out of its exact stage'
-    assert all(t > start for t in unrealised)          # standing still, every answer was exact
+    not_exact = [stamp_ns(r) for r in recorded[topics.ANCHOR] if not r.exact and stamp_ns(r) >= end]
+    assert len(not_exact) > 10, 'the push did not send the anchor out of its exact stage'
+    uncertified = sorted(stamp_ns(r) for r in recorded[topics.ANCHOR] if not r.certified)
+    after_push = [t for t in uncertified if t >= end]
+    if realisation == 'interface':
+        assert after_push == sorted(not_exact)      # without the decay stage, not exact is not certified
+    assert all(t > start for t in uncertified)         # standing still, every answer was certified
     for t in after_push:
         following = certificates.get(t + PERIOD_NS)
         if following is None:
             continue                                   # the run ended on this step
-        # The certificate of the state the unrealised step led to starts a new bound there.
+        # The certificate of the state the uncertified step led to starts a new bound there.
         assert ns_from_stamp(following.bound_start) == t + PERIOD_NS, t
         assert following.restart_reason == 'contact', (t, following.restart_reason)
 
 
-def test_the_certificate_on_the_recorded_run(run):
+def test_the_certificate_on_the_recorded_run(run, realisation):
     bag, recorded, _ = run
     figures = check_bag(bag)
     print(json.dumps(figures, indent=1))
     assert figures['certificates'] == len(recorded[topics.CERTIFICATE]) == round(DURATION * 1e9 / PERIOD_NS)
     assert figures['error_le_v_everywhere']
-    assert figures['stretches_checked'] > 5 and figures['longest_stretch_s'] >= PUSH_AT - 0.01
+    assert figures['longest_stretch_s'] >= PUSH_AT - 0.01
+    if realisation == 'interface':
+        assert figures['stretches_checked'] > 5     # restarts after the push, each checked
+    else:
+        # Every step certified: one bound before the push and one from its end to the run's.
+        assert figures['stretches_checked'] >= 2
+        assert figures['longest_stretch_s'] >= DURATION - PUSH_AT - PUSH_S - 0.01
     # The bound decays as certified wherever the foot stayed flat on the ground: its only
     # violations come within 20 ms of a lost contact or a CoP on the sole's edge (the model's
     # foot is fixed). The unconstrained anchor's bound, which stands over the steps it does not
@@ -136,7 +154,13 @@ def test_the_certificate_on_the_recorded_run(run):
     assert figures['decay_violations_with_foot_still'] <= figures['decay_violations_with_foot_flat']
     anchor = figures['anchor']
     assert anchor['answered_states'] == anchor['reports'] == figures['certificates']
-    assert 0.5 < anchor['exact_share'] < 1.0
+    if realisation == 'interface':
+        assert 0.5 < anchor['exact_share'] < 1.0
+        assert anchor['certified_share'] == anchor['exact_share']
+    else:
+        # The decay stage trades u_task against the posture task where V's decay leaves room:
+        # it keeps the certificate without realising the interface exactly.
+        assert anchor['exact_share'] < anchor['certified_share'] and anchor['certified_share'] > 0.9
 
 
 def test_plot_reads_the_bag_with_the_anchor_reports(run, tmp_path):
@@ -150,7 +174,8 @@ def test_plot_reads_the_bag_with_the_anchor_reports(run, tmp_path):
     assert set(summary['figures']) == {'certificate', 'com_cop', 'momentum', 'torques'}
     stages = summary['anchor']['stages']
     assert sum(stages.values()) == len(recorded[topics.ANCHOR])
-    assert 0 < summary['anchor']['exact_percent'] < 100
+    assert 0 < summary['anchor']['certified_percent'] <= 100
+    assert summary['anchor']['exact_percent'] <= summary['anchor']['certified_percent']
 
 
 @pytest.mark.parametrize('parameter', ['anchor_max_template_change', 'anchor_flywheel_torque_limit'])

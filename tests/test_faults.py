@@ -204,7 +204,9 @@ def malformed_messages(t_ns: int):
         m = RobotState(joint_position=q, joint_velocity=v)
         m.header.stamp = stamp
         return m
-    out += [('/asim/robot_state', robot_state(old, [0.0] * 2, [0.0] * 4), 'wrong length'),
+    # Its arrays have a fixed length (float64[4]): rclpy serializes a shorter one by reading past
+    # its end, so a wrong length cannot be sent as such; non-finite values can.
+    out += [('/asim/robot_state', robot_state(old, [math.nan] * 4, [0.0] * 4), 'NaN'),
             ('/asim/robot_state', robot_state(old, [0.0] * 4, [math.inf] * 4), 'infinite'),
             ('/asim/robot_state', robot_state(old, [0.3, -0.3, 0.0, 0.0], [0.0] * 4), 'old stamp')]
 
@@ -282,14 +284,41 @@ def test_malformed_messages_on_every_topic_are_dropped_and_counted(graph_factory
     never_fell(states)
     assert max(abs(m.com_x - states[0].com_x) for m in states) < 0.02
     diag = latest_statuses(diagnostics)
-    # Every node counted what it dropped. How many of the fuzzed messages each one read is not
-    # fixed: they share keep-last queues with the 1 kHz stream of the sim at 2x real time (the
-    # composed sim reads torques from other processes only while it waits for a plan), so a
-    # burst may push some out before they are read.
+    # Every node of the control chain counted what it dropped. How many of the fuzzed messages
+    # each one read is not fixed: they share keep-last queues with the 1 kHz stream of the sim at
+    # 2x real time (the composed sim reads torques from other processes only while it waits for a
+    # plan), so a burst may push some out before they are read. The mpc, which parses only the
+    # states of its replanning instants and runs in a process of its own, lost every fuzzed state
+    # that way in some runs of a busy machine: its count is checked alone, below.
     assert int(diag['sim']['dropped_torques']) > 0
     assert int(diag['sim']['missing']) == 0, graph.log()[-6000:]       # and no real answer was pushed out by them
-    for node in ('mpc', 'interface', 'wbc'):
+    for node in ('interface', 'wbc'):
         assert int(diag[node]['dropped']) > 0, (node, diag[node])
+
+
+def test_malformed_states_are_dropped_and_counted_by_the_mpc(graph_factory):
+    # The mpc alone, with nothing but malformed states on its topic (stamped on replanning
+    # instants, so that it parses them): it drops and counts every one, plans nothing, and stays up.
+    graph, probe = graph_factory('--only', 'mpc', '--mode', 'lockstep')
+    diagnostics = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
+    plans = probe.record(LipTrajectory, '/asim/lip_trajectory', depth=100)
+    publisher = probe.node.create_publisher(RobotState, '/asim/robot_state',
+                                            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    probe.spin_until(lambda: publisher.get_subscription_count() > 0, 30, 'the mpc to subscribe')
+    kinds = [RobotState(joint_position=[math.nan] * 4, joint_velocity=[0.0] * 4),
+             RobotState(joint_position=[0.0] * 4, joint_velocity=[math.inf] * 4)]
+    rounds = 5
+    for i in range(rounds):
+        for m in kinds:
+            m.header.stamp = stamp_from_ns((i + 1) * 10_000_000)
+            publisher.publish(m)
+        pause(probe, 0.02)
+    # With no state to plan on, the mpc reports once a second of silence.
+    probe.spin_until(lambda: int(latest_statuses(diagnostics).get('mpc', {}).get('dropped', 0)) >= rounds * len(kinds),
+                     30, 'the mpc to count the malformed states')
+    assert int(latest_statuses(diagnostics)['mpc']['dropped']) == rounds * len(kinds)
+    assert int(latest_statuses(diagnostics)['mpc']['solves']) == 0 and not plans
+    assert graph.proc.poll() is None, graph.log()[-3000:]
 
 
 # -- parameters out of range ------------------------------------------------------------------------

@@ -154,9 +154,8 @@ def replay(args: argparse.Namespace) -> int:
             _say('stopped')
         else:
             # Let reliable subscribers get the last messages before the publishers go away.
-            from rclpy.duration import Duration
-            for pub in publishers.values():
-                pub.wait_for_all_acked(Duration(seconds=2.0))
+            from asim_ros.messages import wait_for_acks
+            wait_for_acks(publishers.values())
         if reader.truncated:
             _say(f'note: the bag is truncated ({reader.problem})')
         return 0

@@ -140,6 +140,7 @@ def check_bag(path: Path, tolerance: float | None = None, floor: float | None = 
             'answered_states': len({_stamp(r) for r in reports}),
             'stages': dict(stages),
             'exact_share': sum(r.exact for r in reports) / len(reports),
+            'certified_share': sum(r.certified for r in reports) / len(reports),
         }
     return result
 

@@ -40,6 +40,7 @@ class ClosedLoop:
         self.anchor, self.x_lip_used = None, None
         self.template_changed = 0            # control periods whose template input was moved
         self.not_exact = 0                   # control periods whose interface was not realised
+        self.not_certified = 0               # ... and that did not keep V's decay either
         anchor = check_anchor(wbc_p['anchor'])
         if proposed and anchor == 'contact_consistent':
             self.anchor = contact_consistent_anchor(wbc_p, self.design)
@@ -93,6 +94,7 @@ class ClosedLoop:
                                                                answer.flywheel_used)
             self.template_changed += answer.template_changed
             self.not_exact += not answer.exact
+            self.not_certified += not answer.certified
         elif self.framework == 'proposed':
             u_task = self.design.u_task(x_task, x_lip, u_lip)
             tau = self.controller.compute(q, v, u_task).tau

@@ -4,7 +4,8 @@ function V and the bound V(t0) exp(-lambda (t - t0)) it must stay under since th
 The guarantee holds while the task model really follows u_task, so the bound restarts (t0 = now,
 V(t0) = V) whenever something outside the theory acts: at start-up, on a template reset, during
 a push and at its end, while a contact constraint is violated (the commanded u_task outside the
-exact CWC, or the anchor reporting that it did not realise u_task), and while the plan is stale.
+exact CWC while the anchor sends no reports, or the anchor reporting a step that kept neither
+u_task nor the decay of V), and while the plan is stale.
 """
 from __future__ import annotations
 
@@ -56,9 +57,9 @@ class CertifiedBound:
         return CertificateValue(error, v, bound, bool(holds), self.start_time, self.reason)
 
 
-class UnrealisedSteps:
-    """The anchor's reports that its torque did not realise the interface's u_task (the
-    contact-consistent anchor, /asim/anchor): each restarts the bound, with reason 'contact', at
+class UncertifiedSteps:
+    """The anchor's reports that its torque neither realised the interface's u_task nor kept
+    V's decay (the contact-consistent anchor, /asim/anchor): each restarts the bound, with reason 'contact', at
     the first certificate of a later state, since the step from the reported state is the one
     outside the theory. A report that arrives after that certificate restarts the next one."""
 
@@ -67,10 +68,10 @@ class UnrealisedSteps:
     MAX_PENDING = 256
 
     def __init__(self):
-        self.pending: list[int] = []      # stamps (ns) of unrealised steps not yet restarted for
+        self.pending: list[int] = []      # stamps (ns) of uncertified steps not yet restarted for
 
     def report(self, t_ns: int):
-        """The step from the state at `t_ns` did not realise the interface."""
+        """The step from the state at `t_ns` did not keep the certificate."""
         self.pending.append(int(t_ns))
         if len(self.pending) > self.MAX_PENDING:
             self.pending = [max(self.pending)]

@@ -59,6 +59,14 @@ class InterfaceDesign:
         """A1 + B1 K: the error dynamics e_dot = (A1 + B1 K) e when gamma = 0."""
         return self.A1 + self.B1 @ self.K
 
+    @property
+    def decay_matrix(self) -> np.ndarray:
+        """D = -((A1 + B1 K)^T M + M (A1 + B1 K) + 2 lam M), positive semidefinite for a valid
+        design: with u_task = interface + sigma, d(V^2)/dt = -2 lam V^2 - e^T D e + 2 e^T M B1 sigma,
+        so V decays at lam while 2 e^T M B1 sigma <= e^T D e."""
+        a_cl = self.closed_loop
+        return -(a_cl.T @ self.M + self.M @ a_cl + 2.0 * self.lam * self.M)
+
     def error(self, x_task, x_lip) -> np.ndarray:
         """e = x_task - P x_lip."""
         return np.asarray(x_task, dtype=float) - self.P @ np.asarray(x_lip, dtype=float)
@@ -261,7 +269,7 @@ def verify_design(d: InterfaceDesign, tol: float = 1e-8) -> None:
     if eig_gap[0] < -tol * scale:
         raise DesignCheckError(f'M - C1^T C1 positive semidefinite: smallest eigenvalue '
                                f'{eig_gap[0]:.6g}')
-    decay = d.closed_loop.T @ d.M + d.M @ d.closed_loop + 2.0 * d.lam * d.M
+    decay = -d.decay_matrix
     eig_decay = np.linalg.eigvalsh(0.5 * (decay + decay.T))
     if eig_decay[-1] > tol * scale:
         raise DesignCheckError(f'(A1+B1K)^T M + M (A1+B1K) + 2 lam M negative semidefinite: '

@@ -9,10 +9,13 @@ In lockstep mode a state waits for the plan of its replanning period, so runs ar
 A plan older than `plan_timeout` is stale: the template is then held at rest where it was.
 
 The bound restarts where the theory does not apply: during a push (from /asim/push_event),
-when the commanded u_task leaves the exact contact wrench cone at the measured CoM, so that the
-anchor cannot realise it (the first knot of a plan is softened, see the MPC), and after a step
-that the contact-consistent anchor reports it did not realise (/asim/anchor, exact false: on
-the first certificate of a later state; certificate.UnrealisedSteps).
+after a step that the contact-consistent anchor reports it did not certify (/asim/anchor,
+certified false: neither the interface realised nor V's decay kept; on the first certificate of
+a later state; certificate.UncertifiedSteps), and, while no anchor reports come (the
+unconstrained anchor), when the commanded u_task leaves the exact contact wrench cone at the
+measured CoM, so that the anchor cannot realise it (the first knot of a plan is softened, see
+the MPC). The reports decide once they come: the decay stage may keep the certificate for a
+command outside the cone.
 """
 from __future__ import annotations
 
@@ -31,7 +34,7 @@ from asim_ros.intra_process import Composable
 from asim_ros.params import ParameterError, declare
 
 from .centroidal import CentroidalModel
-from .certificate import CertifiedBound, UnrealisedSteps
+from .certificate import CertifiedBound, UncertifiedSteps
 from .cwc import satisfies_exact_cwc
 from .parameters import declare_design
 from .plan import Plan, PlanBook, plan_ready_for
@@ -68,9 +71,10 @@ class InterfaceNode(Composable):
         self._command.header.frame_id = 'foot'
         self._certificate = Certificate(lambda_rate=self.design.lam)
         self.pushes: list[tuple[int, int]] = []   # (start, end) of each push, ns
-        self.unrealised = UnrealisedSteps()
+        self.uncertified = UncertifiedSteps()
+        self.anchor_reports = False     # set by the first report: the anchor says what it certified
         self.latest_ns = -1
-        self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0, 'unrealised_steps': 0}
+        self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0, 'uncertified_steps': 0}
         self.step_timer = StepTimer()
         self.diagnostics = Diagnostics(self, self.report)
         self.to_certify: deque = deque()
@@ -79,7 +83,7 @@ class InterfaceNode(Composable):
         self.create_subscription(JointState, JOINT_STATES, self.on_joint_state, control_qos(self.mode))
         self.plan_sub = self.create_subscription(LipTrajectory, LIP_TRAJECTORY, self.on_plan, plan_qos(self.mode))
         self.create_subscription(PushEvent, PUSH_EVENT, self.on_push, STATE_QOS)
-        # Every report counts: one lost would leave a bound standing over an unrealised step.
+        # Every report counts: one lost would leave a bound standing over an uncertified step.
         self.create_subscription(AnchorReport, ANCHOR, self.on_anchor_report, STATE_QOS)
         self.get_logger().info(
             f'interface ready: lambda={self.design.lam:.3f} 1/s, gamma gain {self.design.gamma_gain:.1e}, '
@@ -129,9 +133,10 @@ class InterfaceNode(Composable):
         if not (finite(*msg.u_task, *msg.u_task_interface) and msg.stage):
             self.drops.drop(ANCHOR, 'anchor report without a stage or with a non-finite momentum rate')
             return
-        if not msg.exact:
-            self.unrealised.report(stamp_ns(msg))
-            self.counts['unrealised_steps'] += 1
+        self.anchor_reports = True
+        if not msg.certified:
+            self.uncertified.report(stamp_ns(msg))
+            self.counts['uncertified_steps'] += 1
 
     # --- the interface ---------------------------------------------------------------------
     def process_pending(self):
@@ -195,15 +200,17 @@ class InterfaceNode(Composable):
         # A push acting over the step into t is outside the theory.
         if any(start < t <= end for start, end in self.pushes):
             return 'push'
-        p = x_task[[0, 1]]
-        if not satisfies_exact_cwc(p, u_task[[1, 2]], u_task[0], self.contact, self.contact_tolerance):
+        # Once the anchor reports, its reports say which steps kept the certificate.
+        if self.anchor_reports:
+            return ''
+        if not satisfies_exact_cwc(x_task[[0, 1]], u_task[[1, 2]], u_task[0], self.contact, self.contact_tolerance):
             return 'contact'
         return ''
 
     def certify(self, t: int, x_task: np.ndarray, x_lip: np.ndarray, u_task: np.ndarray, stale: bool,
                 plan: Plan):
-        unrealised = self.unrealised.restart_due(t)     # consumed whatever else restarts the bound
-        restart = self.restart_reason(t, x_task, u_task, stale, plan) or ('contact' if unrealised else '')
+        uncertified = self.uncertified.restart_due(t)   # consumed whatever else restarts the bound
+        restart = self.restart_reason(t, x_task, u_task, stale, plan) or ('contact' if uncertified else '')
         self.plan_used_ns = plan.stamp_ns
         value = self.certifier.update(t / 1e9, x_task, x_lip, restart)
         self.counts['certificate_violations'] += int(not value.holds)

@@ -1,8 +1,8 @@
-"""The certificate's restart bookkeeping: the anchor's reports of unrealised steps."""
+"""The certificate's restart bookkeeping: the anchor's reports of uncertified steps."""
 import numpy as np
 import pytest
 
-from asim_interface.certificate import CertifiedBound, UnrealisedSteps
+from asim_interface.certificate import CertifiedBound, UncertifiedSteps
 from asim_interface.design import design_from_parameters
 from asim_ros.config import yaml_parameters
 
@@ -10,15 +10,15 @@ MS = 1_000_000
 
 
 def test_an_unrealised_step_restarts_at_the_first_later_certificate():
-    steps = UnrealisedSteps()
+    steps = UncertifiedSteps()
     steps.report(5 * MS)
     assert not steps.restart_due(5 * MS)     # the report came before its own state's certificate
-    assert steps.restart_due(6 * MS)         # the state the unrealised step led to
+    assert steps.restart_due(6 * MS)         # the state the uncertified step led to
     assert not steps.restart_due(7 * MS)     # once per report
 
 
 def test_a_late_report_restarts_the_next_certificate():
-    steps = UnrealisedSteps()
+    steps = UncertifiedSteps()
     assert not steps.restart_due(6 * MS)
     steps.report(5 * MS)                     # arrived after the certificate of 6 ms
     assert steps.restart_due(7 * MS)
@@ -26,7 +26,7 @@ def test_a_late_report_restarts_the_next_certificate():
 
 
 def test_reports_of_later_states_stay_pending():
-    steps = UnrealisedSteps()
+    steps = UncertifiedSteps()
     for t in (5, 6, 9):
         steps.report(t * MS)
     assert steps.restart_due(7 * MS)         # 5 and 6 consumed together
@@ -36,10 +36,10 @@ def test_reports_of_later_states_stay_pending():
 
 
 def test_a_flood_of_reports_keeps_a_restart_pending():
-    steps = UnrealisedSteps()
-    for t in range(1000, 1000 + 2 * UnrealisedSteps.MAX_PENDING):
+    steps = UncertifiedSteps()
+    for t in range(1000, 1000 + 2 * UncertifiedSteps.MAX_PENDING):
         steps.report(t * MS)
-    assert len(steps.pending) <= UnrealisedSteps.MAX_PENDING
+    assert len(steps.pending) <= UncertifiedSteps.MAX_PENDING
     assert steps.restart_due(10_000 * MS)
     assert not steps.restart_due(10_001 * MS)
 

@@ -39,8 +39,9 @@ NODES = {
 
 # The graph of each framework: the standard one has no approximate-simulation interface.
 FRAMEWORK_NODES = {'proposed': ('sim', 'mpc', 'interface', 'wbc'), 'standard': ('sim', 'mpc', 'wbc')}
-# The 1 kHz chain, which shares one process in the composed deployment.
+# The 1 kHz chain, which shares one process in the composed deployment, and that process's name.
 CONTROL_CHAIN = ('sim', 'interface', 'wbc')
+COMPOSED_PROCESS = 'control'
 CONTAINER = ('asim_ros', 'container')
 # Parameters that the launcher gives every node from its own options, whether or not its YAML has them.
 RUN_PARAMETERS = ('framework', 'mode', 'use_sim_time')
@@ -62,6 +63,6 @@ def processes(nodes: list[str], compose: str) -> list[tuple[str, str, str, str, 
     composed = [n for n in nodes if n in CONTROL_CHAIN] if compose == 'control' else []
     out = []
     if composed:
-        out.append(('control', 'control', *CONTAINER, composed))
+        out.append((COMPOSED_PROCESS, 'control', *CONTAINER, composed))
     out += [(n, NODES[n].role, NODES[n].package, NODES[n].executable, [n]) for n in nodes if n not in composed]
     return out

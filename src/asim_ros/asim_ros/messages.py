@@ -173,3 +173,22 @@ def history_qos(depth: int) -> QoSProfile:
 
 PUBLISH_QOS = history_qos(5000)         # 5 s of a 1 kHz topic
 PLAN_PUBLISH_QOS = history_qos(500)     # plans (100 Hz, a few kB each): the same 5 s
+
+# How long a publisher that is going away waits for its reliable readers to acknowledge what it
+# sent. A sample a busy reader missed is resent only after the writer's next heartbeat (Fast DDS
+# sends one every 3 s), and a reliable reader holds back everything after the hole until then:
+# a wait shorter than that period lost the last seconds of a run with the process.
+FINAL_ACK_WAIT_S = 8.0
+
+
+def wait_for_acks(publishers, timeout_s: float = FINAL_ACK_WAIT_S) -> bool:
+    """Waits until every reliable reader of `publishers` has acknowledged everything, all of
+    them within one shared `timeout_s` (an unresponsive reader costs it once, not once per
+    publisher). Returns whether they all did."""
+    from rclpy.duration import Duration
+    deadline = time.monotonic() + timeout_s
+    acked = True
+    for pub in publishers:
+        remaining = max(0.0, deadline - time.monotonic())
+        acked = pub.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))) and acked
+    return acked

@@ -4,7 +4,9 @@ stop cleanly.
 A process holds one node (one process per node) or several (the composed deployment, see
 asim_ros.container): each keeps its own name, parameters and topics; they share the executor.
 A node with a `drive(executor, idle)` method (the sim, which owns time) runs the process's loop;
-otherwise the executor spins until a signal. A node's `idle_work()` (the interface's certificate)
+otherwise the executor spins until a signal. When the loop ends by itself (the run's duration),
+every node's reliable readers are given time to acknowledge the last messages
+(asim_ros.messages.wait_for_acks). A node's `idle_work()` (the interface's certificate)
 is what can wait: the loop calls it once the urgent callbacks are done (the driver: when the
 step's answer is in), so that composed nodes do not hold up each other's answers with it.
 
@@ -20,6 +22,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 
+from asim_ros.messages import wait_for_acks
 from asim_ros.params import ParameterError
 from asim_ros.process import role_from_environment
 
@@ -69,6 +72,12 @@ def run_nodes(factories, name: str, args=None):
         try:
             if drivers:
                 drivers[0].drive(executor, idle)
+                if rclpy.ok():
+                    # The run ended by itself: let reliable readers (the recorder, a test's probe)
+                    # take the last messages of every node of this process before its publishers
+                    # go with it.
+                    if not wait_for_acks([pub for node in nodes for pub in node.publishers]):
+                        say(['not every reliable subscriber acknowledged the last messages'])
             else:
                 # spin_once in a loop: the events executor's spin() does not return on a signal.
                 while rclpy.ok():

@@ -143,14 +143,13 @@ class Role:
         return [f'planner: loop thread SCHED_FIFO priority {PLANNER_FIFO_PRIORITY}']
 
 
-def _stays_normal(tid: int, environ=os.environ) -> bool:
-    """In a graph across hosts (asim_ros.network: discovery beyond the loopback), Fast DDS's
-    asynchronous sender thread (dds.asyn.*), which sends the repairs a remote reader asks for,
-    keeps normal priority: after a cut link it may send for seconds, and at real-time priority it
-    would take the other core from everything else there, the readers it is repairing included
-    (measured on one machine: the control process stalled for good)."""
-    if environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST') == 'LOCALHOST':
-        return False
+def _stays_normal(tid: int) -> bool:
+    """Fast DDS's asynchronous sender thread (dds.asyn.*), which sends the repairs a reader asks
+    for, keeps normal priority. A reader that falls behind (a cut link in a graph across hosts, a
+    slow subscriber on a loaded machine) asks for seconds of history at once; at real-time
+    priority the sender then took the other core from everything else there, the readers it was
+    repairing included, so that they fell further behind. Measured after a cut link: the control
+    process stalled for good."""
     try:
         with open(f'/proc/self/task/{tid}/comm') as f:
             return f.read().startswith('dds.asyn')

@@ -15,7 +15,6 @@ import numpy as np
 import rclpy
 from asim_msgs.msg import JointTorque, PushEvent, RobotState
 from asim_msgs.srv import Push
-from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -419,10 +418,7 @@ class SimNode(Composable):
         if rclpy.ok():
             self.publish_robot_state()
             idle()
-            # Let reliable subscribers (the recorder) take the last step before the publishers go:
-            # without this the final robot state was sometimes lost with the process.
-            for pub in (self.clock_pub, self.joint_pub, self.state_pub, self.push_pub):
-                pub.wait_for_all_acked(Duration(seconds=2.0))
+            # The process's main then waits for the readers' acknowledgements (asim_ros.node_main).
 
     def wait_for_graph(self, executor):
         """Start once the `lockstep_nodes` subscribe /joint_states or /asim/robot_state (the

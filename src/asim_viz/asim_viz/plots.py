@@ -76,6 +76,7 @@ class Run:
         # /asim/anchor (the contact-consistent anchor layer only): answers per stage
         self.anchor_stages: Counter = Counter()
         self.anchor_exact = 0
+        self.anchor_certified = 0
 
     # one method per topic, given the deserialized message
     def robot_state(self, m):
@@ -129,6 +130,7 @@ class Run:
     def anchor(self, m):
         self.anchor_stages[m.stage] += 1
         self.anchor_exact += bool(m.exact)
+        self.anchor_certified += bool(m.certified)
 
     def recording_gaps(self, m):
         self.gaps.extend(recording_gaps.from_message(m))
@@ -387,6 +389,7 @@ def summarize(run: Run, bag_path: Path, out_dir: Path, truncated: bool, problem,
     summary['anchor'] = {
         'reports': answers, 'stages': dict(sorted(run.anchor_stages.items())),
         'exact_percent': 100.0 * run.anchor_exact / answers,
+        'certified_percent': 100.0 * run.anchor_certified / answers,
     } if answers else None
     summary['recording_gaps'] = [dict(vars(g), text=g.describe()) for g in run.gaps]
     if run.rs_t:

@@ -3,13 +3,18 @@ linearization.
 
 The interface commands u_task = R u_lip + Q x_lip + K (x_task - P x_lip). The plain feedback
 linearization (feedback_linearization.py) realises it whatever the contact can bear; this layer
-realises it only within the torque limits and the exact contact wrench cone (CWC) at the measured
-CoM, and when that is impossible it changes the *template* side instead of the physics, as in
-Kurtz, Wensing and Lin, "Approximate Simulation for Template-Based Whole-Body Control" (RA-L
-2021): there the template input is a decision variable near its nominal value and the interface
-is an equality on the realised dynamics. The approximate-simulation relation holds for any
-template input, so the certificate is kept whenever the interface is realised exactly, provided
-the template state follows the input that was used (AnchorResult.u_lip_used).
+keeps the torque limits and the exact contact wrench cone (CWC) at the measured CoM, and keeps the
+certificate in one of two ways (`realisation`):
+- 'interface': u_task exactly where that is feasible, else the least change of the *template*
+  side, as in Kurtz, Wensing and Lin, "Approximate Simulation for Template-Based Whole-Body
+  Control" (RA-L 2021): there the template input is a decision variable near its nominal value
+  and the interface is an equality on the realised dynamics. The approximate-simulation relation
+  holds for any template input, so the certificate is kept whenever the interface is realised
+  exactly, provided the template state follows the input that was used (AnchorResult.u_lip_used).
+- 'decay': any momentum rate under which the simulation function V still decays at the design's
+  rate keeps the certificate, not only the interface's; the anchor takes the one nearest u_task,
+  traded against the posture task (below). Measured better on pushes with the sole kept flat
+  (results/push_recovery.md).
 
 Model: the fixed-foot rigid body of the feedback linearization (foot flat, 4 joints),
 u = A q_ddot + a, tau = M q_ddot + b (b: Coriolis, gravity and the compensated joint damping).
@@ -22,20 +27,33 @@ q_p the posture projection of the feedback linearization for u_task, G = A^+ and
 null vector of A (s is the posture task's freedom: q_p is its optimum, so its cost is s^2). sigma
 is a change of u_task that no template input explains: the interface is then not realised.
 
-Each step, in order of priority (lexicographic):
+Each step, with `realisation` 'interface', in order of priority (lexicographic):
 1. exact: delta = 0, sigma = 0, when u_task is inside the CWC (with the margins below) and the
    torques that realise it exactly (a line, along n) meet the torque limits. This is the plain
    feedback linearization's own answer (its null-space step included).
 2. template: the smallest |delta| (and then the smallest |s|) for which the interface's output is
    realisable: sigma = 0, the certificate holds for the template driven by u_lip + delta, with
    the template CoP kept on the sole.
-3. relaxed: the smallest |sigma| (then |delta|, |s|): the interface is not realised and the bound
-   must restart (AnchorResult.restart_reason).
+3. relaxed: the plain feedback linearization's compromise, |sigma + r delta|^2 + w |q_ddot - p|^2
+   (w = saturation_posture_weight, p the posture acceleration), within the CWC and the torque
+   limits: the interface is not realised and the bound must restart
+   (AnchorResult.restart_reason).
 4. fallback: no torque within the limits keeps the realised rate in the CWC; the plain feedback
    linearization's bounded least-squares compromise.
-Stages 2 and 3 are one small dense least-distance QP each (2 and 5 variables, 10 rows), min |y|^2
-on scaled variables, solved by DAQP (a dual active-set solver: exact active sets, a few
-microseconds here; scripts/anchor_qp_bench.py measures it against ProxQP and OSQP).
+
+With `realisation` 'decay' every step is first the compromise of stage 3 with one more row, the
+decay condition of the simulation function (a control-Lyapunov-function constraint, as in the
+CLF-QPs of Ames, Galloway, Sreenath and Grizzle, IEEE TAC 2014): with u = u_task + sigma the
+error e = x_task - P x_lip obeys e_dot = (A1 + B1 K) e + B1 sigma, so V^2 = e^T M e decays at the
+design's rate lam, d(V^2)/dt <= -2 lam V^2, exactly when 2 e^T M B1 sigma <= e^T D e with
+D = -((A1 + B1 K)^T M + M (A1 + B1 K) + 2 lam M) >= 0: one half-space of sigma. Its answer (stage
+'decay') keeps the certificate without realising the interface; the posture task may take what
+the half-space leaves. When no torque within the limits keeps both the CWC and the decay, stages
+3 and 4 answer as above.
+
+Stages 2, 3 and decay are one small dense QP each (2 to 5 variables, 10 or 11 rows), solved by
+DAQP (a dual active-set solver: exact active sets, a few microseconds here;
+scripts/anchor_qp_bench.py measures it against ProxQP and OSQP).
 
 The CWC rows are asim_interface.cwc.momentum_rate_rows (exact for the measured CoM), on a sole
 shortened by `cop_margin` at both ends and with mu scaled by (1 - friction_margin).
@@ -57,8 +75,9 @@ from .feedback_linearization import FeedbackLinearization, fl_arguments
 from .qp_tracker import BOUND_BACKOFF
 
 ANCHORS = ('unconstrained', 'contact_consistent')
-STAGES = ('exact', 'template', 'relaxed', 'fallback')
+STAGES = ('exact', 'template', 'decay', 'relaxed', 'fallback')
 SOLVERS = ('daqp', 'proxsuite', 'osqp')
+REALISATIONS = ('interface', 'decay')
 
 # The margins of the contact the anchor keeps (m of sole at heel and toe; fraction of mu), the
 # largest change of the template CoP in one control period (m; the template CoP also keeps the
@@ -82,6 +101,9 @@ SIGMA_TOLERANCE = 1.0e-7
 DELTA_TOLERANCE = 1.0e-10
 FLYWHEEL_TOLERANCE = 1.0e-8
 _INF = 1.0e30
+# Share of the decay condition's room the decay stage may use (sampling: the torque is held
+# for a control period).
+DECAY_FRACTION = 0.9
 
 
 @dataclass(frozen=True)
@@ -99,7 +121,9 @@ class AnchorResult:
         anchor's change (both 0 without a flywheel).
     template_changed: u_lip_used or flywheel_used differs from the plan's; the template state
         must follow both (LipTemplate.propagate_template) for the certificate to hold.
-    exact: u_task equals u_task_interface (the interface is realised; the certificate holds).
+    exact: u_task equals u_task_interface (the interface is realised).
+    certified: the step keeps the certificate: exact, or the decay stage's answer, under which
+        V still decays at the design's rate lam.
     stage: which of STAGES answered (module docstring).
     saturated: a torque is at its limit.
     cwc_margin: exact CWC margins of u_task on the whole sole (cwc.WRENCH_ROW_NAMES; >= 0 holds).
@@ -118,6 +142,7 @@ class AnchorResult:
     flywheel_used: float
     template_changed: bool
     exact: bool
+    certified: bool
     stage: str
     saturated: bool
     cwc_margin: np.ndarray
@@ -127,8 +152,8 @@ class AnchorResult:
     def restart_reason(self) -> str:
         """'' while the certificate holds (the template follows u_lip_used), else the reason
         for certificate.CertifiedBound to restart its bound: the contact did not let the
-        anchor realise the interface."""
-        return '' if self.exact else 'contact'
+        anchor realise the interface, nor keep V's decay."""
+        return '' if self.certified else 'contact'
 
 
 class ContactConsistentAnchor:
@@ -150,6 +175,8 @@ class ContactConsistentAnchor:
     momentum_cap: N*m*s, the angular momentum the limbs may store (0: no cap); beyond it
         sign(k) k_dot <= momentum_cap_rate (cap - |k|) (1/s) returns it.
     template: the LipTemplate of the design (the robot description's when omitted).
+    realisation: 'interface' (stages exact, template, relaxed, fallback) or 'decay' (stages
+        decay, relaxed, fallback; module docstring).
     solver: QP solver of stages 2 and 3 (SOLVERS; daqp unless measuring).
     """
 
@@ -159,7 +186,7 @@ class ContactConsistentAnchor:
                  cop_margin: float, friction_margin: float, max_template_change: float,
                  flywheel_torque_limit: float, flywheel_momentum_limit: float,
                  flywheel_return_rate: float, momentum_cap: float,
-                 momentum_cap_rate: float, solver: str,
+                 momentum_cap_rate: float, solver: str, realisation: str = 'interface',
                  nominal_posture=robot.NOMINAL_POSTURE, joint_damping=None, template=None):
         self.fl = FeedbackLinearization(model, nominal_posture=nominal_posture,
                                         kp_posture=kp_posture, kd_posture=kd_posture,
@@ -216,6 +243,12 @@ class ContactConsistentAnchor:
                                     WEIGHT_FLYWHEEL_FORCE * flywheel_force ** 2,
                                     np.full(3, WEIGHT_UNEXPLAINED)])
         self._solve = _SOLVE[solver]
+        if realisation not in REALISATIONS:
+            raise ValueError(f'unknown realisation {realisation!r}, expected one of {REALISATIONS}')
+        self.realisation = realisation
+        # The decay stage's row on sigma: 2 e^T M B1 sigma <= e^T D e (InterfaceDesign.decay_matrix).
+        self._decay_b = 2.0 * design.M @ design.B1
+        self._decay_d = design.decay_matrix
         self._solve(np.eye(1), np.zeros(1), np.eye(1), -np.ones(1), np.ones(1))  # imports it
         # Without a flywheel its torque change tau is no variable of the QPs (nor its bound row).
         flywheel = self.flywheel_torque_limit > 0.0
@@ -245,7 +278,8 @@ class ContactConsistentAnchor:
                          flywheel_return_rate=params['anchor_flywheel_return_rate'],
                          momentum_cap=params['anchor_momentum_cap'],
                          momentum_cap_rate=params['anchor_momentum_cap_rate'],
-                         solver=params['anchor_solver'])
+                         solver=params['anchor_solver'],
+                         realisation=params['anchor_realisation'])
         return cls(design, contact, model, **{**arguments, **keywords})
 
     def compute(self, q, v, x_lip, u_lip: float) -> AnchorResult:
@@ -269,8 +303,8 @@ class ContactConsistentAnchor:
         damping = fl.joint_damping * v
 
         # 1. exact: the plain feedback linearization, when it is exact and inside the cone.
-        inside = bool(np.all(a_u @ u_plan <= b_u + EXACT_TOLERANCE))
-        if inside and not damped:
+        if (self.realisation == 'interface' and not damped
+                and np.all(a_u @ u_plan <= b_u + EXACT_TOLERANCE)):
             tau = pin.rnea(self.model, self.data, q, v, q_p) + damping
             answer = None
             if np.all(np.abs(tau) <= fl.torque_limit):
@@ -281,9 +315,10 @@ class ContactConsistentAnchor:
                     answer = (within.tau, within.q_ddot)
             if answer is not None:
                 return self._result(answer[0], answer[1], x_task, A, a, u_plan, u_plan, u_lip,
-                                    fw_plan, 0.0, 0.0, 'exact', 0)
+                                    fw_plan, 0.0, 0.0, 'exact', True, 0)
 
-        # 2./3. the least template change, then the least unexplained change (QPs).
+        # 2./3. the least template change, or the answer within V's decay, then the least
+        # unexplained change (QPs).
         mass_matrix = pin.crba(self.model, self.data, q).copy()
         upper = self._upper
         mass_matrix.T[upper] = mass_matrix[upper]
@@ -304,44 +339,60 @@ class ContactConsistentAnchor:
             rows = np.vstack([t_cols, c_cols, self._template_rows])[kept]
             lower = np.concatenate([-self._torque_bound - tau_p, self._no_lower, [lo_d, fw_lo]])[kept]
             upper_b = np.concatenate([self._torque_bound - tau_p, b_u - a_u @ u_plan, [hi_d, fw_hi]])[kept]
-            # template: min w_s s^2 + w_d (r delta)^2 + w_f (r_fw tau)^2 with sigma = 0, on
-            # scaled variables.
-            tv = self._template_vars
-            scaled = rows[:, tv] / self._scale[tv]
-            y, iterations = self._solve(self._identity_t, self._zero_t, scaled, lower, upper_b)
-            stage = 'template'
-            x = np.zeros(6)
-            if y is not None:
-                x[tv] = y / self._scale[tv]
-            else:
-                # relaxed: the compromise of the plain feedback linearization's saturated
-                # answer, |u - u_interface|^2 + w |q_ddot - p|^2, here with the template's share
-                # of the change (r delta) paid as the rest (sigma), within the CWC.
-                w, v_ = self.posture_weight, self._vars
+            x, iterations = np.zeros(6), 0
+            v_ = self._vars
+            found = None
+            if self.realisation == 'interface':
+                # template: min w_s s^2 + w_d (r delta)^2 + w_f (r_fw tau)^2 with sigma = 0,
+                # on scaled variables.
+                tv = self._template_vars
+                scaled = rows[:, tv] / self._scale[tv]
+                y, iterations = self._solve(self._identity_t, self._zero_t, scaled, lower, upper_b)
+                if y is not None:
+                    x[tv] = y / self._scale[tv]
+                    found = 'template'
+            if found is None:
+                # The compromise of the plain feedback linearization's saturated answer,
+                # |u - u_interface|^2 + w |q_ddot - p|^2, with the template's share of the change
+                # (r delta) paid as the rest (sigma): the cost of the decay and relaxed stages.
+                w = self.posture_weight
                 hess = (w * cols.T @ cols + self._relaxed_weights)[np.ix_(v_, v_)]
                 grad = w * cols[:, v_].T @ (q_exact - p)
-                xr, its = self._solve(hess, grad, rows[:, v_], lower, upper_b)
+            if self.realisation == 'decay':
+                # decay: that compromise with sigma kept where V still decays at lam.
+                e = self.design.error(x_task, x_lip)
+                decay_row = np.zeros((1, 6))
+                decay_row[0, 3:] = e @ self._decay_b
+                y, iterations = self._solve(hess, grad, np.vstack([rows[:, v_], decay_row[:, v_]]),
+                                            np.r_[lower, -_INF],
+                                            np.r_[upper_b, DECAY_FRACTION * (e @ self._decay_d @ e)])
+                if y is not None:
+                    x[v_] = y
+                    found = 'decay'
+            if found is None:
+                # relaxed: the same compromise within the CWC and the torque limits only.
+                y, its = self._solve(hess, grad, rows[:, v_], lower, upper_b)
                 iterations += its
-                stage = 'relaxed'
-                if xr is None:
-                    x = None
-                else:
-                    x[v_] = xr
-            if x is not None:
-                if stage == 'relaxed' and np.all(np.abs(x[3:]) < SIGMA_TOLERANCE):
+                if y is not None:
+                    x[v_] = y
+                    found = 'relaxed'
+            if found is not None:
+                explained = bool(np.all(np.abs(x[3:]) < SIGMA_TOLERANCE))
+                if explained:
                     x[3:] = 0.0
-                    stage = 'template'
+                    found = 'template' if found == 'relaxed' else found
                 q_ddot = q_exact + cols @ x
                 tau = tau_p + t_cols @ x
                 delta = float(x[1]) if abs(x[1]) > DELTA_TOLERANCE else 0.0
                 d_fw = float(x[2]) if abs(x[2]) > FLYWHEEL_TOLERANCE else 0.0
                 return self._result(tau, q_ddot, x_task, A, a,
                                     u_plan + self.r * delta + self.r_fw * d_fw, u_plan,
-                                    u_lip, fw_plan, delta, d_fw, stage, iterations, mass_matrix, bias)
+                                    u_lip, fw_plan, delta, d_fw, found, explained, iterations,
+                                    mass_matrix, bias)
         # 4. fallback: the plain feedback linearization's compromise within the torque limits.
         answer = fl.saturated_answer(q, v, u_plan, x_task, A, a, p, damping, fl.inverse_inertia(q))
         return self._result(answer.tau, answer.q_ddot, x_task, A, a, u_plan, u_plan, u_lip, fw_plan,
-                            0.0, 0.0, 'fallback', 0)
+                            0.0, 0.0, 'fallback', False, 0)
 
     def _rate_rows(self, x_task) -> tuple[np.ndarray, np.ndarray]:
         """(rows, bounds) on u = [k_dot, l_x_dot, l_z_dot]: the exact CWC at the measured CoM and
@@ -370,20 +421,21 @@ class ContactConsistentAnchor:
         return own, lo - own, hi - own
 
     def _result(self, tau, q_ddot, x_task, A, a, u_interface, u_plan, u_lip, fw_plan, delta, d_fw,
-                stage, iterations, mass_matrix=None, bias=None) -> AnchorResult:
+                stage, exact, iterations, mass_matrix=None, bias=None) -> AnchorResult:
+        """`exact`: the torque realises u_interface (no unexplained change sigma)."""
         limit = self.fl.torque_limit
         clipped = np.minimum(np.maximum(tau, -limit), limit)
         if np.any(clipped != tau) and mass_matrix is not None:
             q_ddot = np.linalg.solve(mass_matrix, clipped - bias)
         u_task = A @ q_ddot + a
         margin = cwc.exact_cwc_margin(x_task[[IX, IZ]], u_task[1:], u_task[0], self.contact)
-        exact = stage in ('exact', 'template')
         return AnchorResult(
             tau=clipped, q_ddot=q_ddot, x_task=x_task, u_task=u_task,
             u_task_interface=np.asarray(u_interface, dtype=float),
             u_task_planned=np.asarray(u_plan, dtype=float), u_lip_plan=u_lip,
             u_lip_used=u_lip + delta, flywheel_plan=fw_plan, flywheel_used=fw_plan + d_fw,
-            template_changed=delta != 0.0 or d_fw != 0.0, exact=exact, stage=stage,
+            template_changed=delta != 0.0 or d_fw != 0.0, exact=exact,
+            certified=exact or stage == 'decay', stage=stage,
             saturated=bool(np.any(np.abs(clipped) >= limit - 1e-2)), cwc_margin=margin,
             iterations=int(iterations))
 

@@ -23,7 +23,7 @@ from asim_ros.messages import PUBLISH_QOS, control_qos, finite, set_stamp, stamp
 from asim_ros.params import ParameterError, declare
 
 from .anchors import ANCHORS, count, stage_counts
-from .contact_consistent import SOLVERS
+from .contact_consistent import REALISATIONS, SOLVERS
 from .feedback_linearization import FeedbackLinearization
 
 
@@ -59,6 +59,8 @@ class ProposedController:
                    'anchor_flywheel_return_rate', 'anchor_momentum_cap', 'anchor_momentum_cap_rate')
         params = dict(params, friction=declare(node, 'friction', float, '', lambda v: 0 < v <= 5),
                       anchor_solver=declare(node, 'anchor_solver', str, 'QP solver: ' + ', '.join(SOLVERS)),
+                      anchor_realisation=declare(node, 'anchor_realisation', str,
+                                                 'realisation of the interface: ' + ', '.join(REALISATIONS)),
                       **{name: declare(node, name, float) for name in numbers})
         for name in ('anchor_max_template_change', 'anchor_flywheel_torque_limit'):
             if params[name] > 0:
@@ -105,6 +107,7 @@ class ProposedController:
         set_stamp(msg.header.stamp, t)
         msg.stage = result.stage
         msg.exact = result.exact
+        msg.certified = result.certified
         msg.template_changed = result.template_changed
         msg.saturated = result.saturated
         msg.u_task = result.u_task.tolist()

@@ -7,10 +7,10 @@ wbc:
     saturation_posture_weight: 0.1   # proposed: when a torque limit binds, the torque within the limits
                                      # minimising |u_task error|^2 + w |posture acceleration error|^2
     # Proposed framework: the anchor layer. unconstrained: the feedback linearization above;
-    # contact_consistent: u_task realised within the exact CWC and the torque limits, the template
-    # CoP moved when that is not possible (asim_wbc/contact_consistent.py). In the graph it takes
+    # contact_consistent: torques within the exact CWC and the torque limits that keep the
+    # certificate, see anchor_realisation (asim_wbc/contact_consistent.py). In the graph it takes
     # the template state and input from /asim/momentum_rate, publishes what it did for each state
-    # on /asim/anchor (the interface restarts its bound where u_task was not realised), and moves
+    # on /asim/anchor (the interface restarts its bound where the step was not certified), and moves
     # no template CoP (anchor_max_template_change must be 0: only the single-process loop runs the
     # template on the input used). The design comes from asim_interface/config/interface.yaml.
     anchor: unconstrained
@@ -27,6 +27,10 @@ wbc:
     anchor_momentum_cap: 0.0               # N*m*s, contact_consistent: angular momentum the limbs may store
                                            # (0: no cap); beyond it k is returned at the rate below
     anchor_momentum_cap_rate: 4.0          # 1/s
+    anchor_realisation: decay        # contact_consistent: decay, the compromise nearest the interface's
+                                     # u_task within the cone and the torque limits in which V still decays
+                                     # at lam (certified without the interface exact); interface, u_task
+                                     # exactly where feasible, else that compromise without the decay
     anchor_solver: daqp              # contact_consistent: QP solver (daqp, proxsuite, osqp)
     command_timeout: 0.05      # s of sim time; older commands are stale and the watchdog takes over
     watchdog_damping: 5.0      # N*m*s/rad, safe torque tau = -d * qdot while commands are stale

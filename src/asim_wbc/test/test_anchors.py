@@ -55,6 +55,7 @@ def test_every_stage_is_counted(design):
     x_task = anchor.fl.centroidal.task_state(q, v)
     x_lip = np.array([x_task[0], x_task[1], 0.0, 0.0, 0.0])
     result = anchor.compute(q, v, x_lip, float(x_task[0]))      # standing still: realised exactly
-    assert result.stage == 'exact' and result.exact
+    first = 'decay' if yaml_parameters('wbc')['anchor_realisation'] == 'decay' else 'exact'
+    assert result.stage == first and result.exact and result.certified
     count(counts, result)
     assert counts[f'anchor_{result.stage}'] == 1 and sum(counts.values()) == 1

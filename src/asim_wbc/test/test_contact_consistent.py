@@ -1,6 +1,7 @@
 """Contact-consistent anchor layer: exact feedback linearization when the contact and the torque
 limits allow it, the CWC and the limits always met, the template input moved only when needed
-and then as little as possible, and an honest report of what was realised."""
+and then as little as possible, and an honest report of what was realised; with the decay
+realisation, the simulation function decays at the design's rate on every answer it certifies."""
 from __future__ import annotations
 
 import numpy as np
@@ -28,7 +29,7 @@ ANY_CHANGE = 1.0
 def setup():
     template, contact = template_and_contact(WBC['friction'])
     design = design_from_parameters(template, yaml_parameters('interface'))
-    anchor = ContactConsistentAnchor.from_parameters(WBC, design, contact,
+    anchor = ContactConsistentAnchor.from_parameters(WBC, design, contact, realisation='interface',
                                                      max_template_change=ANY_CHANGE)
     return template, contact, design, anchor
 
@@ -180,7 +181,7 @@ def test_unrealisable_interface_is_flagged(setup):
 @pytest.mark.parametrize('solver', ['proxsuite', 'osqp'])
 def test_solvers_agree(setup, solver):
     template, contact, design, anchor = setup
-    other = ContactConsistentAnchor.from_parameters(WBC, design, contact,
+    other = ContactConsistentAnchor.from_parameters(WBC, design, contact, realisation='interface',
                                                     max_template_change=ANY_CHANGE, solver=solver)
     for q, v, x_lip, u_lip in _states(template, anchor, 60, RNG_SEED + 4):
         res, ref = other.compute(q, v, x_lip, u_lip), anchor.compute(q, v, x_lip, u_lip)
@@ -192,7 +193,7 @@ def test_solvers_agree(setup, solver):
 def test_no_template_change_allowed(setup):
     # With no template change allowed the template input is the plan's, whatever the state.
     template, contact, design, anchor = setup
-    fixed = ContactConsistentAnchor.from_parameters(WBC, design, contact, max_template_change=0.0)
+    fixed = ContactConsistentAnchor.from_parameters(WBC, design, contact, realisation='interface', max_template_change=0.0)
     for q, v, x_lip, u_lip in _states(template, anchor, 100, RNG_SEED + 5, spread=0.6):
         res = fixed.compute(q, v, x_lip, u_lip)
         assert res.u_lip_used == u_lip and not res.template_changed
@@ -209,6 +210,8 @@ def test_parameters_are_checked(setup):
         ContactConsistentAnchor.from_parameters(WBC, design, contact, friction_margin=1.0)
     with pytest.raises(ValueError):
         ContactConsistentAnchor.from_parameters(WBC, design, contact, solver='none')
+    with pytest.raises(ValueError):
+        ContactConsistentAnchor.from_parameters(WBC, design, contact, realisation='none')
 
 
 def test_flywheel_template_realises_more_and_stays_honest(setup):
@@ -217,9 +220,9 @@ def test_flywheel_template_realises_more_and_stays_honest(setup):
     # exactly than with the template CoP alone.
     template, contact, design, anchor = setup
     limit, k_max = 10.0, 2.0
-    plain = ContactConsistentAnchor.from_parameters(WBC, design, contact, template=template,
+    plain = ContactConsistentAnchor.from_parameters(WBC, design, contact, realisation='interface', template=template,
                                                     max_template_change=0.0, flywheel_torque_limit=0.0)
-    flywheel = ContactConsistentAnchor.from_parameters(WBC, design, contact, template=template,
+    flywheel = ContactConsistentAnchor.from_parameters(WBC, design, contact, realisation='interface', template=template,
                                                        max_template_change=0.0,
                                                        flywheel_torque_limit=limit,
                                                        flywheel_momentum_limit=k_max,
@@ -255,7 +258,7 @@ def test_momentum_cap_returns_stored_angular_momentum(setup):
     template, contact, design, anchor = setup
     cap, rate = 0.5, 4.0
     capped = ContactConsistentAnchor.from_parameters(
-        WBC, design, contact, template=template, max_template_change=0.0,
+        WBC, design, contact, realisation='interface', template=template, max_template_change=0.0,
         flywheel_torque_limit=20.0, flywheel_momentum_limit=5.0, flywheel_return_rate=0.0,
         momentum_cap=cap, momentum_cap_rate=rate)
     beyond = 0
@@ -268,3 +271,54 @@ def test_momentum_cap_returns_stored_angular_momentum(setup):
             realised, _ = _realised(capped, q, v, res.tau)
             np.testing.assert_allclose(realised, res.u_task_interface, atol=1e-5, rtol=0)
     assert beyond > 20
+
+
+@pytest.fixture(scope='module')
+def decay_anchor(setup):
+    template, contact, design, _ = setup
+    return ContactConsistentAnchor.from_parameters(WBC, design, contact, realisation='decay')
+
+
+def _error_rate(design, x_task, x_lip, u_lip, u_task):
+    """(V^2, d(V^2)/dt) of the task model driven by u_task and the template by u_lip."""
+    x_task, x_lip = np.asarray(x_task, float), np.asarray(x_lip, float)
+    e = design.error(x_task, x_lip)
+    e_dot = (design.A1 @ x_task + design.B1 @ u_task
+             - design.P @ (design.A2 @ x_lip + design.B2 @ np.atleast_1d(u_lip)))
+    return e @ design.M @ e, 2.0 * e @ design.M @ e_dot
+
+
+def test_decay_stage_keeps_the_simulation_function_decaying(setup, decay_anchor):
+    # Whatever the decay stage trades away of u_task, the rate the model realises under its torque
+    # makes V^2 = e^T M e decay at least at 2 lam: the certificate holds without the interface
+    # realised exactly. Computed here from the task and template models, not from the anchor's
+    # own row.
+    template, contact, design, _ = setup
+    stages, departed = set(), 0
+    for q, v, x_lip, u_lip in _states(template, decay_anchor, 300, RNG_SEED + 8):
+        res = decay_anchor.compute(q, v, x_lip, u_lip)
+        stages.add(res.stage)
+        assert res.stage in ('decay', 'relaxed', 'fallback')
+        assert res.certified == (res.stage == 'decay')
+        assert res.restart_reason == ('' if res.certified else 'contact')
+        assert np.all(np.abs(res.tau) <= TORQUE_LIMIT)
+        if res.stage == 'fallback':
+            continue
+        realised, x_task = _realised(decay_anchor, q, v, res.tau)
+        margin = cwc.exact_cwc_margin(x_task[[IX, IZ]], realised[1:], realised[0], decay_anchor.limits)
+        assert margin.min() > -1e-5, (res.stage, margin)
+        if not res.certified:
+            continue
+        v2, rate = _error_rate(design, x_task, x_lip, u_lip, realised)
+        assert rate <= -2.0 * design.lam * v2 + 1e-6 * max(1.0, v2), (rate, v2)
+        departed += np.linalg.norm(realised - res.u_task_interface) > 1e-3
+    assert {'decay', 'relaxed'} <= stages
+    assert departed > 100       # it does leave the interface's u_task, and keeps the decay
+
+
+def test_decay_stage_certifies_the_calm_states(setup, decay_anchor):
+    # Near the nominal posture every answer keeps the certificate.
+    template, contact, design, _ = setup
+    for q, v, x_lip, u_lip in _states(template, decay_anchor, 200, RNG_SEED + 10, spread=0.3):
+        res = decay_anchor.compute(q, v, x_lip, u_lip)
+        assert res.stage == 'decay' and res.certified, res.stage
