@@ -17,6 +17,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from asim_ros.launch import log_excerpt
 from asim_ros.messages import history_qos
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[3]))
@@ -72,6 +73,10 @@ class Graph:
     def log(self) -> str:
         self._log.flush()
         return self.log_path.read_text()
+
+    def excerpt(self, lines: int = 40) -> str:
+        """What of the log says why the graph stopped (asim_ros.launch.log_excerpt)."""
+        return log_excerpt(self.log(), lines)
 
     def wait(self, timeout: float) -> int:
         return self.proc.wait(timeout=timeout)

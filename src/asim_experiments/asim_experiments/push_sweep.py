@@ -77,7 +77,7 @@ class Observation:
 class Trials:
     """One running graph of one framework; each trial resets, pushes and watches the robot.
 
-    A graph that stops, or stops publishing, raises RuntimeError with the end of its log."""
+    A graph that stops, or stops publishing, raises RuntimeError with what of its log says why."""
 
     def __init__(self, framework: str, log_dir: Path, criteria, sets: list[str], domain_id: int | None = None,
                  mode: str = 'lockstep'):
@@ -109,9 +109,8 @@ class Trials:
         self.graph.stop()
 
     def failure(self, what: str) -> RuntimeError:
-        tail = '\n'.join(self.graph.log().splitlines()[-40:])
         return RuntimeError(f'the {self.framework} graph (domain {self.graph.domain_id}): {what}; '
-                            f'the end of its log:\n{tail}')
+                            f'its log:\n{self.graph.excerpt()}')
 
     def spin(self, predicate, timeout: float, what: str):
         """Probe.spin_until, but a graph that exited or went silent is an error at once."""

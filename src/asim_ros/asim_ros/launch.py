@@ -162,6 +162,27 @@ def say(line: str):
     print(f'[run.sh] {line}', file=sys.stderr, flush=True)
 
 
+def exit_line(key: str, status: int) -> str:
+    return f"process '{key}' exited (status {status}); stopping the graph"
+
+
+_EXIT_LINE = re.compile(r"\[run\.sh\] process '[^']+' exited \(status [0-9]+\); stopping the graph")
+
+
+def log_excerpt(log: str, lines: int = 40) -> str:
+    """The part of a graph's log that says why it stopped. When a process exited first, what came
+    before the launcher's line naming it is the cause; after it come the other processes
+    stopping, and a process stopped while still importing prints a long traceback that would
+    push the cause out of a plain tail. So: the lines up to that one, then the last few."""
+    text = log.splitlines()
+    first = next((i for i, line in enumerate(text) if _EXIT_LINE.search(line)), None)
+    if first is None or first >= len(text) - lines:
+        return '\n'.join(text[-lines:])
+    tail = 5
+    return '\n'.join([*text[max(0, first + 1 - lines):first + 1],
+                      f'[... {len(text) - first - 1 - tail} lines of the other processes stopping ...]', *text[-tail:]])
+
+
 class Graph:
     """The started processes, stopped in order whatever ends the run."""
 
@@ -293,7 +314,7 @@ def launch(o: Options, root: Path) -> int:
             if key in ('sim', 'control') and status == 0:
                 say('simulation finished')
             else:
-                say(f"process '{key}' exited (status {status}); stopping the graph")
+                say(exit_line(key, status))
         return status
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from asim_ros.launch import Options, UsageError, overrides_yaml, parse, run_parameters, with_yaml_defaults
+from asim_ros.launch import (Options, UsageError, exit_line, log_excerpt, overrides_yaml, parse, run_parameters,
+                             with_yaml_defaults)
 
 
 def test_the_defaults_are_the_documented_ones_from_the_yaml():
@@ -49,3 +50,19 @@ def test_the_parameter_file_gives_each_node_the_run_and_the_overrides_win():
 
 def test_a_lone_sim_waits_for_no_node():
     assert run_parameters(Options(), ['sim'], Path('x'))['sim']['lockstep_nodes'] == '[""]'
+
+
+def test_the_log_excerpt_of_a_graph_keeps_why_it_stopped():
+    # The mpc's refusal, then the launcher's line, then a long traceback of a node interrupted
+    # while importing: the excerpt keeps the refusal, which a plain tail would have lost.
+    before = [f'[sim] starting {i}' for i in range(50)] + ['[mpc] horizon_steps must be at least 1, got 0']
+    after = [f'  File "x.py", line {i}, in <module>' for i in range(60)] + ['KeyboardInterrupt', '[run.sh] all nodes stopped']
+    log = '\n'.join([*before, '[run.sh] ' + exit_line('mpc', 2), *after])
+    excerpt = log_excerpt(log, 40).splitlines()
+    assert 'horizon_steps must be at least 1' in excerpt[-8]
+    assert excerpt[-7] == "[run.sh] process 'mpc' exited (status 2); stopping the graph"
+    assert excerpt[-1] == '[run.sh] all nodes stopped' and len(excerpt) == 40 + 1 + 5
+    # A log without such a line (the simulation ended, or a signal stopped it) keeps its tail.
+    assert log_excerpt('\n'.join(after), 10).splitlines() == after[-10:]
+    short = '\n'.join([*before[-3:], '[run.sh] ' + exit_line('mpc', 2), 'KeyboardInterrupt'])
+    assert log_excerpt(short, 40) == short
