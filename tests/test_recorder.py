@@ -490,8 +490,14 @@ def test_replay_command_line_and_bad_input_without_traceback(tmp_path):
 
     out = run('--help')
     assert out.returncode == 0
-    for option in ('--rate', '--topics', '--start', '--loop'):
+    for option in ('--rate', '--topics', '--start', '--loop', '--network', '--peer', '--transport'):
         assert option in out.stdout
+    # The network options are run.sh's, refused the same way before anything is replayed.
+    for args, expected in [((bag_path, '--network', 'moon'), '--network must be localhost or subnet'),
+                           ((bag_path, '--transport', 'udp'), '--transport udp needs'),
+                           ((bag_path, '--peer', 'no_such/host'), '--peer takes')]:
+        out = run(*args)
+        assert out.returncode == 2 and expected in out.stderr, (args, out.stderr)
     for args, expected in [((tmp_path / 'missing.mcap',), 'no such file'),
                            ((bag_path, '--topics', '/nope'), 'not in the bag'),
                            ((bag_path, '--start', '100', '--delay', '0'), 'no messages after'),

@@ -32,7 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='replay.sh',
         description='Republish the messages of an asim bag (MCAP, rosbag2 layout) with their '
-                    'original types and timing; /clock comes from the bag.')
+                    'original types and timing; /clock comes from the bag.',
+        epilog='scripts/replay.sh also takes the network options of run.sh (--network localhost|subnet, '
+               '--peer ADDR, --transport default|udp): to replay into a graph or a viewer on another host.')
     p.add_argument('bag', metavar='BAG', nargs='?',
                    help='a .mcap file or a rosbag2 bag directory')
     p.add_argument('--rate', type=float, default=1.0, metavar='R',
