@@ -457,7 +457,12 @@ def _solve_proxsuite(hess, grad, c_mat, lower, upper):
     n, m = c_mat.shape[1], c_mat.shape[0]
     qp = proxqp.dense.QP(n, 0, m)
     qp.settings.eps_abs = 1e-9
-    qp.settings.max_iter = 2000      # without it an infeasible problem ran for a minute
+    # ProxQP has no quick exit on the infeasible problems of the template stage: with its default
+    # budgets one ran for a minute, and with 2000 outer iterations 15 s (1.4 million inner ones).
+    # These budgets stop such a problem within about 10 ms here; the feasible ones of this size
+    # are solved in tens of iterations.
+    qp.settings.max_iter = 200
+    qp.settings.max_iter_in = 200
     qp.settings.verbose = False
     qp.init(hess, grad, None, None, c_mat, np.maximum(lower, -1e20),
             np.minimum(upper, 1e20))
