@@ -128,7 +128,17 @@ def test_replayed_states_and_plans_reproduce_the_recorded_commands(graph_factory
     for t in stamps:
         if t != stamps[0]:
             send(t)
-        watcher.spin_until(lambda: answered(t), 20.0, f'the answer to the state at {t} ns')
+        try:
+            watcher.spin_until(lambda: answered(t), 20.0, f'the answer to the state at {t} ns')
+        except AssertionError as exc:
+            # Once, a fresh interface took the first state but never a plan of this writer:
+            # what each side had matched, and the controllers' counts (printed as they stop),
+            # say where it stuck.
+            matched = (f'readers matched by the state writer {state_pub.get_subscription_count()}, '
+                       f'by the plan writer {plan_pub.get_subscription_count()}')
+            controllers.stop()
+            raise AssertionError(f'{exc}; {matched}; {len(commands)} commands and {len(torques)} torques '
+                                 f'received; the controllers log:\n{controllers.log_path.read_text()[-3000:]}') from None
 
     recorded_u = {stamp_ns(m): (m.k_dot, m.l_x_dot, m.l_z_dot) for m in original['/asim/momentum_rate']}
     recorded_tau = {stamp_ns(m): list(m.effort) for m in original['/asim/joint_torque']}
