@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from asim_experiments.procfs import alive
 from asim_experiments.push_sweep import in_parallel
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
@@ -45,19 +46,6 @@ def one_sleeps_the_other_fails(name: str, pid_file: str, queue) -> dict:
     while not Path(pid_file).exists() and time.monotonic() < deadline:
         time.sleep(0.05)
     return fails(name, queue)
-
-
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # A zombie is gone for this purpose (its parent has not reaped it yet).
-    try:
-        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
-    except OSError:                   # reaped meanwhile
-        return False
-    return state != 'Z'
 
 
 def test_every_worker_answers_with_its_lines_printed(capsys):

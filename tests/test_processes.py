@@ -9,20 +9,8 @@ import time
 import pytest
 from asim_msgs.msg import RobotState
 
+from asim_experiments.procfs import alive
 from asim_ros.messages import stamp_ns
-
-
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # A zombie has exited; it only waits for its parent to read its status.
-    try:
-        with open(f'/proc/{pid}/stat') as f:
-            return f.read().split(') ')[-1][0] != 'Z'
-    except FileNotFoundError:
-        return False
 
 
 def wait_until_gone(pids, timeout: float) -> float:

@@ -10,6 +10,20 @@ from asim_ros.graph import COMPOSED_PROCESS
 _CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
 
 
+def alive(pid: int) -> bool:
+    """Whether process `pid` still runs. A zombie counts as gone: it has exited and only waits
+    for its parent to read its status."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except OSError:                   # reaped meanwhile
+        return False
+    return state != 'Z'
+
+
 def status_mb(pid: int, field: str) -> float:
     """A memory field of /proc/PID/status (VmRSS: resident now, VmHWM: peak resident), MB; NaN
     once the process is gone or when the field is missing."""
