@@ -175,9 +175,10 @@ PUBLISH_QOS = history_qos(5000)         # 5 s of a 1 kHz topic
 PLAN_PUBLISH_QOS = history_qos(500)     # plans (100 Hz, a few kB each): the same 5 s
 
 # How long a publisher that is going away waits for its reliable readers to acknowledge what it
-# sent. A sample a busy reader missed is resent only after the writer's next heartbeat (Fast DDS
-# sends one every 3 s), and a reliable reader holds back everything after the hole until then:
-# a wait shorter than that period lost the last seconds of a run with the process.
+# sent. A sample a busy reader missed is resent only after the writer's next heartbeat, and a
+# reliable reader holds back everything after the hole until then. asim's profile sends one every
+# 100 ms (asim_ros/profiles/participant.xml); a profile of the user's own may keep Fast DDS's
+# default of 3 s, and a wait shorter than that lost the last seconds of a run with the process.
 FINAL_ACK_WAIT_S = 8.0
 
 
