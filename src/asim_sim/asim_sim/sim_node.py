@@ -403,14 +403,19 @@ class SimNode(Composable):
                     self.counters['overruns'] += 1
                     wall_start = time.monotonic() - (self.step_index + 1) * period
                     deadline = wall_start + (self.step_index + 1) * period
+                spun = False
                 while True:
                     if self.robot_state_due and self.answered:
                         self.publish_robot_state()
                         idle()
                     remaining = deadline - time.monotonic()
-                    if remaining <= 0:
+                    if remaining <= 0 and spun:
                         break
-                    executor.spin_once(timeout_sec=remaining)
+                    # Even a step that is late takes one pending event (a plan, a request to
+                    # /asim/push): composed on a machine short of CPU, a loop late on every step
+                    # had left them waiting for seconds.
+                    executor.spin_once(timeout_sec=max(remaining, 0.0))
+                    spun = True
                 if self.robot_state_due:   # unanswered: the rest goes out all the same
                     self.publish_robot_state()
                     idle()
