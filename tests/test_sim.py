@@ -72,6 +72,7 @@ def test_clock_advances_and_joint_states_every_control_period(standing):
     (dict(duration=math.nan), 'finite'),
     (dict(fx=5000.0), 'exceeds the maximum'),
     (dict(body='link9'), 'valid bodies: foot, link1, link2, link3, link4, link5'),
+    (dict(body=''), 'nothing pushed'),
     (dict(fy=10.0), 'planar'),
     (dict(start_time=math.nan), 'finite'),
     (dict(start_time=-1.0), '>= 0'),

@@ -22,6 +22,12 @@ MARKERS = '/asim/markers'
 RECORDING_GAPS = '/asim/recording_gaps'
 
 PUSH_SERVICE = '/asim/push'
+# A /asim/push request with this body pushes nothing: the sim answers it at once (not accepted),
+# so that a client can learn that the service's answers reach it before it sends a real push.
+# DDS matches a service's request and reply topics independently, and the sim's middleware waits
+# only 100 ms for its reply writer to know a new client: across a slow link the push could be
+# applied and its answer lost.
+PUSH_PROBE_BODY = ''
 RESET_SERVICE = '/asim/reset'
 
 # topic -> message type, in the order a bag lists them

@@ -1,13 +1,18 @@
-"""Command-line client of /asim/push (and /asim/reset): what `ros2 service call` would do."""
+"""Command-line client of /asim/push (and /asim/reset): what `ros2 service call` would do, except
+that before it pushes it makes sure that the service's answers reach it (`answers_reach_us`)."""
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 
 import rclpy
 from asim_msgs.srv import Push
 from std_srvs.srv import Trigger
-from asim_ros.topics import PUSH_SERVICE, RESET_SERVICE
+from asim_ros.topics import PUSH_PROBE_BODY, PUSH_SERVICE, RESET_SERVICE
+
+# s one probe of /asim/push waits for its answer before the next is sent
+PROBE_WAIT_S = 1.0
 
 
 def parse(argv=None):
@@ -23,17 +28,59 @@ def parse(argv=None):
     p.add_argument('--at', type=float, default=0.0, metavar='T',
                    help='start at T s of simulation time (default 0: with the next step)')
     p.add_argument('--reset', action='store_true', help='call /asim/reset instead of pushing')
-    p.add_argument('--timeout', type=float, default=10.0, help='s to wait for the service (default 10)')
+    p.add_argument('--timeout', type=float, default=10.0,
+                   help='s to wait for the service, and then for its answer (default 10)')
     return p.parse_args(argv)
+
+
+def answer(node, client, request, timeout):
+    """The service's answer to `request`, or None when none came within `timeout` s."""
+    future = client.call_async(request)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    if future.done():
+        return future.result()
+    client.remove_pending_request(future)
+    return None
 
 
 def call(node, srv_type, name, request, timeout):
     client = node.create_client(srv_type, name)
     if not client.wait_for_service(timeout_sec=timeout):
         return None
-    future = client.call_async(request)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-    return future.result() if future.done() else None
+    return answer(node, client, request, timeout)
+
+
+def answers_reach_us(node, client, timeout) -> bool:
+    """Probe /asim/push (a request that pushes nothing) until one probe is answered.
+
+    The service being there says only that its server reads our requests; its answers travel on a
+    topic that DDS matches on its own, and the server gives up on an answer after 100 ms. A probe
+    whose answer is lost does no harm, so it is sent again; once one is answered, so is the push."""
+    deadline = time.monotonic() + timeout
+    probe = Push.Request()
+    probe.body = PUSH_PROBE_BODY
+    while (left := deadline - time.monotonic()) > 0.0:
+        if answer(node, client, probe, min(PROBE_WAIT_S, left)) is not None:
+            return True
+    return False
+
+
+def push(node, request, timeout) -> int:
+    client = node.create_client(Push, PUSH_SERVICE)
+    if not client.wait_for_service(timeout_sec=timeout):
+        print(f'no answer from /asim/push within {timeout} s: is the graph running?')
+        return 2
+    if not answers_reach_us(node, client, timeout):
+        print(f'/asim/push is there, but none of its answers reached this client within {timeout} s: '
+              f'nothing was pushed')
+        return 2
+    response = answer(node, client, request, timeout)
+    if response is None:
+        print(f'no answer from /asim/push within {timeout} s of the request: the push may have been '
+              f'applied (see /asim/push_event)')
+        return 2
+    print(('accepted: ' if response.accepted else 'rejected: ') + response.message)
+    return 0 if response.accepted else 1
 
 
 def main(argv=None) -> int:
@@ -54,12 +101,7 @@ def main(argv=None) -> int:
         request.point.x, request.point.y, request.point.z = args.px, args.py, args.pz
         request.duration = args.duration
         request.start_time = args.at
-        response = call(node, Push, PUSH_SERVICE, request, args.timeout)
-        if response is None:
-            print(f'no answer from /asim/push within {args.timeout} s: is the graph running?')
-            return 2
-        print(('accepted: ' if response.accepted else 'rejected: ') + response.message)
-        return 0 if response.accepted else 1
+        return push(node, request, args.timeout)
     finally:
         node.destroy_node()
         rclpy.shutdown()

@@ -28,7 +28,8 @@ from asim_ros.messages import (control_qos, PUBLISH_QOS, MalformedMessage, Throt
 from asim_ros.params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
 from .viewer import open_viewer
-from asim_ros.topics import CLOCK, JOINT_STATES, JOINT_TORQUE, PUSH_EVENT, PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE
+from asim_ros.topics import (CLOCK, JOINT_STATES, JOINT_TORQUE, PUSH_EVENT, PUSH_PROBE_BODY, PUSH_SERVICE,
+                             RESET_SERVICE, ROBOT_STATE)
 
 # s of wall time the realtime loop may fall behind before it gives the time up.
 MAX_LAG = 0.005
@@ -185,6 +186,11 @@ class SimNode(Composable):
             self.get_logger().warn(f'torque command dropped: {reason} (dropped so far: {self.torque.rejected})')
 
     def on_push(self, request: Push.Request, response: Push.Response):
+        if request.body == PUSH_PROBE_BODY:
+            response.accepted = False
+            response.message = 'no body given: nothing pushed (a request with an empty body only checks that /asim/push answers)'
+            self.get_logger().debug(response.message)
+            return response
         force = [request.force.x, request.force.y, request.force.z]
         point = [request.point.x, request.point.y, request.point.z]
         reason = (self.sim.validate_push(request.body, force, point, request.duration)
