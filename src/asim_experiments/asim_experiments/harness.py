@@ -15,6 +15,7 @@ from pathlib import Path
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from asim_ros.launch import log_excerpt
@@ -117,8 +118,16 @@ class Probe:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(f'test_probe_{os.getpid()}', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # The events executor takes a message in about a quarter of the default executor's time
+        # (asim_ros.node_main): a probe reading two 1 kHz topics on a busy machine fell seconds
+        # behind with the default one, and a reader more than its depth behind loses states.
+        self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
+        # Its queue is first come, first served: an answer would wait behind every message
+        # queued before it. Service calls go through a node and an executor of their own.
+        self.caller = rclpy.create_node(f'test_probe_caller_{os.getpid()}', context=self.context)
+        self.call_executor = SingleThreadedExecutor(context=self.context)
+        self.call_executor.add_node(self.caller)
         self.received: dict[str, list] = {}
 
     def record(self, msg_type, topic: str, depth: int = 1000, history: bool = True):
@@ -138,24 +147,27 @@ class Probe:
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.node.create_subscription(msg_type, topic, lambda _: None, qos, raw=True)
 
-    def spin_until(self, predicate, timeout: float, what: str = 'condition'):
+    def spin_until(self, predicate, timeout: float, what: str = 'condition', executor=None):
+        executor = executor or self.executor
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if predicate():
                 return
-            self.executor.spin_once(timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
         if not predicate():
             raise AssertionError(f'timed out after {timeout} s waiting for {what}')
 
     def call(self, srv_type, name: str, request, timeout: float = 10.0):
-        client = self.node.create_client(srv_type, name)
-        self.spin_until(lambda: client.service_is_ready(), timeout, f'service {name}')
+        client = self.caller.create_client(srv_type, name)
+        self.spin_until(lambda: client.service_is_ready(), timeout, f'service {name}', self.call_executor)
         future = client.call_async(request)
-        self.spin_until(future.done, timeout, f'answer from {name}')
-        self.node.destroy_client(client)
+        self.spin_until(future.done, timeout, f'answer from {name}', self.call_executor)
+        self.caller.destroy_client(client)
         return future.result()
 
     def close(self):
         self.executor.shutdown()
+        self.call_executor.shutdown()
+        self.caller.destroy_node()
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
