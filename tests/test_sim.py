@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from asim_msgs.msg import JointTorque, PushEvent, RobotState
 from asim_msgs.srv import Push
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -32,28 +33,60 @@ def push_request(body='link3', fx=0.0, fy=0.0, fz=0.0, px=0.0, py=0.0, pz=0.0, d
     return req
 
 
+# The 1 kHz topics a test reads, each subscribed when the test first names it and dropped at its
+# end. A Python reader of 1 kHz topics falls behind the sim on a busy machine, and one more than
+# its depth behind loses the oldest messages: readers shared by the whole module had built up
+# such a backlog by the later tests.
+STREAMS = {'clock': (Clock, '/clock'), 'joints': (JointState, '/joint_states'),
+           'state': (RobotState, '/asim/robot_state')}
+
+
+class Readers(dict):
+    """A test's view of the sim: 'push' is the module's reader of /asim/push_event (every event,
+    earlier ones included); the STREAMS from the moment the test first names them."""
+
+    def __init__(self, probe, pushes: list):
+        super().__init__(push=pushes)
+        self.probe, self.subscriptions = probe, []
+
+    def __missing__(self, key):
+        msg_type, topic = STREAMS[key]
+        got = self[key] = []
+        qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        self.subscriptions.append(self.probe.node.create_subscription(msg_type, topic, got.append, qos))
+        self.probe.spin_until(lambda: got, 10, f'a first message on {topic}')
+        return got
+
+    def close(self):
+        for subscription in self.subscriptions:
+            self.probe.node.destroy_subscription(subscription)
+
+
 @pytest.fixture(scope='module')
-def standing(module_graphs):
+def standing_graph(module_graphs):
     """A realtime sim with no controller, from the exact nominal posture (an unstable
     equilibrium that holds until something disturbs it)."""
     graph, probe = module_graphs.start('--only', 'sim', '--set', 'all.friction=1.0')
-    topics = {
-        'clock': probe.record(Clock, '/clock', depth=10),
-        'joints': probe.record(JointState, '/joint_states', depth=5000),
-        'state': probe.record(RobotState, '/asim/robot_state', depth=5000),
-        'push': probe.record(PushEvent, '/asim/push_event', depth=10),
-    }
-    probe.spin_until(lambda: len(topics['state']) > 50, 60, 'the first robot states')
-    return graph, probe, topics
+    pushes = probe.record(PushEvent, '/asim/push_event', depth=10)
+    probe.spin_until(lambda: probe.node.count_publishers('/asim/push_event') > 0, 60, 'the sim')
+    return graph, probe, pushes
+
+
+@pytest.fixture
+def standing(standing_graph):
+    graph, probe, pushes = standing_graph
+    topics = Readers(probe, pushes)
+    yield graph, probe, topics
+    topics.close()
 
 
 def test_clock_advances_and_joint_states_every_control_period(standing):
     graph, probe, topics = standing
-    start = len(topics['joints'])
-    probe.spin_until(lambda: len(topics['joints']) > start + 500, 30, '500 joint states')
-    clocks = [ns_from_stamp(c.clock) for c in topics['clock']]
+    clock = topics['clock']
+    probe.spin_until(lambda: len(topics['joints']) > 500, 30, '500 joint states')
+    clocks = [ns_from_stamp(c.clock) for c in clock]
     assert clocks[-1] > clocks[0]
-    stamps = np.array([stamp_ns(m) for m in topics['joints'][start:]])
+    stamps = np.array([stamp_ns(m) for m in topics['joints']])
     # Reliable transport: every control period appears exactly once, in order.
     assert np.all(np.diff(stamps) == PERIOD_NS), np.unique(np.diff(stamps))
     js = topics['joints'][-1]
@@ -117,15 +150,16 @@ def test_malformed_torque_is_dropped_never_applied(standing):
 
 def test_push_changes_momentum_by_impulse_plus_contact_and_gravity(standing):
     graph, probe, topics = standing
-    n0 = len(topics['state'])
+    states = topics['state']
+    pushes = len(topics['push'])
     response = probe.call(Push, '/asim/push', push_request(fx=40.0, pz=1.0, duration=0.1))
     assert response.accepted, response.message
-    probe.spin_until(lambda: len(topics['push']) >= 1, 10, 'the push event')
+    probe.spin_until(lambda: len(topics['push']) > pushes, 10, 'the push event')
     event = topics['push'][-1]
     start = ns_from_stamp(event.start)
     end = start + int(round(event.duration * 1e9))
-    probe.spin_until(lambda: stamp_ns(topics['state'][-1]) > end + 10 * PERIOD_NS, 10, 'the end of the push')
-    states = {stamp_ns(s): s for s in topics['state'][n0:]}
+    probe.spin_until(lambda: stamp_ns(states[-1]) > end + 10 * PERIOD_NS, 10, 'the end of the push')
+    states = {stamp_ns(s): s for s in states}
     window = [states[t] for t in range(start, end + PERIOD_NS, PERIOD_NS)]
     # The state at the start was published before the push was accepted.
     assert all(s.push_active for s in window[1:-1]) and not window[-1].push_active
@@ -162,11 +196,9 @@ def test_another_push_while_active_is_rejected(standing):
 
 def test_a_push_scheduled_ahead_starts_at_its_time(standing):
     graph, probe, topics = standing
-    probe.spin_until(lambda: topics['push'] or True, 1, 'the pushes so far')
-    if topics['push']:                  # let an earlier test's push end
-        last = topics['push'][-1]
-        end = stamp_ns(last) + int(last.duration * 1e9) + 2 * PERIOD_NS
-        probe.spin_until(lambda: stamp_ns(topics['state'][-1]) > end, 10, 'the last push to end')
+    # The state reader starts after every earlier test's push was accepted: an inactive state
+    # in it comes after they ended.
+    probe.spin_until(lambda: not topics['state'][-1].push_active, 10, 'an earlier push to end')
     before = len(topics['push'])
     for lead in (0.5, 2.0, 8.0):
         # The newest state the probe has may lag the sim (by over a second on a busy machine,
