@@ -17,9 +17,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-from asim_ros import intra_process
 from asim_ros.graph import NODES
-from asim_ros.node_main import run_nodes
 
 
 # The classes of the graph's nodes that can share a process (the recorder and the markers node
@@ -63,9 +61,17 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     try:
         specs = [(load(target), args) for target, args in parse(argv)]
+        # rclpy and the nodes' modules (scipy, pinocchio, MuJoCo) take seconds to import, and a
+        # graph that stops meanwhile (another node refused its parameters) would bury its cause
+        # under a traceback of the import: they are imported here, where the interrupt is caught.
+        from asim_ros import intra_process
+        from asim_ros.node_main import run_nodes
     except UsageError as exc:
         print(f'container: {exc}', file=sys.stderr)
         raise SystemExit(2)
+    except KeyboardInterrupt:
+        print('container: interrupted while loading its nodes', file=sys.stderr)
+        raise SystemExit(130)
     print(f'[container] {intra_process.enable()}', file=sys.stderr, flush=True)
     factories = [lambda cls=cls, args=args: cls(cli_args=args) for cls, args in specs]
     run_nodes(factories, 'container', args=[sys.argv[0]])

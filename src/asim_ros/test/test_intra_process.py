@@ -99,3 +99,17 @@ def test_a_profile_file_of_the_users_own_is_left_in_place():
     note = intra_process.enable(environ)
     assert 'off' in note and environ['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/somewhere/profiles.xml'
     assert not intra_process.enabled()
+
+
+def test_a_container_interrupted_while_loading_its_nodes_says_so_in_one_line():
+    # The interrupt comes while the interpreter starts or the nodes' modules load (a second or
+    # more here); either way no traceback of the import may reach the graph's log.
+    import signal
+    import time
+    container = subprocess.Popen([sys.executable, '-m', 'asim_ros.container', '--node', 'asim_wbc.wbc_node:WbcNode'],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(0.3)
+    container.send_signal(signal.SIGINT)
+    _, err = container.communicate(timeout=60)
+    assert 'Traceback' not in err, err
+    assert container.returncode in (130, -signal.SIGINT), (container.returncode, err)
