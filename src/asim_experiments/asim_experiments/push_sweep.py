@@ -333,6 +333,7 @@ def in_parallel(worker, jobs: list[tuple], started: float) -> dict:
         print(f'[{time.monotonic() - started:6.0f} s] {line}', flush=True)
 
     results, pending = {}, set(range(len(jobs)))
+    reported = set()        # workers that sent their result or error: done, on their way out
     failed = True
     try:
         for p in procs:
@@ -350,7 +351,9 @@ def in_parallel(worker, jobs: list[tuple], started: float) -> dict:
                 continue
             if kind == 'line':
                 show(payload)
-            elif kind == 'result':
+                continue
+            reported.add(i)
+            if kind == 'result':
                 results.update(payload)
                 pending.discard(i)
             else:
@@ -358,16 +361,18 @@ def in_parallel(worker, jobs: list[tuple], started: float) -> dict:
                 raise RuntimeError(message if name == 'RuntimeError' else f'the {jobs[i][0]} worker failed:\n{trace}')
         failed = False
     finally:
-        _stop_workers(procs, queue, show, terminate=failed)
+        _stop_workers(procs, queue, show, terminate=failed, spare=reported)
     return results
 
 
-def _stop_workers(procs, queue, show, terminate: bool):
+def _stop_workers(procs, queue, show, terminate: bool, spare=frozenset()):
     # With `terminate`, SIGTERM to those still running (a KeyboardInterrupt in them that stops
     # their graphs); SIGKILL to any left after WORKER_STOP_TIMEOUT. The queue is read meanwhile: a
-    # process that still has data for it cannot exit until that is read.
-    for p in procs:
-        if terminate and p.is_alive():
+    # process that still has data for it cannot exit until that is read. A worker in `spare` has
+    # sent its last message and is exiting: a SIGTERM then could break into its queue's
+    # hand-over (the feeder thread left waiting, and the process with it, until the SIGKILL).
+    for i, p in enumerate(procs):
+        if terminate and i not in spare and p.is_alive():
             p.terminate()
     deadline = time.monotonic() + WORKER_STOP_TIMEOUT
     while any(p.is_alive() for p in procs) and time.monotonic() < deadline:
