@@ -110,8 +110,11 @@ def test_a_container_interrupted_while_loading_its_nodes_says_so_in_one_line(tmp
     (tmp_path / 'slow_node.py').write_text(
         f'import pathlib, time\npathlib.Path({str(loading)!r}).touch()\ntime.sleep(60)\nclass Node: pass\n')
     env = dict(os.environ, PYTHONPATH=f'{tmp_path}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
+    # preexec_fn: a test run started in the background ignores SIGINT, and its children with it
+    # (under the launcher, which handles SIGINT itself, the container starts with its default).
     container = subprocess.Popen([sys.executable, '-m', 'asim_ros.container', '--node', 'slow_node:Node'],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                                 preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     while not loading.exists() and time.monotonic() < deadline and container.poll() is None:
         time.sleep(0.05)
