@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from asim_msgs.msg import JointTorque, PushEvent, RobotState
 from asim_msgs.srv import Push
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -47,19 +46,17 @@ class Readers(dict):
 
     def __init__(self, probe, pushes: list):
         super().__init__(push=pushes)
-        self.probe, self.subscriptions = probe, []
+        self.probe = probe
 
     def __missing__(self, key):
         msg_type, topic = STREAMS[key]
-        got = self[key] = []
-        qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-        self.subscriptions.append(self.probe.node.create_subscription(msg_type, topic, got.append, qos))
+        got = self[key] = self.probe.record(msg_type, topic, depth=5000, history=False)
         self.probe.spin_until(lambda: got, 10, f'a first message on {topic}')
         return got
 
     def close(self):
-        for subscription in self.subscriptions:
-            self.probe.node.destroy_subscription(subscription)
+        for key in self.keys() & STREAMS.keys():
+            self.probe.stop_recording(STREAMS[key][1])
 
 
 @pytest.fixture(scope='module')

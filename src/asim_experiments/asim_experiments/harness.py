@@ -129,14 +129,20 @@ class Probe:
         self.call_executor = SingleThreadedExecutor(context=self.context)
         self.call_executor.add_node(self.caller)
         self.received: dict[str, list] = {}
+        self._readers: dict[str, object] = {}
 
     def record(self, msg_type, topic: str, depth: int = 1000, history: bool = True):
         """Keeps every message of `topic`. With `history` the reader is transient local, like
         the graph's publishers: what they sent before the probe matched them still arrives."""
         self.received[topic] = []
         qos = history_qos(depth) if history else QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(msg_type, topic, self.received[topic].append, qos)
+        self._readers[topic] = self.node.create_subscription(msg_type, topic, self.received[topic].append, qos)
         return self.received[topic]
+
+    def stop_recording(self, topic: str):
+        """Drops the reader `record` made for `topic` (what it received stays with the caller)."""
+        self.node.destroy_subscription(self._readers.pop(topic))
+        self.received.pop(topic, None)
 
     def announce(self, msg_type, topic: str):
         """Subscribes `topic` at the least cost, so that this probe counts as its subscriber (what
