@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import subprocess
 
 import numpy as np
@@ -11,10 +12,9 @@ from asim_msgs.msg import JointTorque, PushEvent, RobotState
 from asim_msgs.srv import Push
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 
 from asim_description import robot
-from asim_experiments.harness import ROOT
+from asim_experiments.harness import ROOT, Probe, unique_domain_id
 from asim_ros.messages import ns_from_stamp, stamp_ns
 
 PERIOD_NS = 1_000_000
@@ -183,6 +183,28 @@ def test_push_script_reports_the_answer(standing):
     probe.spin_until(lambda: not topics['state'][-1].push_active, 10, 'the scripted push to end')
 
 
+def test_push_script_interrupted_while_waiting_says_so(tmp_path):
+    # No graph on this domain: the script waits for /asim/push until it is interrupted.
+    domain = unique_domain_id()
+    probe = Probe(domain)
+    proc = subprocess.Popen([str(ROOT / 'scripts' / 'push.sh'), '--timeout', '60'],
+                            env=dict(os.environ, ROS_DOMAIN_ID=str(domain)), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            # a test run in the background ignores SIGINT, and so would its children
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        probe.spin_until(lambda: 'asim_push_client' in probe.node.get_node_names(), 60,
+                         'the push client to wait for the service')
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+        proc.wait()
+        probe.close()
+    assert proc.returncode == 130, out + err
+    assert 'interrupted' in err and 'Traceback' not in err, err
+
+
 def test_another_push_while_active_is_rejected(standing):
     graph, probe, topics = standing
     first = probe.call(Push, '/asim/push', push_request(fx=1.0, duration=2.0))
@@ -227,8 +249,11 @@ def test_zero_torque_falls_then_reset_restores_initial_state(standing):
     probe.spin_until(lambda: topics['state'][-1].fallen, 15, 'the robot to fall with zero torque')
     assert topics['state'][-1].fallen_reason
     episode = topics['state'][-1].episode
-    response = probe.call(Trigger, '/asim/reset', Trigger.Request())
-    assert response.success
+    env = dict(os.environ, ROS_DOMAIN_ID=str(graph.domain_id))
+    reset = subprocess.run([str(ROOT / 'scripts' / 'push.sh'), '--reset'], env=env, capture_output=True,
+                           text=True, timeout=60)
+    assert reset.returncode == 0 and reset.stdout.startswith('reset:'), reset.stdout + reset.stderr
+    assert f'episode {episode + 1}' in reset.stdout
     probe.spin_until(lambda: topics['state'][-1].episode == episode + 1, 10, 'the reset')
     reset_state = next(s for s in topics['state'] if s.episode == episode + 1)
     assert np.allclose(reset_state.joint_position, robot.NOMINAL_POSTURE)

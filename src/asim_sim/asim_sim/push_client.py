@@ -1,5 +1,6 @@
 """Command-line client of /asim/push (and /asim/reset): what `ros2 service call` would do, except
-that before it pushes it makes sure that the service's answers reach it (`answers_reach_us`)."""
+that before it pushes or resets it makes sure that the sim's answers reach it (`answers_reach_us`),
+and that a reset whose answer is lost anyway is looked for on /asim/robot_state."""
 from __future__ import annotations
 
 import argparse
@@ -7,12 +8,17 @@ import sys
 import time
 
 import rclpy
+from asim_msgs.msg import RobotState
 from asim_msgs.srv import Push
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
-from asim_ros.topics import PUSH_PROBE_BODY, PUSH_SERVICE, RESET_SERVICE
+from asim_ros.topics import PUSH_PROBE_BODY, PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE
 
 # s one probe of /asim/push waits for its answer before the next is sent
 PROBE_WAIT_S = 1.0
+# s a reset whose answer was lost is looked for on /asim/robot_state (it takes effect on the
+# next replanning instant, 10 ms of simulation time after the request)
+RESET_SEEN_WAIT_S = 2.0
 
 
 def parse(argv=None):
@@ -41,13 +47,6 @@ def answer(node, client, request, timeout):
         return future.result()
     client.remove_pending_request(future)
     return None
-
-
-def call(node, srv_type, name, request, timeout):
-    client = node.create_client(srv_type, name)
-    if not client.wait_for_service(timeout_sec=timeout):
-        return None
-    return answer(node, client, request, timeout)
 
 
 def answers_reach_us(node, client, timeout) -> bool:
@@ -83,18 +82,61 @@ def push(node, request, timeout) -> int:
     return 0 if response.accepted else 1
 
 
+class EpisodeWatch:
+    """The episode of the newest /asim/robot_state: how a client sees a reset take effect."""
+
+    def __init__(self, node):
+        self.episode = None
+        node.create_subscription(RobotState, ROBOT_STATE, self._take,
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+
+    def _take(self, state):
+        self.episode = state.episode
+
+    def wait(self, node, done, timeout) -> bool:
+        deadline = time.monotonic() + timeout
+        while not done() and (left := deadline - time.monotonic()) > 0.0:
+            rclpy.spin_once(node, timeout_sec=min(0.05, left))
+        return done()
+
+
+def reset(node, timeout) -> int:
+    # The reset client's answer reader is announced to the sim before the probe's, and DDS
+    # announces a participant's readers in order: once a probe of /asim/push is answered, the sim
+    # knows both. /asim/reset takes no argument that could make a harmless probe of its own.
+    client = node.create_client(Trigger, RESET_SERVICE)
+    probe_client = node.create_client(Push, PUSH_SERVICE)
+    watch = EpisodeWatch(node)
+    if not client.wait_for_service(timeout_sec=timeout):
+        print(f'no answer from /asim/reset within {timeout} s: is the graph running?')
+        return 2
+    if not (probe_client.wait_for_service(timeout_sec=timeout) and answers_reach_us(node, probe_client, timeout)):
+        print(f'/asim/reset is there, but none of the sim\'s answers reached this client within {timeout} s: '
+              f'nothing was reset')
+        return 2
+    watch.wait(node, lambda: watch.episode is not None, PROBE_WAIT_S)
+    before = watch.episode
+    response = answer(node, client, Trigger.Request(), timeout)
+    if response is not None:
+        print(('reset: ' if response.success else 'reset failed: ') + response.message)
+        return 0 if response.success else 1
+    # A second request would reset once more if the first one took effect: look for it instead.
+    if before is not None and watch.wait(node, lambda: watch.episode != before, RESET_SEEN_WAIT_S):
+        print(f'reset: its answer was lost, but /asim/robot_state shows the new episode {watch.episode}')
+        return 0
+    print(f'no answer from /asim/reset within {timeout} s of the request: the reset may have been applied '
+          f'(see the episode on /asim/robot_state)')
+    return 2
+
+
 def main(argv=None) -> int:
     args = parse(argv)
     rclpy.init()
-    node = rclpy.create_node('asim_push_client')
+    node = None
     try:
+        node = rclpy.create_node('asim_push_client')
         if args.reset:
-            response = call(node, Trigger, RESET_SERVICE, Trigger.Request(), args.timeout)
-            if response is None:
-                print(f'no answer from /asim/reset within {args.timeout} s: is the graph running?')
-                return 2
-            print(('reset: ' if response.success else 'reset failed: ') + response.message)
-            return 0 if response.success else 1
+            return reset(node, args.timeout)
         request = Push.Request()
         request.body = args.body
         request.force.x, request.force.y, request.force.z = args.fx, args.fy, args.fz
@@ -102,9 +144,14 @@ def main(argv=None) -> int:
         request.duration = args.duration
         request.start_time = args.at
         return push(node, request, args.timeout)
+    except KeyboardInterrupt:
+        # rclpy has shut its context down on the signal already (hence try_shutdown below).
+        print('push.sh: interrupted (a request it had sent may still take effect)', file=sys.stderr)
+        return 130
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
 
 
 if __name__ == '__main__':
