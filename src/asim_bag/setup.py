@@ -21,7 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'recorder = asim_bag.recorder_node:main',
+            'recorder = asim_ros.entry:recorder',  # imports asim_bag.recorder_node (see asim_ros.entry)
         ],
     },
 )

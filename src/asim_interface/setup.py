@@ -21,7 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'interface = asim_interface.interface_node:main',
+            'interface = asim_ros.entry:interface',  # imports asim_interface.interface_node (see asim_ros.entry)
         ],
     },
 )

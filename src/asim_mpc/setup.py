@@ -21,7 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'mpc = asim_mpc.mpc_node:main',
+            'mpc = asim_ros.entry:mpc',  # imports asim_mpc.mpc_node (see asim_ros.entry)
         ],
     },
 )

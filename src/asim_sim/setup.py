@@ -21,7 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'sim = asim_sim.sim_node:main',
+            'sim = asim_ros.entry:sim',  # imports asim_sim.sim_node (see asim_ros.entry)
         ],
     },
 )

@@ -21,7 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'markers = asim_viz.markers_node:main',
+            'markers = asim_ros.entry:markers',  # imports asim_viz.markers_node (see asim_ros.entry)
         ],
     },
 )

@@ -21,7 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'wbc = asim_wbc.wbc_node:main',
+            'wbc = asim_ros.entry:wbc',  # imports asim_wbc.wbc_node (see asim_ros.entry)
         ],
     },
 )

@@ -17,12 +17,13 @@ from __future__ import annotations
 import importlib
 import sys
 
+from asim_ros.entry import interrupted_while_loading
 from asim_ros.graph import NODES
 
 
 # The classes of the graph's nodes that can share a process (the recorder and the markers node
 # have mains of their own: they drain queues and poll on their own schedules).
-NODE_CLASSES = {name: node.node_class for name, node in NODES.items() if node.node_class}
+NODE_CLASSES = {name: node.component for name, node in NODES.items() if node.component}
 
 
 class UsageError(ValueError):
@@ -70,8 +71,7 @@ def main(argv=None):
         print(f'container: {exc}', file=sys.stderr)
         raise SystemExit(2)
     except KeyboardInterrupt:
-        print('container: interrupted while loading its nodes', file=sys.stderr)
-        raise SystemExit(130)
+        raise interrupted_while_loading('container', 'its nodes') from None
     print(f'[container] {intra_process.enable()}', file=sys.stderr, flush=True)
     factories = [lambda cls=cls, args=args: cls(cli_args=args) for cls, args in specs]
     run_nodes(factories, 'container', args=[sys.argv[0]])

@@ -15,26 +15,34 @@ ROBOT_CONFIG = ('asim_description', 'robot')
 @dataclass(frozen=True)
 class GraphNode:
     package: str
-    executable: str
-    node_class: str          # MODULE:CLASS, for the composed process ('' if it has a main of its own)
+    executable: str          # its console script, which runs `main` of `module` (asim_ros.entry)
+    module: str
+    node_class: str          # class in `module`, for the composed process ('' if it has a main of its own)
     role: str                # what the process asks of the OS (asim_ros.process)
     configs: tuple           # (package, file) of config/<file>.yaml, in the order they are passed
 
+    @property
+    def component(self) -> str:
+        """MODULE:CLASS, as the container loads it."""
+        return f'{self.module}:{self.node_class}' if self.node_class else ''
+
 
 NODES = {
-    'sim': GraphNode('asim_sim', 'sim', 'asim_sim.sim_node:SimNode', 'control',
+    'sim': GraphNode('asim_sim', 'sim', 'asim_sim.sim_node', 'SimNode', 'control',
                      (ROBOT_CONFIG, ('asim_sim', 'sim'))),
-    'mpc': GraphNode('asim_mpc', 'mpc', 'asim_mpc.mpc_node:MpcNode', 'planner',
+    'mpc': GraphNode('asim_mpc', 'mpc', 'asim_mpc.mpc_node', 'MpcNode', 'planner',
                      # the approximate-simulation design is shared by the interface and the MPC
                      (ROBOT_CONFIG, ('asim_interface', 'interface'), ('asim_mpc', 'mpc'))),
-    'interface': GraphNode('asim_interface', 'interface', 'asim_interface.interface_node:InterfaceNode',
+    'interface': GraphNode('asim_interface', 'interface', 'asim_interface.interface_node', 'InterfaceNode',
                            'control', (ROBOT_CONFIG, ('asim_interface', 'interface'))),
     # the contact-consistent anchor layer realises the same design's u_task
-    'wbc': GraphNode('asim_wbc', 'wbc', 'asim_wbc.wbc_node:WbcNode', 'control',
+    'wbc': GraphNode('asim_wbc', 'wbc', 'asim_wbc.wbc_node', 'WbcNode', 'control',
                      (ROBOT_CONFIG, ('asim_interface', 'interface'), ('asim_wbc', 'wbc'))),
     # The tools drain queues and poll on schedules of their own: each keeps its own process.
-    'markers': GraphNode('asim_viz', 'markers', '', 'background', (ROBOT_CONFIG, ('asim_viz', 'markers'))),
-    'recorder': GraphNode('asim_bag', 'recorder', '', 'background', (ROBOT_CONFIG, ('asim_bag', 'recorder'))),
+    'markers': GraphNode('asim_viz', 'markers', 'asim_viz.markers_node', '', 'background',
+                         (ROBOT_CONFIG, ('asim_viz', 'markers'))),
+    'recorder': GraphNode('asim_bag', 'recorder', 'asim_bag.recorder_node', '', 'background',
+                          (ROBOT_CONFIG, ('asim_bag', 'recorder'))),
 }
 
 # The graph of each framework: the standard one has no approximate-simulation interface.

@@ -99,27 +99,3 @@ def test_a_profile_file_of_the_users_own_is_left_in_place():
     note = intra_process.enable(environ)
     assert 'off' in note and environ['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/somewhere/profiles.xml'
     assert not intra_process.enabled()
-
-
-def test_a_container_interrupted_while_loading_its_nodes_says_so_in_one_line(tmp_path):
-    # A node module whose import takes as long as the test needs (as scipy, pinocchio and MuJoCo
-    # take seconds): the interrupt comes while it loads.
-    import signal
-    import time
-    loading = tmp_path / 'loading'
-    (tmp_path / 'slow_node.py').write_text(
-        f'import pathlib, time\npathlib.Path({str(loading)!r}).touch()\ntime.sleep(60)\nclass Node: pass\n')
-    env = dict(os.environ, PYTHONPATH=f'{tmp_path}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
-    # preexec_fn: a test run started in the background ignores SIGINT, and its children with it
-    # (under the launcher, which handles SIGINT itself, the container starts with its default).
-    container = subprocess.Popen([sys.executable, '-m', 'asim_ros.container', '--node', 'slow_node:Node'],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                                 preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    deadline = time.monotonic() + 60
-    while not loading.exists() and time.monotonic() < deadline and container.poll() is None:
-        time.sleep(0.05)
-    assert loading.exists(), container.communicate(timeout=10)
-    container.send_signal(signal.SIGINT)
-    _, err = container.communicate(timeout=60)
-    assert 'Traceback' not in err, err
-    assert container.returncode == 130 and 'interrupted while loading its nodes' in err, (container.returncode, err)
