@@ -64,7 +64,7 @@ from rclpy.signals import SignalHandlerOptions
 from asim_bag import bag, gaps as recording_gaps
 from asim_ros import topics as names
 from asim_ros.diagnostics import OK, WARN, Diagnostics
-from asim_ros.params import declare
+from asim_ros.params import ParameterError, declare
 from asim_ros.process import prepare
 
 _POLICY_NAMES = {
@@ -413,6 +413,9 @@ def main(args=None) -> int:
                         f'{", ".join(sorted(gaps))}: deepen those publishers\' history '
                         f'(KEEP_LAST depth) or lighten the machine')
         print(f'recorder: closed {writer.bag_path} ({total} messages)', flush=True)
+    except ParameterError as exc:
+        print(f'recorder: {exc}', flush=True)
+        code = 2
     except (ValueError, FileExistsError, bag.MessageDefinitionError, OSError) as exc:
         log.error(f'recorder: {exc}')
         print(f'recorder: error: {exc}', file=sys.stderr, flush=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.parameter import Parameter
 
 
@@ -45,10 +46,15 @@ def declare(node, name: str, kind, description: str = '', check=None, why: str =
             node.declare_parameter(name, _TYPES[kind], descriptor)
     except Exception as exc:  # noqa: BLE001 - rclpy raises several types for a bad override
         raise ParameterError(f'parameter {full}: {exc}') from exc
-    param = node.get_parameter(name)
+    missing = ParameterError(f'parameter {full} is not set (pass the package config with --params-file, '
+                             f'as scripts/run.sh does)')
+    try:
+        param = node.get_parameter(name)
+    except ParameterUninitializedException:
+        # a statically typed parameter declared without a value, and none was given
+        raise missing from None
     if param.type_ == Parameter.Type.NOT_SET:
-        raise ParameterError(f'parameter {full} is not set '
-                             f'(pass the package config with --params-file)')
+        raise missing
     value = param.value
     if kind is float:
         if param.type_ not in _NUMERIC:

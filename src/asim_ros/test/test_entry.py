@@ -64,3 +64,22 @@ def test_each_nodes_console_script_runs_its_module_through_the_entry(name, monke
     monkeypatch.setattr(entry, 'run_main', lambda module_name, who, args=None: ran.append((module_name, who)))
     scripts[0].load()()
     assert ran == [(node.module, name)]
+
+
+def test_each_node_started_without_its_parameter_files_exits_2_naming_a_parameter():
+    # as `ros2 run asim_mpc mpc` would start it; all at once, each importing its module meanwhile
+    env = dict(os.environ, ROS_DOMAIN_ID=str(200 + os.getpid() % 30), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    procs = {name: subprocess.Popen([sys.executable, '-c', f'import sys; from asim_ros import entry; '
+                                     f'sys.exit(entry.{node.executable}())'],
+                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+             for name, node in NODES.items()}
+    try:
+        outputs = {name: proc.communicate(timeout=120)[0] for name, proc in procs.items()}
+    finally:
+        for proc in procs.values():
+            proc.kill()
+            proc.wait()
+    for name, proc in procs.items():
+        assert proc.returncode == 2, (name, outputs[name])
+        assert f'parameter {name}.' in outputs[name] and 'is not set' in outputs[name], outputs[name]
+        assert 'Traceback' not in outputs[name], outputs[name]
