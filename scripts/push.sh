@@ -4,7 +4,8 @@
 #                       [--network localhost|subnet] [--peer ADDR] [--transport default|udp]
 #   e.g. scripts/push.sh --body link3 --fx 40 --pz 1.0 --duration 0.1
 #   The network options are run.sh's: from another host, those of the graph (docs/multihost.md).
-# Exit status: 0 accepted, 1 rejected, 2 no service. Uses $ROS_DOMAIN_ID like run.sh.
+# Exit status: 0 accepted (--reset: done), 1 rejected, 2 no service or no answer, 130 interrupted.
+# Uses $ROS_DOMAIN_ID like run.sh.
 set -euo pipefail
 ASIM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ASIM_ROOT/scripts/setup.sh"
