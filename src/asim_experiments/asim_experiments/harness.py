@@ -18,8 +18,11 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from asim_msgs.srv import Push
 from asim_ros.launch import log_excerpt
 from asim_ros.messages import history_qos
+from asim_ros.services import answer, answers_reach_us
+from asim_ros.topics import PUSH_SERVICE
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[3]))
 _domains = itertools.count()
@@ -130,6 +133,8 @@ class Probe:
         self.call_executor.add_node(self.caller)
         self.received: dict[str, list] = {}
         self._readers: dict[str, object] = {}
+        self._clients: dict[tuple, object] = {}     # (type, service): its client, in the order made
+        self._confirmed = 0                         # how many of them are known to get their answers
 
     def record(self, msg_type, topic: str, depth: int = 1000, history: bool = True):
         """Keeps every message of `topic`. With `history` the reader is transient local, like
@@ -164,12 +169,35 @@ class Probe:
             raise AssertionError(f'timed out after {timeout} s waiting for {what}')
 
     def call(self, srv_type, name: str, request, timeout: float = 10.0):
-        client = self.caller.create_client(srv_type, name)
+        """The answer of the sim's service `name` to `request`. Each service keeps one client,
+        confirmed before its first request to get its answers (asim_ros.services): a client
+        made anew for every call had its answer lost once in a while on a busy machine."""
+        key = (srv_type, name)
+        if key not in self._clients:
+            self._clients[key] = self.caller.create_client(srv_type, name)
+        client = self._clients[key]
         self.spin_until(lambda: client.service_is_ready(), timeout, f'service {name}', self.call_executor)
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout, f'answer from {name}', self.call_executor)
-        self.caller.destroy_client(client)
-        return future.result()
+        if list(self._clients).index(key) >= self._confirmed:
+            self._confirm_clients(timeout)
+        response = answer(client, request, timeout, self._spin_calls)
+        if response is None:
+            raise AssertionError(f'timed out after {timeout} s waiting for the answer from {name}')
+        return response
+
+    def _spin_calls(self, seconds: float):
+        self.call_executor.spin_once(timeout_sec=seconds)
+
+    def _confirm_clients(self, timeout: float):
+        # from a client of /asim/push announced after every client so far
+        probe = self.caller.create_client(Push, PUSH_SERVICE)
+        try:
+            self.spin_until(lambda: probe.service_is_ready(), timeout, f'service {PUSH_SERVICE}', self.call_executor)
+            known = len(self._clients)
+            if not answers_reach_us(probe, timeout, self._spin_calls):
+                raise AssertionError(f'no answer from {PUSH_SERVICE} reached the probe within {timeout} s')
+            self._confirmed = known
+        finally:
+            self.caller.destroy_client(probe)
 
     def close(self):
         self.executor.shutdown()

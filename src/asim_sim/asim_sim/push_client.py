@@ -12,10 +12,8 @@ from asim_msgs.msg import RobotState
 from asim_msgs.srv import Push
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
-from asim_ros.topics import PUSH_PROBE_BODY, PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE
-
-# s one probe of /asim/push waits for its answer before the next is sent
-PROBE_WAIT_S = 1.0
+from asim_ros.services import PROBE_WAIT_S, answer, answers_reach_us
+from asim_ros.topics import PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE
 # s a reset whose answer was lost is looked for on /asim/robot_state (it takes effect on the
 # next replanning instant, 10 ms of simulation time after the request)
 RESET_SEEN_WAIT_S = 2.0
@@ -39,29 +37,8 @@ def parse(argv=None):
     return p.parse_args(argv)
 
 
-def answer(node, client, request, timeout):
-    """The service's answer to `request`, or None when none came within `timeout` s."""
-    future = client.call_async(request)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-    if future.done():
-        return future.result()
-    client.remove_pending_request(future)
-    return None
-
-
-def answers_reach_us(node, client, timeout) -> bool:
-    """Probe /asim/push (a request that pushes nothing) until one probe is answered.
-
-    The service being there says only that its server reads our requests; its answers travel on a
-    topic that DDS matches on its own, and the server gives up on an answer after 100 ms. A probe
-    whose answer is lost does no harm, so it is sent again; once one is answered, so is the push."""
-    deadline = time.monotonic() + timeout
-    probe = Push.Request()
-    probe.body = PUSH_PROBE_BODY
-    while (left := deadline - time.monotonic()) > 0.0:
-        if answer(node, client, probe, min(PROBE_WAIT_S, left)) is not None:
-            return True
-    return False
+def spinner(node):
+    return lambda seconds: rclpy.spin_once(node, timeout_sec=seconds)
 
 
 def push(node, request, timeout) -> int:
@@ -69,11 +46,11 @@ def push(node, request, timeout) -> int:
     if not client.wait_for_service(timeout_sec=timeout):
         print(f'no answer from /asim/push within {timeout} s: is the graph running?')
         return 2
-    if not answers_reach_us(node, client, timeout):
+    if not answers_reach_us(client, timeout, spinner(node)):
         print(f'/asim/push is there, but none of its answers reached this client within {timeout} s: '
               f'nothing was pushed')
         return 2
-    response = answer(node, client, request, timeout)
+    response = answer(client, request, timeout, spinner(node))
     if response is None:
         print(f'no answer from /asim/push within {timeout} s of the request: the push may have been '
               f'applied (see /asim/push_event)')
@@ -101,22 +78,22 @@ class EpisodeWatch:
 
 
 def reset(node, timeout) -> int:
-    # The reset client's answer reader is announced to the sim before the probe's, and DDS
-    # announces a participant's readers in order: once a probe of /asim/push is answered, the sim
-    # knows both. /asim/reset takes no argument that could make a harmless probe of its own.
+    # Probed from a client created after it (asim_ros.services): /asim/reset takes no argument
+    # that could make a harmless probe of its own.
     client = node.create_client(Trigger, RESET_SERVICE)
     probe_client = node.create_client(Push, PUSH_SERVICE)
     watch = EpisodeWatch(node)
     if not client.wait_for_service(timeout_sec=timeout):
         print(f'no answer from /asim/reset within {timeout} s: is the graph running?')
         return 2
-    if not (probe_client.wait_for_service(timeout_sec=timeout) and answers_reach_us(node, probe_client, timeout)):
+    if not (probe_client.wait_for_service(timeout_sec=timeout)
+            and answers_reach_us(probe_client, timeout, spinner(node))):
         print(f'/asim/reset is there, but none of the sim\'s answers reached this client within {timeout} s: '
               f'nothing was reset')
         return 2
     watch.wait(node, lambda: watch.episode is not None, PROBE_WAIT_S)
     before = watch.episode
-    response = answer(node, client, Trigger.Request(), timeout)
+    response = answer(client, Trigger.Request(), timeout, spinner(node))
     if response is not None:
         print(('reset: ' if response.success else 'reset failed: ') + response.message)
         return 0 if response.success else 1
