@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
-from pathlib import Path
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
+from asim_experiments.harness import ROOT
 
 
 def test_bench_of_the_controllers_alone_writes_its_figures(tmp_path):

@@ -3,7 +3,6 @@ modes, the certificate on recorded data, and push recovery."""
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
@@ -16,8 +15,9 @@ from asim_interface.template import capture_impulse_limit
 from asim_sim.balance import RecoveryCriteria
 from asim_ros import topics
 from asim_ros.messages import PUBLISH_QOS, ns_from_stamp, stamp_ns
+from asim_experiments.harness import PROBE_NODE
 
-PROBE = f'test_probe_{os.getpid()}'
+PROBE = PROBE_NODE
 TEMPLATE, CONTACT = template_and_contact(yaml_parameters('sim')['friction'])
 
 

@@ -8,10 +8,8 @@ realising the interface (wbc.anchor_realisation: decay, the default, and interfa
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 from asim_msgs.msg import RobotState
@@ -27,9 +25,9 @@ from asim_ros.diagnostics import latest_statuses
 from asim_ros.messages import ns_from_stamp, stamp_ns
 from asim_sim.balance import RecoveryCriteria
 from asim_wbc.contact_consistent import REALISATIONS, STAGES
+from asim_experiments.harness import PROBE_NODE, ROOT
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
-PROBE = f'test_probe_{os.getpid()}'
+PROBE = PROBE_NODE
 ANCHOR = 'wbc.anchor=contact_consistent'
 DURATION = 7.0          # s of sim time
 PUSH_AT = 2.0           # s of sim time

@@ -8,7 +8,6 @@ import os
 import random
 import signal
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,14 +16,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from asim_experiments.harness import unique_domain_id
+from asim_experiments.harness import PROBE_NODE, ROOT, unique_domain_id
 from asim_ros.diagnostics import latest_statuses
 from asim_ros.messages import ns_from_stamp, stamp_from_ns, stamp_ns
 from asim_description.robot import ACTUATED_JOINTS
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 
-PROBE = f'test_probe_{os.getpid()}'
+PROBE = PROBE_NODE
 NODES = ('sim', 'mpc', 'interface', 'wbc')
 
 

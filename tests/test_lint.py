@@ -2,12 +2,11 @@
 on every Python file of the packages, the scripts and the tests."""
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
+from asim_experiments.harness import ROOT
 
 
 def test_flake8_is_clean_on_the_whole_tree():

@@ -14,8 +14,8 @@ import pytest
 
 from asim_experiments.procfs import alive
 from asim_experiments.push_sweep import in_parallel
+from asim_experiments.harness import ROOT
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 SWEEP = ROOT / 'scripts' / 'push_sweep.py'
 
 

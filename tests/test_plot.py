@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -15,8 +14,8 @@ from asim_msgs.msg import Certificate, JointTorque, MomentumRate, PushEvent, Rob
 
 from asim_bag import bag
 from asim_ros.config import yaml_parameters
+from asim_experiments.harness import ROOT
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 PLOT = ROOT / 'scripts' / 'plot.py'
 FIGURES = ['certificate.png', 'com_cop.png', 'momentum.png', 'torques.png']
 

@@ -3,14 +3,13 @@ sweep to a bracketed limit, and the outputs the issue names (JSON fields, table,
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from asim_experiments.harness import ROOT
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 SWEEP = ROOT / 'scripts' / 'push_sweep.py'
 FIELDS = {'body', 'point', 'direction', 'duration', 'proposed_max_impulse', 'standard_max_impulse',
           'j_lip', 'j_lip_at_point', 'resolution', 'max_foot_tilt_deg'}

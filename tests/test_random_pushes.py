@@ -3,7 +3,6 @@ process, with complete and consistent outputs; a graph that dies is an error wit
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,8 +11,8 @@ import pytest
 
 from asim_experiments.random_pushes import sample_pushes, wilson_interval
 from asim_description.robot import link_length
+from asim_experiments.harness import ROOT
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 SWEEP = ROOT / 'scripts' / 'push_sweep.py'
 PUSH_FIELDS = {'index', 'body', 'point', 'direction', 'duration', 'impulse', 'force', 'height', 'frameworks'}
 OUTCOME_FIELDS = {'fell', 'max_tilt_deg', 'recovered', 'why'}

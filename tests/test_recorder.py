@@ -17,8 +17,8 @@ import time
 from pathlib import Path
 
 import pytest
+from asim_experiments.harness import ROOT
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 RECORDER = ROOT / 'install' / 'asim_bag' / 'lib' / 'asim_bag' / 'recorder'
 RECORDER_YAML = ROOT / 'src' / 'asim_bag' / 'config' / 'recorder.yaml'
 REPLAY = ROOT / 'scripts' / 'replay.sh'

@@ -3,7 +3,6 @@ reader, and a replay of its states and plans that makes fresh controllers give t
 answers again."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +14,9 @@ from sensor_msgs.msg import JointState
 from asim_bag.bag import BagReader
 from asim_ros.messages import peek_stamp_ns, stamp_ns
 from rosbags_reader import decode_with_rosbags
+from asim_experiments.harness import PROBE_NODE
 
-PROBE = f'test_probe_{os.getpid()}'
+PROBE = PROBE_NODE
 PERIOD_NS = 1_000_000
 
 

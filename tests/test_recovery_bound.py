@@ -3,15 +3,12 @@ planned recovery keeps its constraints and recovers on the MuJoCo robot, bad opt
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
 
 from asim_experiments.recovery_bound import (AnchorModel, Push, RecoveryPlan, plan_recovery, planning_contact,  # noqa: E402
                                              replay, standing_torque)
@@ -21,6 +18,7 @@ from asim_description import robot  # noqa: E402
 from asim_sim.balance import RecoveryCriteria  # noqa: E402
 from asim_sim.simulation import BalancerSim, SimConfig  # noqa: E402
 from asim_ros.config import yaml_parameters  # noqa: E402
+from asim_experiments.harness import ROOT
 
 # The sim node's settings from config/sim.yaml; a test changes what it is about.
 SIM_CONFIG = SimConfig.from_parameters(yaml_parameters('sim'))

@@ -3,12 +3,11 @@ per framework at once; two colcon builds in one workspace break each other."""
 from __future__ import annotations
 
 import fcntl
-import os
 import select
 import subprocess
-from pathlib import Path
 
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
+from asim_experiments.harness import ROOT
+
 WAITING = 'another setup is running'
 
 

@@ -6,12 +6,10 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-from pathlib import Path
 from types import SimpleNamespace
 
 from asim_experiments import soak
-
-ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[1]))
+from asim_experiments.harness import ROOT
 
 
 def test_short_soak_reports_a_complete_bag_and_cleans_up(tmp_path):

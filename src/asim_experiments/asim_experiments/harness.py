@@ -25,6 +25,8 @@ from asim_ros.services import answer, answers_reach_us
 from asim_ros.topics import PUSH_SERVICE
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[3]))
+# The probe's node name: what a graph started with `--wait-for PROBE_NODE` waits for.
+PROBE_NODE = f'test_probe_{os.getpid()}'
 _domains = itertools.count()
 
 
@@ -120,7 +122,7 @@ class Probe:
     def __init__(self, domain_id: int):
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(f'test_probe_{os.getpid()}', context=self.context)
+        self.node = rclpy.create_node(PROBE_NODE, context=self.context)
         # The events executor takes a message in about a quarter of the default executor's time
         # (asim_ros.node_main): a probe reading two 1 kHz topics on a busy machine fell seconds
         # behind with the default one, and a reader more than its depth behind loses states.
@@ -128,7 +130,7 @@ class Probe:
         self.executor.add_node(self.node)
         # Its queue is first come, first served: an answer would wait behind every message
         # queued before it. Service calls go through a node and an executor of their own.
-        self.caller = rclpy.create_node(f'test_probe_caller_{os.getpid()}', context=self.context)
+        self.caller = rclpy.create_node(f'{PROBE_NODE}_caller', context=self.context)
         self.call_executor = SingleThreadedExecutor(context=self.context)
         self.call_executor.add_node(self.caller)
         self.received: dict[str, list] = {}

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing
-import os
 import signal
 import sys
 import tempfile
@@ -84,7 +83,7 @@ class Trials:
         from asim_msgs.msg import RobotState
 
         from asim_interface.robot_models import template_and_contact
-        from asim_experiments.harness import Graph, Probe
+        from asim_experiments.harness import PROBE_NODE, Graph, Probe
 
         self.framework = framework
         self.criteria = criteria
@@ -94,7 +93,7 @@ class Trials:
         extra = [x for s in sets for x in ('--set', s)]
         # Nothing is recorded or watched: no markers either (they would only cost CPU).
         self.graph = Graph(log_dir, '--framework', framework, '--mode', mode, '--no-record',
-                           '--no-markers', '--wait-for', f'test_probe_{os.getpid()}', *extra,
+                           '--no-markers', '--wait-for', PROBE_NODE, *extra,
                            domain_id=domain_id)
         self.probe = Probe(self.graph.domain_id)
         self.states = self.probe.record(RobotState, ROBOT_STATE, depth=2000)
