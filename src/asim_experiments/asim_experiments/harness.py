@@ -171,9 +171,9 @@ class Probe:
             raise AssertionError(f'timed out after {timeout} s waiting for {what}')
 
     def call(self, srv_type, name: str, request, timeout: float = 10.0):
-        """The answer of the sim's service `name` to `request`. Each service keeps one client,
-        confirmed before its first request to get its answers (asim_ros.services): a client
-        made anew for every call had its answer lost once in a while on a busy machine."""
+        """The answer of the sim's service `name` to `request`. A new client's first answers can
+        be lost (asim_ros.services), so each service keeps one client, confirmed before its
+        first request."""
         key = (srv_type, name)
         if key not in self._clients:
             self._clients[key] = self.caller.create_client(srv_type, name)

@@ -14,6 +14,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 from asim_ros.services import PROBE_WAIT_S, answer, answers_reach_us
 from asim_ros.topics import PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE
+
 # s a reset whose answer was lost is looked for on /asim/robot_state (it takes effect on the
 # next replanning instant, 10 ms of simulation time after the request)
 RESET_SEEN_WAIT_S = 2.0
