@@ -10,7 +10,6 @@ import itertools
 import os
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import rclpy
@@ -21,7 +20,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from asim_msgs.srv import Push
 from asim_ros.launch import log_excerpt
 from asim_ros.messages import history_qos
-from asim_ros.services import answer, answers_reach_us
+from asim_ros.services import answer, answers_reach_us, spin_until
 from asim_ros.topics import PUSH_SERVICE
 
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[3]))
@@ -136,7 +135,7 @@ class Probe:
         self.received: dict[str, list] = {}
         self._readers: dict[str, object] = {}
         self._clients: dict[tuple, object] = {}     # (type, service): its client, in the order made
-        self._confirmed = 0                         # how many of them are known to get their answers
+        self._confirmed: set[tuple] = set()         # those known to get their answers
 
     def record(self, msg_type, topic: str, depth: int = 1000, history: bool = True):
         """Keeps every message of `topic`. With `history` the reader is transient local, like
@@ -162,12 +161,7 @@ class Probe:
 
     def spin_until(self, predicate, timeout: float, what: str = 'condition', executor=None):
         executor = executor or self.executor
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return
-            executor.spin_once(timeout_sec=0.05)
-        if not predicate():
+        if not spin_until(predicate, timeout, lambda seconds: executor.spin_once(timeout_sec=seconds)):
             raise AssertionError(f'timed out after {timeout} s waiting for {what}')
 
     def call(self, srv_type, name: str, request, timeout: float = 10.0):
@@ -179,7 +173,7 @@ class Probe:
             self._clients[key] = self.caller.create_client(srv_type, name)
         client = self._clients[key]
         self.spin_until(lambda: client.service_is_ready(), timeout, f'service {name}', self.call_executor)
-        if list(self._clients).index(key) >= self._confirmed:
+        if key not in self._confirmed:
             self._confirm_clients(timeout)
         response = answer(client, request, timeout, self._spin_calls)
         if response is None:
@@ -194,7 +188,7 @@ class Probe:
         probe = self.caller.create_client(Push, PUSH_SERVICE)
         try:
             self.spin_until(lambda: probe.service_is_ready(), timeout, f'service {PUSH_SERVICE}', self.call_executor)
-            known = len(self._clients)
+            known = set(self._clients)
             if not answers_reach_us(probe, timeout, self._spin_calls):
                 raise AssertionError(f'no answer from {PUSH_SERVICE} reached the probe within {timeout} s')
             self._confirmed = known

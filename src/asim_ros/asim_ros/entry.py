@@ -37,25 +37,17 @@ def run(name: str, args=None):
     return run_main(NODES[name].module, name, args)
 
 
-def sim(args=None):
-    return run('sim', args)
+def _main_of(name: str):
+    def main(args=None):
+        return run(name, args)
+    main.__name__ = main.__qualname__ = name
+    return main
 
 
-def mpc(args=None):
-    return run('mpc', args)
-
-
-def interface(args=None):
-    return run('interface', args)
-
-
-def wbc(args=None):
-    return run('wbc', args)
-
-
-def markers(args=None):
-    return run('markers', args)
-
-
-def recorder(args=None):
-    return run('recorder', args)
+# One console script per node of the graph, named as its executable in asim_ros.graph.NODES.
+sim = _main_of('sim')
+mpc = _main_of('mpc')
+interface = _main_of('interface')
+wbc = _main_of('wbc')
+markers = _main_of('markers')
+recorder = _main_of('recorder')

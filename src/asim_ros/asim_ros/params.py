@@ -46,15 +46,13 @@ def declare(node, name: str, kind, description: str = '', check=None, why: str =
             node.declare_parameter(name, _TYPES[kind], descriptor)
     except Exception as exc:  # noqa: BLE001 - rclpy raises several types for a bad override
         raise ParameterError(f'parameter {full}: {exc}') from exc
-    missing = ParameterError(f'parameter {full} is not set (pass the package config with --params-file, '
-                             f'as scripts/run.sh does)')
     try:
         param = node.get_parameter(name)
     except ParameterUninitializedException:
-        # a statically typed parameter declared without a value, and none was given
-        raise missing from None
-    if param.type_ == Parameter.Type.NOT_SET:
-        raise missing
+        param = None        # a statically typed parameter declared without a value, and none given
+    if param is None or param.type_ == Parameter.Type.NOT_SET:
+        raise ParameterError(f'parameter {full} is not set (pass the package config with --params-file, '
+                             f'as scripts/run.sh does)')
     value = param.value
     if kind is float:
         if param.type_ not in _NUMERIC:

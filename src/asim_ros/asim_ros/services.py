@@ -28,14 +28,19 @@ def probe_request() -> Push.Request:
     return request
 
 
+def spin_until(done, timeout: float, spin_once) -> bool:
+    """Spin until `done()` or `timeout` s have passed; `done()` at the end."""
+    deadline = time.monotonic() + timeout
+    while not done() and (left := deadline - time.monotonic()) > 0.0:
+        spin_once(min(left, 0.05))
+    return done()
+
+
 def answer(client, request, timeout: float, spin_once):
     """The answer to `request` through `client`, or None when none came within `timeout` s.
     `spin_once(seconds)` spins whatever executes the client's node."""
     future = client.call_async(request)
-    deadline = time.monotonic() + timeout
-    while not future.done() and (left := deadline - time.monotonic()) > 0.0:
-        spin_once(min(left, 0.05))
-    if future.done():
+    if spin_until(future.done, timeout, spin_once):
         return future.result()
     client.remove_pending_request(future)
     return None

@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 import rclpy
 from asim_msgs.msg import RobotState
 from asim_msgs.srv import Push
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
-from asim_ros.services import PROBE_WAIT_S, answer, answers_reach_us
+from asim_ros.services import PROBE_WAIT_S, answer, answers_reach_us, spin_until
 from asim_ros.topics import PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE
 
 # s a reset whose answer was lost is looked for on /asim/robot_state (it takes effect on the
@@ -71,12 +70,6 @@ class EpisodeWatch:
     def _take(self, state):
         self.episode = state.episode
 
-    def wait(self, node, done, timeout) -> bool:
-        deadline = time.monotonic() + timeout
-        while not done() and (left := deadline - time.monotonic()) > 0.0:
-            rclpy.spin_once(node, timeout_sec=min(0.05, left))
-        return done()
-
 
 def reset(node, timeout) -> int:
     # Probed from a client created after it (asim_ros.services): /asim/reset takes no argument
@@ -92,14 +85,15 @@ def reset(node, timeout) -> int:
         print(f'/asim/reset is there, but none of the sim\'s answers reached this client within {timeout} s: '
               f'nothing was reset')
         return 2
-    watch.wait(node, lambda: watch.episode is not None, PROBE_WAIT_S)
+    spin_once = spinner(node)
+    spin_until(lambda: watch.episode is not None, PROBE_WAIT_S, spin_once)
     before = watch.episode
-    response = answer(client, Trigger.Request(), timeout, spinner(node))
+    response = answer(client, Trigger.Request(), timeout, spin_once)
     if response is not None:
         print(('reset: ' if response.success else 'reset failed: ') + response.message)
         return 0 if response.success else 1
     # A second request would reset once more if the first one took effect: look for it instead.
-    if before is not None and watch.wait(node, lambda: watch.episode != before, RESET_SEEN_WAIT_S):
+    if before is not None and spin_until(lambda: watch.episode != before, RESET_SEEN_WAIT_S, spin_once):
         print(f'reset: its answer was lost, but /asim/robot_state shows the new episode {watch.episode}')
         return 0
     print(f'no answer from /asim/reset within {timeout} s of the request: the reset may have been applied '
