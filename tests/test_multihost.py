@@ -167,7 +167,11 @@ def test_a_thin_link_leaves_control_on_time_and_the_recorder_says_it_fell_behind
     assert figures['recording_kB_per_s'] * 8 / 1000 > 4, 'the link was not thinner than the recording'
     assert thin['qdisc']['a']['drops'] > 0 or thin['qdisc']['a']['overlimits'] > 0
     assert thin['sim_late'] == 0                  # control on host A answered every step in time
-    assert thin['sim_rtf_min'] > 0.1, thin        # and kept stepping (0.77-0.91 on a quiet machine)
+    # and kept stepping: the mean real-time factor over the event and the second after it, not the
+    # lowest second. When the link returns, the control process's DDS sender thread resends the
+    # backlog and the loop can lose most of one second (docs/multihost.md); a loop held up for
+    # four of those five seconds would be below this floor.
+    assert thin['sim_rtf_mean'] > 0.35, thin
     assert not figures['fallen']
     # Its /diagnostics said so while it happened: behind, or nothing arriving at all.
     assert max(thin['recorder_behind_s_max'], thin['recorder_silent_s_max']) > 0.5, thin
