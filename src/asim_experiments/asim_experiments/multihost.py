@@ -615,8 +615,9 @@ def figures(run: SplitRun) -> dict:
                 item['sim_late'] = int(during[-1]['late']) - int(during[0]['late'])
                 # Each status's factor covers the second before it: the lowest one shows the worst
                 # second, the mean whether the loop kept real time over the event and the second after.
-                item['sim_rtf_min'] = min(float(s['rtf']) for s in during)
-                item['sim_rtf_mean'] = round(sum(float(s['rtf']) for s in during) / len(during), 4)
+                rtf = [float(s['rtf']) for s in during]
+                item['sim_rtf_min'] = min(rtf)
+                item['sim_rtf_mean'] = round(sum(rtf) / len(rtf), 4)
             delays = {}
             for m in BagReader(run.bag).messages(topics=[topics.JOINT_STATES, topics.ROBOT_STATE, topics.CLOCK,
                                                          topics.LIP_TRAJECTORY, topics.CERTIFICATE]):

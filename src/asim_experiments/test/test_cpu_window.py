@@ -45,9 +45,10 @@ def test_the_busiest_thread_is_the_one_that_worked():
     figures = window.ms_per_sim_second()
     # 0.4 s of CPU in 2 s of simulation: 200 ms per simulated second, most of it that thread's.
     # The kernel scales a process's and each thread's CPU time into clock ticks separately, so the
-    # thread may read up to a tick more than its process at each of the two marks.
-    two_ticks_ms = 2 * 1e3 / os.sysconf('SC_CLK_TCK')
-    assert 150 <= figures['loop_thread'] <= figures['control'] + two_ticks_ms / 2.0   # over the 2 s
+    # thread may read up to a tick more than its process at each of the two marks: two ticks over
+    # the 2 s of simulation, one tick per simulated second.
+    tick_ms = 1e3 / os.sysconf('SC_CLK_TCK')
+    assert 150 <= figures['loop_thread'] <= figures['control'] + tick_ms
     assert figures['total'] == figures['control']
 
 
