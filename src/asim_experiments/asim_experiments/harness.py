@@ -118,10 +118,12 @@ class Graph:
 class Probe:
     """A test-side node in the graph's domain that records topics and calls services."""
 
-    def __init__(self, domain_id: int):
+    def __init__(self, domain_id: int, name: str = PROBE_NODE):
+        """`name` is what `run.sh --wait-for` looks for; a second probe in the same domain needs
+        another one (two nodes of one name make every node's rosout complain)."""
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(PROBE_NODE, context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
         # The events executor takes a message in about a quarter of the default executor's time
         # (asim_ros.node_main): a probe reading two 1 kHz topics on a busy machine fell seconds
         # behind with the default one, and a reader more than its depth behind loses states.
@@ -129,7 +131,7 @@ class Probe:
         self.executor.add_node(self.node)
         # Its queue is first come, first served: an answer would wait behind every message
         # queued before it. Service calls go through a node and an executor of their own.
-        self.caller = rclpy.create_node(f'{PROBE_NODE}_caller', context=self.context)
+        self.caller = rclpy.create_node(f'{name}_caller', context=self.context)
         self.call_executor = SingleThreadedExecutor(context=self.context)
         self.call_executor.add_node(self.caller)
         self.received: dict[str, list] = {}

@@ -27,7 +27,7 @@ def test_an_announced_topic_counts_the_probe_as_a_subscriber_that_never_holds_a_
     from sensor_msgs.msg import JointState
 
     domain = harness.unique_domain_id()
-    probe, other = harness.Probe(domain), harness.Probe(domain)
+    probe, other = harness.Probe(domain), harness.Probe(domain, f'{harness.PROBE_NODE}_other')
     try:
         pub = other.node.create_publisher(JointState, '/joint_states', harness.history_qos(10))
         probe.announce(JointState, '/joint_states')
