@@ -3,7 +3,8 @@ through scripts/run.sh in lockstep and recorded: it balances and recovers a push
 state is reported on /asim/anchor and recorded, and the wbc's diagnostics count the stages; a
 push that sends the anchor out of its exact stage restarts the certified bound, with reason
 "contact", after each step it did not certify; the certificate on the bag; plot.py on the bag;
-a template change is refused in the graph; check_certificate.py refuses bad input. Both ways of
+a push beyond the capture point with the release is released, uncertified and recovered; a
+template change and an unknown release are refused in the graph; check_certificate.py refuses bad input. Both ways of
 realising the interface (wbc.anchor_realisation: decay, the default, and interface) are run."""
 from __future__ import annotations
 
@@ -95,8 +96,8 @@ def test_every_answered_state_is_reported_recorded_and_counted(run):
     assert set(states[:-1]) == set(torques) and len(torques) == round(DURATION * 1e9 / PERIOD_NS)
     for r in reports.values():
         assert r.stage in STAGES
-        assert r.certified == (r.exact or r.stage == 'decay')
-        assert r.exact <= (r.stage in ('exact', 'template', 'decay'))
+        assert r.certified == ((r.exact and r.stage != 'released') or r.stage == 'decay')
+        assert r.exact <= (r.stage in ('exact', 'template', 'decay', 'released'))
         assert not r.template_changed and r.u_lip_used == r.u_lip_plan   # the graph moves no template
         if r.exact:
             assert list(r.u_task) == pytest.approx(list(r.u_task_interface), abs=1e-6)
@@ -176,12 +177,67 @@ def test_plot_reads_the_bag_with_the_anchor_reports(run, tmp_path):
     assert summary['anchor']['exact_percent'] <= summary['anchor']['certified_percent']
 
 
+SOFT_HIP = ('all.design_moment_weight=0.1', 'all.design_state_weights=[25.0,25.0,4.0,1.0,1.0]')
+RELEASED_IMPULSE = 4.5  # N*s on the top of the trunk: the capture point leaves the sole for a while
+
+
+@pytest.fixture(scope='module')
+def released_run(module_graphs):
+    """A push beyond the capture point with wbc.anchor_release: capture_point (the softer design),
+    recorded: the messages of the bag by topic."""
+    bags = module_graphs.tmp_path / 'bags_released'
+    sets = [a for s in (ANCHOR, 'wbc.anchor_release=capture_point', *SOFT_HIP) for a in ('--set', s)]
+    graph, probe = module_graphs.start('--mode', 'lockstep', '--duration', str(DURATION), *sets,
+                                       '--bag-dir', str(bags), '--wait-for', PROBE)
+    probe.record(RobotState, topics.ROBOT_STATE, depth=10000)     # the sim waits for it
+    request = Push.Request(body='link3', force=Vector3(x=RELEASED_IMPULSE / PUSH_S), point=Point(z=1.0),
+                           duration=PUSH_S, start_time=PUSH_AT)
+    answer = probe.call(Push, topics.PUSH_SERVICE, request, timeout=60)
+    assert answer.accepted, answer.message
+    probe.spin_until(lambda: graph.proc.poll() is not None, 400, 'the run to end')
+    assert graph.proc.returncode == 0, graph.log()[-3000:]
+    found = sorted(bags.glob('*.mcap'))
+    assert len(found) == 1, found
+    recorded = {t: [] for t in (topics.ROBOT_STATE, topics.ANCHOR, topics.CERTIFICATE)}
+    report = series.read(found[0], {t: recorded[t].append for t in recorded})
+    assert not report.truncated and not report.undecodable, report
+    return recorded
+
+
+def test_a_push_beyond_the_capture_point_is_released_uncertified_and_recovered(released_run):
+    states = released_run[topics.ROBOT_STATE]
+    start, end = push_span(released_run)
+    reports = released_run[topics.ANCHOR]
+    released = sorted(stamp_ns(r) for r in reports if r.stage == 'released')
+    assert released, 'no step was released'
+    assert released[0] > start                         # standing still, nothing was released
+    assert not any(r.certified for r in reports if r.stage == 'released')
+    certificates = {stamp_ns(c): c for c in released_run[topics.CERTIFICATE]}
+    for t in released:
+        following = certificates.get(t + PERIOD_NS)
+        if following is not None:
+            assert ns_from_stamp(following.bound_start) == t + PERIOD_NS, t
+            assert following.restart_reason == 'contact', (t, following.restart_reason)
+    # Once the capture point is back over the sole the anchor's other stages answer again.
+    assert any(r.stage != 'released' and stamp_ns(r) > released[-1] for r in reports)
+    recovered, why = RecoveryCriteria().assess_states(states, end / 1e9, CONTACT.sole_centre, TEMPLATE.mass)
+    assert recovered, why
+
+
 @pytest.mark.parametrize('parameter', ['anchor_max_template_change', 'anchor_flywheel_torque_limit'])
 def test_a_template_change_is_refused_in_the_graph(graph_factory, parameter):
     graph, _ = graph_factory('--only', 'wbc', '--set', ANCHOR, '--set', f'wbc.{parameter}=0.1')
     assert graph.wait(60) == 2
     log = graph.log()
     assert f'wbc.{parameter}=0.1' in log and 'single-process loop' in log, log[-2000:]
+    assert 'Traceback' not in log
+
+
+def test_an_unknown_release_is_refused(graph_factory):
+    graph, _ = graph_factory('--only', 'wbc', '--set', ANCHOR, '--set', 'wbc.anchor_release=sometimes')
+    assert graph.wait(60) == 2
+    log = graph.log()
+    assert "unknown release 'sometimes'" in log and 'capture_point' in log, log[-2000:]
     assert 'Traceback' not in log
 
 

@@ -148,6 +148,14 @@ def template_on_plan(template: LipTemplate, knot_t, lip_x, lip_l_x, u_lip, t: fl
     return template.propagate_template(start, u, max(t - float(knot_t[i]), 0.0)), u
 
 
+def capture_point(template: LipTemplate, x_task) -> float:
+    """The pendulum's capture point x + l_x / (m omega) (m from the foot origin) at the state
+    x_task = [x, z, k, l_x, l_z] (Pratt et al., "Capture Point", 2006): the CoP held there brings
+    the LIP to rest over it; while it lies beyond the sole, no CoP on the sole can."""
+    s = np.asarray(x_task, dtype=float).reshape(STATE_DIM)
+    return float(s[IX] + s[ILX] / (template.mass * template.omega))
+
+
 def capture_impulse_limit(template: LipTemplate, half_length: float, com_offset: float = 0.0) -> float:
     """J_LIP = m * omega * (half sole length - |CoM offset from the support centre|), N*s: the
     largest impulse after which the LIP alone can still bring its capture point inside the sole."""

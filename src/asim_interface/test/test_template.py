@@ -86,6 +86,18 @@ def test_capture_impulse_at_height_keeps_the_angular_momentum_about_the_ground(t
         capture_impulse_at_height(template, 0.5, 0.0)
 
 
+def test_capture_point_is_where_the_cop_brings_the_pendulum_to_rest(template):
+    from asim_interface.template import capture_point
+    start = lip_state(0.05, 0.6, template.com_height)
+    xi = capture_point(template, start)
+    assert xi == pytest.approx(0.05 + 0.6 / (template.mass * template.omega))
+    rest = template.propagate_template(start, xi, 6.0)
+    assert rest[IX] == pytest.approx(xi, abs=1e-4) and abs(rest[ILX]) < 1e-3
+    # A CoP short of it leaves the pendulum moving on, faster and faster.
+    short = template.propagate_template(start, xi - 0.05, 6.0)
+    assert short[IX] > xi + 1.0 and short[ILX] > start[ILX]
+
+
 def test_flywheel_torque_propagates_exactly(template):
     # The LIP with a flywheel: B2 gains the flywheel's column, and propagation with a torque
     # held over dt is the exact zero-order hold of both inputs.

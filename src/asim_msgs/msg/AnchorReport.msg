@@ -4,10 +4,11 @@
 # false: the torque then neither realised the interface's u_task nor kept the simulation
 # function's decay, so the step from this state is outside the theory.
 std_msgs/Header header            # stamp: the /joint_states stamp the torque answers; frame_id: "foot"
-string stage                      # which stage answered: exact, template, decay, relaxed or fallback
-bool exact                        # the interface's u_task was realised
-bool certified                    # the step keeps the certificate: exact, or the decay stage's
-                                  # answer (V decays at the design's rate without u_task exact)
+string stage                      # which stage answered: exact, template, decay, relaxed, fallback or
+                                  # released (the capture point beyond the sole, wbc.anchor_release)
+bool exact                        # the interface's u_task was realised (on the fixed-foot model)
+bool certified                    # the step keeps the certificate: exact and not released, or the
+                                  # decay stage's answer (V decays at the design's rate without u_task exact)
 bool template_changed             # the template input used differs from the plan's
 bool saturated                    # a joint torque is at its limit
 float64[3] u_task                 # [k_dot N*m, l_x_dot N, l_z_dot N] the model realises under the torque

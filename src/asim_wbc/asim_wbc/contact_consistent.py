@@ -41,6 +41,18 @@ Each step, with `realisation` 'interface', in order of priority (lexicographic):
 4. fallback: no torque within the limits keeps the realised rate in the CWC; the plain feedback
    linearization's bounded least-squares compromise.
 
+With `release` 'capture_point', a step whose measured capture point (the LIP's, x + l_x / (m w);
+asim_interface.template.capture_point) lies beyond the sole is 'released': no CoP on the sole
+brings the template to rest from there, so by the template's own measure the flat sole cannot be
+kept, and holding the anchor to the flat-foot CWC only gives up the momentum rate it would need.
+The plain feedback linearization of u_task answers (within the torque limits); the sole may rock,
+which the fixed-foot model does not describe, so such a step is not certified. Each step decides
+anew, from the measured state alone (no memory, so nothing to reset between episodes): once the
+capture point is back over the sole the other stages answer again. With the decay realisation and
+the softer design it recovered more random pushes of 3-6 N*s under both criteria than without it
+(results/push_recovery.md); the default stays 'none' so that the plain anchor's committed figures
+keep their commands.
+
 With `realisation` 'decay' every step is first the compromise of stage 3 with one more row, the
 decay condition of the simulation function (a control-Lyapunov-function constraint, as in the
 CLF-QPs of Ames, Galloway, Sreenath and Grizzle, IEEE TAC 2014): with u = u_task + sigma the
@@ -68,16 +80,17 @@ import pinocchio as pin
 from asim_interface import cwc
 from asim_interface.cwc import ContactParams
 from asim_interface.design import InterfaceDesign, flywheel_column
-from asim_interface.template import IK, IX, IZ
+from asim_interface.template import IK, IX, IZ, capture_point
 from asim_description import robot
 
 from .feedback_linearization import FeedbackLinearization, fl_arguments
 from .qp_tracker import BOUND_BACKOFF
 
 ANCHORS = ('unconstrained', 'contact_consistent')
-STAGES = ('exact', 'template', 'decay', 'relaxed', 'fallback')
+STAGES = ('exact', 'template', 'decay', 'relaxed', 'fallback', 'released')
 SOLVERS = ('daqp', 'proxsuite', 'osqp')
 REALISATIONS = ('interface', 'decay')
+RELEASES = ('none', 'capture_point')
 
 # The margins of the contact the anchor keeps (m of sole at heel and toe; fraction of mu), the
 # largest change of the template CoP in one control period (m; the template CoP also keeps the
@@ -122,8 +135,8 @@ class AnchorResult:
     template_changed: u_lip_used or flywheel_used differs from the plan's; the template state
         must follow both (LipTemplate.propagate_template) for the certificate to hold.
     exact: u_task equals u_task_interface (the interface is realised).
-    certified: the step keeps the certificate: exact, or the decay stage's answer, under which
-        V still decays at the design's rate lam.
+    certified: the step keeps the certificate: exact on the flat foot (not released), or the
+        decay stage's answer, under which V still decays at the design's rate lam.
     stage: which of STAGES answered (module docstring).
     saturated: a torque is at its limit.
     cwc_margin: exact CWC margins of u_task on the whole sole (cwc.WRENCH_ROW_NAMES; >= 0 holds).
@@ -152,7 +165,8 @@ class AnchorResult:
     def restart_reason(self) -> str:
         """'' while the certificate holds (the template follows u_lip_used), else the reason
         for certificate.CertifiedBound to restart its bound: the contact did not let the
-        anchor realise the interface, nor keep V's decay."""
+        anchor realise the interface, nor keep V's decay, or the anchor released the flat-foot
+        contact (capture point beyond the sole)."""
         return '' if self.certified else 'contact'
 
 
@@ -177,6 +191,8 @@ class ContactConsistentAnchor:
     template: the LipTemplate of the design (the robot description's when omitted).
     realisation: 'interface' (stages exact, template, relaxed, fallback) or 'decay' (stages
         decay, relaxed, fallback; module docstring).
+    release: 'capture_point' releases the contact constraints while the measured capture point
+        is beyond the sole (module docstring); 'none' never does (RELEASES).
     solver: QP solver of stages 2 and 3 (SOLVERS; daqp unless measuring).
     """
 
@@ -187,6 +203,7 @@ class ContactConsistentAnchor:
                  flywheel_torque_limit: float, flywheel_momentum_limit: float,
                  flywheel_return_rate: float, momentum_cap: float,
                  momentum_cap_rate: float, solver: str, realisation: str = 'interface',
+                 release: str = 'none',
                  nominal_posture=robot.NOMINAL_POSTURE, joint_damping=None, template=None):
         self.fl = FeedbackLinearization(model, nominal_posture=nominal_posture,
                                         kp_posture=kp_posture, kd_posture=kd_posture,
@@ -246,6 +263,9 @@ class ContactConsistentAnchor:
         if realisation not in REALISATIONS:
             raise ValueError(f'unknown realisation {realisation!r}, expected one of {REALISATIONS}')
         self.realisation = realisation
+        if release not in RELEASES:
+            raise ValueError(f'unknown release {release!r}, expected one of {RELEASES}')
+        self.release = release
         # The decay stage's row on sigma: 2 e^T M B1 sigma <= e^T D e (InterfaceDesign.decay_matrix).
         self._decay_b = 2.0 * design.M @ design.B1
         self._decay_d = design.decay_matrix
@@ -279,7 +299,8 @@ class ContactConsistentAnchor:
                          momentum_cap=params['anchor_momentum_cap'],
                          momentum_cap_rate=params['anchor_momentum_cap_rate'],
                          solver=params['anchor_solver'],
-                         realisation=params['anchor_realisation'])
+                         realisation=params['anchor_realisation'],
+                         release=params['anchor_release'])
         return cls(design, contact, model, **{**arguments, **keywords})
 
     def compute(self, q, v, x_lip, u_lip: float) -> AnchorResult:
@@ -297,6 +318,12 @@ class ContactConsistentAnchor:
         k_lip = float(np.asarray(x_lip, dtype=float)[IK])
         fw_plan, fw_lo, fw_hi = self._flywheel_bounds(k_lip)
         u_plan = self.design.u_task(x_task, x_lip, [u_lip]) + self.r_fw * fw_plan
+        if self.release == 'capture_point' and not (
+                self.contact.x_heel <= capture_point(self.template, x_task) <= self.contact.x_toe):
+            # released: the plain feedback linearization (module docstring).
+            plain = fl.compute(q, v, u_plan)
+            return self._result(plain.tau, plain.q_ddot, x_task, A, a, u_plan, u_plan, u_lip,
+                                fw_plan, 0.0, 0.0, 'released', not np.any(plain.u_task_error), 0)
         p = fl.posture_acceleration(q, v)
         q_p, damped = fl.posture_projection(A, a, p, u_plan)
         a_u, b_u = self._rate_rows(x_task)
@@ -435,7 +462,7 @@ class ContactConsistentAnchor:
             u_task_planned=np.asarray(u_plan, dtype=float), u_lip_plan=u_lip,
             u_lip_used=u_lip + delta, flywheel_plan=fw_plan, flywheel_used=fw_plan + d_fw,
             template_changed=delta != 0.0 or d_fw != 0.0, exact=exact,
-            certified=exact or stage == 'decay', stage=stage,
+            certified=(exact and stage != 'released') or stage == 'decay', stage=stage,
             saturated=bool(np.any(np.abs(clipped) >= limit - 1e-2)), cwc_margin=margin,
             iterations=int(iterations))
 

@@ -23,7 +23,7 @@ from asim_ros.messages import PUBLISH_QOS, control_qos, finite, set_stamp, stamp
 from asim_ros.params import ParameterError, declare
 
 from .anchors import ANCHORS, count, stage_counts
-from .contact_consistent import REALISATIONS, SOLVERS
+from .contact_consistent import REALISATIONS, RELEASES, SOLVERS
 from .feedback_linearization import FeedbackLinearization
 
 
@@ -61,6 +61,8 @@ class ProposedController:
                       anchor_solver=declare(node, 'anchor_solver', str, 'QP solver: ' + ', '.join(SOLVERS)),
                       anchor_realisation=declare(node, 'anchor_realisation', str,
                                                  'realisation of the interface: ' + ', '.join(REALISATIONS)),
+                      anchor_release=declare(node, 'anchor_release', str,
+                                             'contact constraints released: ' + ', '.join(RELEASES)),
                       **{name: declare(node, name, float) for name in numbers})
         for name in ('anchor_max_template_change', 'anchor_flywheel_torque_limit'):
             if params[name] > 0:

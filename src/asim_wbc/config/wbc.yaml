@@ -31,6 +31,9 @@ wbc:
                                      # u_task within the cone and the torque limits in which V still decays
                                      # at lam (certified without the interface exact); interface, u_task
                                      # exactly where feasible, else that compromise without the decay
+    anchor_release: none             # contact_consistent: capture_point, the plain feedback linearization while
+                                     # the measured capture point is beyond the sole (no flat-sole recovery is
+                                     # left by the template's measure; those steps are not certified); none
     anchor_solver: daqp              # contact_consistent: QP solver (daqp, proxsuite, osqp)
     command_timeout: 0.05      # s of sim time; older commands are stale and the watchdog takes over
     watchdog_damping: 5.0      # N*m*s/rad, safe torque tau = -d * qdot while commands are stale

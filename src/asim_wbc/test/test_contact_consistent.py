@@ -12,7 +12,7 @@ from asim_interface import cwc
 from asim_interface.design import design_from_parameters
 from asim_interface.robot_models import template_and_contact
 from asim_ros.config import yaml_parameters
-from asim_interface.template import IX, IZ
+from asim_interface.template import IX, IZ, capture_point
 from asim_description import robot
 from asim_wbc.contact_consistent import STAGES, AnchorResult, ContactConsistentAnchor
 from asim_wbc.feedback_linearization import FeedbackLinearization
@@ -212,6 +212,8 @@ def test_parameters_are_checked(setup):
         ContactConsistentAnchor.from_parameters(WBC, design, contact, solver='none')
     with pytest.raises(ValueError):
         ContactConsistentAnchor.from_parameters(WBC, design, contact, realisation='none')
+    with pytest.raises(ValueError):
+        ContactConsistentAnchor.from_parameters(WBC, design, contact, release='always')
 
 
 def test_flywheel_template_realises_more_and_stays_honest(setup):
@@ -322,3 +324,36 @@ def test_decay_stage_certifies_the_calm_states(setup, decay_anchor):
     for q, v, x_lip, u_lip in _states(template, decay_anchor, 200, RNG_SEED + 10, spread=0.3):
         res = decay_anchor.compute(q, v, x_lip, u_lip)
         assert res.stage == 'decay' and res.certified, res.stage
+
+
+def test_release_beyond_the_capture_point_is_the_plain_feedback_linearization(setup):
+    # While the capture point is beyond the sole the step is the unconstrained anchor's (and not
+    # certified); over the sole it is the same answer as without the release.
+    template, contact, design, _ = setup
+    released = ContactConsistentAnchor.from_parameters(WBC, design, contact, realisation='decay',
+                                                       release='capture_point')
+    kept = ContactConsistentAnchor.from_parameters(WBC, design, contact, realisation='decay',
+                                                   release='none')
+    fl = FeedbackLinearization.from_parameters(WBC)
+    beyond = over = 0
+    for q, v, x_lip, u_lip in _states(template, released, 200, RNG_SEED + 11):
+        res = released.compute(q, v, x_lip, u_lip)
+        x_task = released.fl.centroidal.task_state(q, v)
+        if contact.x_heel <= capture_point(template, x_task) <= contact.x_toe:
+            over += 1
+            other = kept.compute(q, v, x_lip, u_lip)
+            assert res.stage == other.stage != 'released'
+            np.testing.assert_allclose(res.tau, other.tau, atol=1e-12, rtol=0)
+            continue
+        beyond += 1
+        assert res.stage == 'released' and not res.certified and res.restart_reason == 'contact'
+        u_plan = design.u_task(x_task, x_lip, [u_lip])
+        plain = fl.compute(q, v, u_plan)
+        np.testing.assert_allclose(res.tau, plain.tau, atol=1e-9, rtol=0)
+        assert np.all(np.abs(res.tau) <= TORQUE_LIMIT)
+        assert res.exact == (not np.any(plain.u_task_error))
+        np.testing.assert_allclose(res.u_task_interface, u_plan, atol=1e-12, rtol=0)
+        if res.exact:
+            realised, _ = _realised(released, q, v, res.tau)
+            np.testing.assert_allclose(realised, u_plan, atol=1e-6, rtol=0)
+    assert beyond > 20 and over > 20
