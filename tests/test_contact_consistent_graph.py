@@ -43,15 +43,15 @@ def realisation(request):
     return request.param
 
 
-@pytest.fixture(scope='module')
-def run(module_graphs, realisation):
-    """The recorded run: (bag path, messages of the bag by topic, the graph's log)."""
-    bags = module_graphs.tmp_path / f'bags_{realisation}'
-    graph, probe = module_graphs.start('--mode', 'lockstep', '--duration', str(DURATION),
-                                       '--set', ANCHOR, '--set', f'wbc.anchor_realisation={realisation}',
+def record_pushed_run(module_graphs, name: str, sets, impulse: float):
+    """A lockstep run with the anchor's `sets` and one push of `impulse` on the top of the trunk,
+    recorded: (bag path, messages of the bag by topic, the graph's log)."""
+    bags = module_graphs.tmp_path / f'bags_{name}'
+    sets = [a for s in (ANCHOR, *sets) for a in ('--set', s)]
+    graph, probe = module_graphs.start('--mode', 'lockstep', '--duration', str(DURATION), *sets,
                                        '--bag-dir', str(bags), '--wait-for', PROBE)
     states = probe.record(RobotState, topics.ROBOT_STATE, depth=10000)     # the sim waits for it
-    request = Push.Request(body='link3', force=Vector3(x=IMPULSE / PUSH_S), point=Point(z=1.0),
+    request = Push.Request(body='link3', force=Vector3(x=impulse / PUSH_S), point=Point(z=1.0),
                            duration=PUSH_S, start_time=PUSH_AT)
     answer = probe.call(Push, topics.PUSH_SERVICE, request, timeout=60)
     assert answer.accepted, answer.message
@@ -65,6 +65,12 @@ def run(module_graphs, realisation):
     report = series.read(found[0], {t: recorded[t].append for t in recorded})
     assert not report.truncated and not report.undecodable, report
     return found[0], recorded, graph.log()
+
+
+@pytest.fixture(scope='module')
+def run(module_graphs, realisation):
+    """The recorded run: (bag path, messages of the bag by topic, the graph's log)."""
+    return record_pushed_run(module_graphs, realisation, [f'wbc.anchor_realisation={realisation}'], IMPULSE)
 
 
 def push_span(recorded) -> tuple[int, int]:
@@ -185,23 +191,8 @@ RELEASED_IMPULSE = 4.5  # N*s on the top of the trunk: the capture point leaves 
 def released_run(module_graphs):
     """A push beyond the capture point with wbc.anchor_release: capture_point (the softer design),
     recorded: the messages of the bag by topic."""
-    bags = module_graphs.tmp_path / 'bags_released'
-    sets = [a for s in (ANCHOR, 'wbc.anchor_release=capture_point', *SOFT_HIP) for a in ('--set', s)]
-    graph, probe = module_graphs.start('--mode', 'lockstep', '--duration', str(DURATION), *sets,
-                                       '--bag-dir', str(bags), '--wait-for', PROBE)
-    probe.record(RobotState, topics.ROBOT_STATE, depth=10000)     # the sim waits for it
-    request = Push.Request(body='link3', force=Vector3(x=RELEASED_IMPULSE / PUSH_S), point=Point(z=1.0),
-                           duration=PUSH_S, start_time=PUSH_AT)
-    answer = probe.call(Push, topics.PUSH_SERVICE, request, timeout=60)
-    assert answer.accepted, answer.message
-    probe.spin_until(lambda: graph.proc.poll() is not None, 400, 'the run to end')
-    assert graph.proc.returncode == 0, graph.log()[-3000:]
-    found = sorted(bags.glob('*.mcap'))
-    assert len(found) == 1, found
-    recorded = {t: [] for t in (topics.ROBOT_STATE, topics.ANCHOR, topics.CERTIFICATE)}
-    report = series.read(found[0], {t: recorded[t].append for t in recorded})
-    assert not report.truncated and not report.undecodable, report
-    return recorded
+    return record_pushed_run(module_graphs, 'released', ['wbc.anchor_release=capture_point', *SOFT_HIP],
+                             RELEASED_IMPULSE)[1]
 
 
 def test_a_push_beyond_the_capture_point_is_released_uncertified_and_recovered(released_run):
