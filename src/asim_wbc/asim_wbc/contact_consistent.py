@@ -321,7 +321,7 @@ class ContactConsistentAnchor:
         if self.release == 'capture_point' and not (
                 self.contact.x_heel <= capture_point(self.template, x_task) <= self.contact.x_toe):
             # released: the plain feedback linearization (module docstring).
-            plain = fl.compute(q, v, u_plan)
+            plain = fl.answer(q, v, u_plan, x_task, A, a)
             return self._result(plain.tau, plain.q_ddot, x_task, A, a, u_plan, u_plan, u_lip,
                                 fw_plan, 0.0, 0.0, 'released', not np.any(plain.u_task_error), 0)
         p = fl.posture_acceleration(q, v)

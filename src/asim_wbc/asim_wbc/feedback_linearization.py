@@ -189,7 +189,11 @@ class FeedbackLinearization(FixedFootBase):
         if q.shape != (self.nv,) or v.shape != (self.nv,) or u_task.shape != (3,):
             raise ValueError(f'expected q, v of shape ({self.nv},) and u_task of shape (3,)')
 
-        x_task, A, a = self.centroidal.maps(q, v)
+        return self.answer(q, v, u_task, *self.centroidal.maps(q, v))
+
+    def answer(self, q, v, u_task, x_task, A, a) -> FeedbackLinearizationResult:
+        """compute() on the task state and the maps (u = A q_ddot + a) already taken at q, v
+        (CentroidalModel.maps): for callers that have them."""
         p = self.posture_acceleration(q, v)
         q_ddot, _ = self.posture_projection(A, a, p, u_task)
 
