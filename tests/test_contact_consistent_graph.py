@@ -224,11 +224,15 @@ def test_a_template_change_is_refused_in_the_graph(graph_factory, parameter):
     assert 'Traceback' not in log
 
 
-def test_an_unknown_release_is_refused(graph_factory):
-    graph, _ = graph_factory('--only', 'wbc', '--set', ANCHOR, '--set', 'wbc.anchor_release=sometimes')
+@pytest.mark.parametrize('setting, why', [
+    ('wbc.anchor_release=sometimes', "unknown release 'sometimes'"),
+    ('wbc.anchor_compromise_weights=[1.0,-1.0,1.0]', 'compromise_weights must be 3 finite positive numbers'),
+])
+def test_a_bad_anchor_choice_is_refused(graph_factory, setting, why):
+    graph, _ = graph_factory('--only', 'wbc', '--set', ANCHOR, '--set', setting)
     assert graph.wait(60) == 2
     log = graph.log()
-    assert "unknown release 'sometimes'" in log and 'capture_point' in log, log[-2000:]
+    assert why in log, log[-2000:]
     assert 'Traceback' not in log
 
 

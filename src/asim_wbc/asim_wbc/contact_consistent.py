@@ -34,10 +34,12 @@ Each step, with `realisation` 'interface', in order of priority (lexicographic):
 2. template: the smallest |delta| (and then the smallest |s|) for which the interface's output is
    realisable: sigma = 0, the certificate holds for the template driven by u_lip + delta, with
    the template CoP kept on the sole.
-3. relaxed: the plain feedback linearization's compromise, |sigma + r delta|^2 + w |q_ddot - p|^2
-   (w = saturation_posture_weight, p the posture acceleration), within the CWC and the torque
-   limits: the interface is not realised and the bound must restart
-   (AnchorResult.restart_reason).
+3. relaxed: the plain feedback linearization's compromise, |sigma|_W^2 + |r delta|_W^2 +
+   w |q_ddot - p|^2 (w = saturation_posture_weight, p the posture acceleration, W the diagonal of
+   `compromise_weights`), within the CWC and the torque limits: the interface is not realised
+   and the bound must restart (AnchorResult.restart_reason). A lower price on l_z_dot gives up
+   height before braking: while friction binds, f_z is what lets the foot brake. With the release
+   below it gained a little on pushes with the sole flat (results/push_recovery.md).
 4. fallback: no torque within the limits keeps the realised rate in the CWC; the plain feedback
    linearization's bounded least-squares compromise.
 
@@ -193,6 +195,9 @@ class ContactConsistentAnchor:
         decay, relaxed, fallback; module docstring).
     release: 'capture_point' releases the contact constraints while the measured capture point
         is beyond the sole (module docstring); 'none' never does (RELEASES).
+    compromise_weights: the price of each entry of sigma, [k_dot, l_x_dot, l_z_dot], in the
+        compromise of the decay and relaxed stages (three positive numbers; the template's
+        change r delta is priced the same way).
     solver: QP solver of stages 2 and 3 (SOLVERS; daqp unless measuring).
     """
 
@@ -202,8 +207,8 @@ class ContactConsistentAnchor:
                  cop_margin: float, friction_margin: float, max_template_change: float,
                  flywheel_torque_limit: float, flywheel_momentum_limit: float,
                  flywheel_return_rate: float, momentum_cap: float,
-                 momentum_cap_rate: float, solver: str, realisation: str = 'interface',
-                 release: str = 'none',
+                 momentum_cap_rate: float, compromise_weights, solver: str,
+                 realisation: str = 'interface', release: str = 'none',
                  nominal_posture=robot.NOMINAL_POSTURE, joint_damping=None, template=None):
         self.fl = FeedbackLinearization(model, nominal_posture=nominal_posture,
                                         kp_posture=kp_posture, kd_posture=kd_posture,
@@ -242,6 +247,10 @@ class ContactConsistentAnchor:
         self.flywheel_momentum_limit = float(flywheel_momentum_limit)
         self.flywheel_return_rate = float(flywheel_return_rate)
         self.momentum_cap, self.momentum_cap_rate = float(momentum_cap), float(momentum_cap_rate)
+        weights = np.asarray(compromise_weights, dtype=float).reshape(-1)
+        if weights.shape != (3,) or not np.all(np.isfinite(weights) & (weights > 0.0)):
+            raise ValueError(f'compromise_weights must be 3 finite positive numbers, got {compromise_weights}')
+        self.compromise_weights = weights
         if template is None:
             from asim_interface.robot_models import template_and_contact
             template = template_and_contact(contact.mu, self.model)[0]
@@ -276,8 +285,10 @@ class ContactConsistentAnchor:
         self._template_vars = self._vars[:3] if flywheel else self._vars[:2]
         self._kept_rows = slice(None) if flywheel else slice(0, -1)
         self._identity_t, self._zero_t = np.eye(len(self._template_vars)), np.zeros(len(self._template_vars))
-        self._relaxed_weights = np.diag(np.r_[0.0, template_force ** 2, flywheel_force ** 2,
-                                              np.ones(3)])
+        # The compromise prices sigma's entries by compromise_weights and the template's changes
+        # (r delta, r_fw tau) as the sigma that would stand in for them.
+        self._relaxed_weights = np.diag(np.r_[0.0, self.r @ (weights * self.r),
+                                              self.r_fw @ (weights * self.r_fw), weights])
         self._template_rows = np.eye(6)[1:3]        # the rows of delta's and tau's bounds
         self._no_lower = np.full(len(cwc.WRENCH_ROW_NAMES) + 1, -_INF)
         self._upper = np.triu_indices(self.nv, 1)       # crba fills the upper triangle
@@ -298,6 +309,7 @@ class ContactConsistentAnchor:
                          flywheel_return_rate=params['anchor_flywheel_return_rate'],
                          momentum_cap=params['anchor_momentum_cap'],
                          momentum_cap_rate=params['anchor_momentum_cap_rate'],
+                         compromise_weights=params['anchor_compromise_weights'],
                          solver=params['anchor_solver'],
                          realisation=params['anchor_realisation'],
                          release=params['anchor_release'])

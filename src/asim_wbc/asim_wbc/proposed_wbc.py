@@ -63,6 +63,8 @@ class ProposedController:
                                                  'realisation of the interface: ' + ', '.join(REALISATIONS)),
                       anchor_release=declare(node, 'anchor_release', str,
                                              'contact constraints released: ' + ', '.join(RELEASES)),
+                      anchor_compromise_weights=declare(node, 'anchor_compromise_weights', 'floats',
+                                                        'price of sigma per entry [k_dot, l_x_dot, l_z_dot]'),
                       **{name: declare(node, name, float) for name in numbers})
         for name in ('anchor_max_template_change', 'anchor_flywheel_torque_limit'):
             if params[name] > 0:

@@ -31,6 +31,8 @@ wbc:
                                      # u_task within the cone and the torque limits in which V still decays
                                      # at lam (certified without the interface exact); interface, u_task
                                      # exactly where feasible, else that compromise without the decay
+    anchor_compromise_weights: [1.0, 1.0, 1.0]  # contact_consistent: price of what the torque leaves of
+                                     # u_task's k_dot, l_x_dot, l_z_dot in the decay and relaxed stages
     anchor_release: none             # contact_consistent: capture_point, the plain feedback linearization while
                                      # the measured capture point is beyond the sole (no flat-sole recovery is
                                      # left by the template's measure; those steps are not certified); none

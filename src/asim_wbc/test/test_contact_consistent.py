@@ -326,6 +326,42 @@ def test_decay_stage_certifies_the_calm_states(setup, decay_anchor):
         assert res.stage == 'decay' and res.certified, res.stage
 
 
+def test_compromise_weights_price_what_the_torque_leaves(setup, decay_anchor):
+    # With l_z_dot priced lower, the compromise leaves more of l_z_dot and less of k_dot and l_x_dot.
+    # On a state where both anchors answer from the same stage the feasible sets are the same, so
+    # each answer costs no more than the other's under its own prices (posture term included).
+    template, contact, design, _ = setup
+    weights = np.array([1.0, 1.0, 0.01])
+    cheap = ContactConsistentAnchor.from_parameters(WBC, design, contact, realisation='decay',
+                                                    compromise_weights=weights)
+    np.testing.assert_array_equal(decay_anchor.compromise_weights, WBC['anchor_compromise_weights'])
+    w = WBC['saturation_posture_weight']
+
+    def cost(res, prices, p):
+        sigma = res.u_task - res.u_task_interface
+        return sigma @ (prices * sigma) + w * np.sum((res.q_ddot - p) ** 2)
+
+    compared = moved = 0
+    for q, v, x_lip, u_lip in _states(template, cheap, 300, RNG_SEED + 12):
+        res, other = cheap.compute(q, v, x_lip, u_lip), decay_anchor.compute(q, v, x_lip, u_lip)
+        assert np.all(np.abs(res.tau) <= TORQUE_LIMIT)
+        if res.stage != other.stage or res.stage not in ('decay', 'relaxed'):
+            continue
+        compared += 1
+        p = cheap.fl.posture_acceleration(q, v)
+        ones = np.ones(3)
+        assert cost(res, weights, p) <= cost(other, weights, p) * (1 + 1e-6) + 1e-9
+        assert cost(other, ones, p) <= cost(res, ones, p) * (1 + 1e-6) + 1e-9
+        left, left_other = res.u_task - res.u_task_interface, other.u_task - other.u_task_interface
+        if np.linalg.norm(left - left_other) > 1e-3:
+            moved += 1
+            assert abs(left[2]) >= abs(left_other[2]) - 1e-6
+    assert compared > 200 and moved > 100, (compared, moved)
+    for bad in ([1.0, 1.0], [1.0, 0.0, 1.0], [1.0, np.nan, 1.0]):
+        with pytest.raises(ValueError):
+            ContactConsistentAnchor.from_parameters(WBC, design, contact, compromise_weights=bad)
+
+
 def test_release_beyond_the_capture_point_is_the_plain_feedback_linearization(setup):
     # While the capture point is beyond the sole the step is the unconstrained anchor's (and not
     # certified); over the sole it is the same answer as without the release.
