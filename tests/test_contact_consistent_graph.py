@@ -225,14 +225,16 @@ def test_a_template_change_is_refused_in_the_graph(graph_factory, parameter):
 
 
 @pytest.mark.parametrize('setting, why', [
-    ('wbc.anchor_release=sometimes', "unknown release 'sometimes'"),
-    ('wbc.anchor_compromise_weights=[1.0,-1.0,1.0]', 'compromise_weights must be 3 finite positive numbers'),
+    ('wbc.anchor_release=sometimes', ("unknown release 'sometimes'", 'capture_point')),
+    ('wbc.anchor_compromise_weights=[1.0,-1.0,1.0]',
+     ('compromise_weights must be 3 finite positive numbers', '-1.0')),
 ])
 def test_a_bad_anchor_choice_is_refused(graph_factory, setting, why):
+    # The message says what was wrong and, for a choice, what the choices are.
     graph, _ = graph_factory('--only', 'wbc', '--set', ANCHOR, '--set', setting)
     assert graph.wait(60) == 2
     log = graph.log()
-    assert why in log, log[-2000:]
+    assert all(part in log for part in why), log[-2000:]
     assert 'Traceback' not in log
 
 
