@@ -45,4 +45,4 @@ class CentroidalModel:
         hg = ag @ v
         com = self.data.com[0]
         x_task = np.array([com[0], com[2], hg[4], hg[0], hg[2]])
-        return x_task, ag[self._rows, :].copy(), (d_ag[self._rows, :] @ v)
+        return x_task, ag[self._rows, :], (d_ag[self._rows, :] @ v)    # (a copy: fancy indexing)

@@ -146,9 +146,10 @@ def wrench_rows(params: ContactParams) -> tuple[np.ndarray, np.ndarray]:
     return a_w, b_w
 
 
-def exact_cwc_margin(p, ldot, kdot: float, params: ContactParams) -> np.ndarray:
-    """b_w - A_w w for the exact wrench: every entry >= 0 iff the CWC holds (N and N*m)."""
-    a_w, b_w = wrench_rows(params)
+def exact_cwc_margin(p, ldot, kdot: float, params: ContactParams, rows=None) -> np.ndarray:
+    """b_w - A_w w for the exact wrench: every entry >= 0 iff the CWC holds (N and N*m).
+    rows: wrench_rows(params), for a caller that keeps them (the control step)."""
+    a_w, b_w = wrench_rows(params) if rows is None else rows
     return b_w - a_w @ np.array(contact_wrench(p, ldot, kdot, params))
 
 
@@ -157,11 +158,12 @@ def satisfies_exact_cwc(p, ldot, kdot: float, params: ContactParams, tol: float 
     return bool(np.all(exact_cwc_margin(p, ldot, kdot, params) >= -tol))
 
 
-def momentum_rate_rows(p, params: ContactParams) -> tuple[np.ndarray, np.ndarray]:
+def momentum_rate_rows(p, params: ContactParams, rows=None) -> tuple[np.ndarray, np.ndarray]:
     """(A_u, b_u) with A_u @ u_task <= b_u the EXACT CWC for a known CoM p (relative to O).
 
     With p fixed the wrench is affine in u_task = [k_dot, l_x_dot, l_z_dot], so the bilinear
     terms disappear: this is the form a whole-body QP uses on the measured state.
+    rows: wrench_rows(params), for a caller that keeps them (the control step).
     """
     px, pz = float(p[0]), float(p[1])
     # w = J u + w0, from contact_wrench.
@@ -171,7 +173,7 @@ def momentum_rate_rows(p, params: ContactParams) -> tuple[np.ndarray, np.ndarray
     w0 = np.array([0.0, params.total_weight,
                    -px * params.moving_mass * params.g
                    - params.fixed_mass * params.g * params.fixed_com_x])
-    a_w, b_w = wrench_rows(params)
+    a_w, b_w = wrench_rows(params) if rows is None else rows
     return a_w @ jac, b_w - a_w @ w0
 
 

@@ -85,7 +85,7 @@ from asim_interface.design import InterfaceDesign, flywheel_column
 from asim_interface.template import IK, IX, IZ, capture_point
 from asim_description import robot
 
-from .feedback_linearization import FeedbackLinearization, fl_arguments
+from .feedback_linearization import FeedbackLinearization, fl_arguments, svd
 from .qp_tracker import BOUND_BACKOFF
 
 ANCHORS = ('unconstrained', 'contact_consistent')
@@ -283,18 +283,24 @@ class ContactConsistentAnchor:
         flywheel = self.flywheel_torque_limit > 0.0
         self._vars = np.arange(6) if flywheel else np.array([0, 1, 3, 4, 5])
         self._template_vars = self._vars[:3] if flywheel else self._vars[:2]
-        self._kept_rows = slice(None) if flywheel else slice(0, -1)
         self._identity_t, self._zero_t = np.eye(len(self._template_vars)), np.zeros(len(self._template_vars))
         # The compromise prices sigma's entries by compromise_weights and the template's changes
         # (r delta, r_fw tau) as the sigma that would stand in for them.
         self._relaxed_weights = np.diag(np.r_[0.0, self.r @ (weights * self.r),
                                               self.r_fw @ (weights * self.r_fw), weights])
-        self._template_rows = np.eye(6)[1:3]        # the rows of delta's and tau's bounds
-        self._no_lower = np.full(len(cwc.WRENCH_ROW_NAMES) + 1, -_INF)
+        self._hess_vars = np.ix_(self._vars, self._vars)
+        # The QPs' rows on [s, delta, tau, sigma]: the torque limits (nv), the rate rows (the
+        # CWC rows and the storage row), the bounds of delta (and of tau), and last the decay
+        # stage's row.
+        self._n_rate = len(cwc.WRENCH_ROW_NAMES) + 1
+        self._n_rows = self.nv + self._n_rate + len(self._template_vars) - 1
+        self._template_rows = np.eye(6)[1:len(self._template_vars)]
         self._upper = np.triu_indices(self.nv, 1)       # crba fills the upper triangle
-        # The rate rows' storage (the CWC rows, then the storage row), refilled per call.
-        self._rows = np.zeros((len(cwc.WRENCH_ROW_NAMES) + 1, 3))
-        self._bounds = np.zeros(len(cwc.WRENCH_ROW_NAMES) + 1)
+        # The rate rows' storage, refilled per call, and the CWC's rows on the wrench (fixed).
+        self._rows = np.zeros((self._n_rate, 3))
+        self._bounds = np.zeros(self._n_rate)
+        self._limit_wrench = cwc.wrench_rows(self.limits)
+        self._contact_wrench = cwc.wrench_rows(contact)
 
     @classmethod
     def from_parameters(cls, params, design: InterfaceDesign, contact: ContactParams,
@@ -324,8 +330,6 @@ class ContactConsistentAnchor:
             raise ValueError(f'expected q and v of shape ({self.nv},)')
         u_lip = float(np.asarray(u_lip, dtype=float).reshape(-1)[0])
         fl = self.fl
-        # task_state first: maps() alone may return the momentum of an earlier call (qp_tracker).
-        fl.centroidal.task_state(q, v)
         x_task, A, a = fl.centroidal.maps(q, v)
         k_lip = float(np.asarray(x_lip, dtype=float)[IK])
         fw_plan, fw_lo, fw_hi = self._flywheel_bounds(k_lip)
@@ -335,7 +339,7 @@ class ContactConsistentAnchor:
             # released: the plain feedback linearization (module docstring).
             plain = fl.answer(q, v, u_plan, x_task, A, a)
             return self._result(plain.tau, plain.q_ddot, x_task, A, a, u_plan, u_plan, u_lip,
-                                fw_plan, 0.0, 0.0, 'released', not np.any(plain.u_task_error), 0)
+                                fw_plan, 0.0, 0.0, 'released', not plain.u_task_error.any(), 0)
         p = fl.posture_acceleration(q, v)
         q_p, damped = fl.posture_projection(A, a, p, u_plan)
         a_u, b_u = self._rate_rows(x_task)
@@ -343,10 +347,10 @@ class ContactConsistentAnchor:
 
         # 1. exact: the plain feedback linearization, when it is exact and inside the cone.
         if (self.realisation == 'interface' and not damped
-                and np.all(a_u @ u_plan <= b_u + EXACT_TOLERANCE)):
+                and (a_u @ u_plan <= b_u + EXACT_TOLERANCE).all()):
             tau = pin.rnea(self.model, self.data, q, v, q_p) + damping
             answer = None
-            if np.all(np.abs(tau) <= fl.torque_limit):
+            if (np.abs(tau) <= fl.torque_limit).all():
                 answer = (tau, q_p)
             else:
                 within = fl.null_space_answer(tau, q_p, A, fl.inverse_inertia(q), x_task)
@@ -362,22 +366,28 @@ class ContactConsistentAnchor:
         upper = self._upper
         mass_matrix.T[upper] = mass_matrix[upper]
         bias = pin.nle(self.model, self.data, q, v) + damping
-        u_sv, sigma_a, vt = np.linalg.svd(A)
+        u_sv, sigma_a, vt = svd(A)
         if sigma_a[-1] > 1e-6 * sigma_a[0]:
             gain = vt[:3].T @ (u_sv.T / sigma_a[:, None])          # A^+ (A has full row rank)
             null = vt[-1]
             q_exact = q_p if not damped else p + gain @ (u_plan - a - A @ p)
             tau_p = mass_matrix @ q_exact + bias
             # q_ddot per [s, delta, tau, sigma]
-            cols = np.column_stack([null, gain @ self.r, gain @ self.r_fw, gain])
+            cols = np.empty((self.nv, 6))
+            cols[:, 0], cols[:, 1], cols[:, 2], cols[:, 3:] = null, gain @ self.r, gain @ self.r_fw, gain
             t_cols = mass_matrix @ cols
-            c_cols = np.column_stack([np.zeros(a_u.shape[0]), a_u @ self.r, a_u @ self.r_fw, a_u])
-            lo_d = min(max(self.contact.x_heel - u_lip, -self.max_template_change), 0.0)
-            hi_d = max(min(self.contact.x_toe - u_lip, self.max_template_change), 0.0)
-            kept = self._kept_rows
-            rows = np.vstack([t_cols, c_cols, self._template_rows])[kept]
-            lower = np.concatenate([-self._torque_bound - tau_p, self._no_lower, [lo_d, fw_lo]])[kept]
-            upper_b = np.concatenate([self._torque_bound - tau_p, b_u - a_u @ u_plan, [hi_d, fw_hi]])[kept]
+            # The rows in place (module docstring, the QPs' rows in __init__): numpy's stacking
+            # functions took a tenth of the step.
+            n, rate, m = self.nv, self.nv + self._n_rate, self._n_rows
+            rows, lower, upper_b = np.empty((m + 1, 6)), np.empty(m + 1), np.empty(m + 1)
+            rows[:n], lower[:n], upper_b[:n] = t_cols, -self._torque_bound - tau_p, self._torque_bound - tau_p
+            rows[n:rate, 0], rows[n:rate, 1], rows[n:rate, 2], rows[n:rate, 3:] = (
+                0.0, a_u @ self.r, a_u @ self.r_fw, a_u)
+            lower[n:rate], upper_b[n:rate] = -_INF, b_u - a_u @ u_plan
+            rows[rate:m] = self._template_rows
+            lower[rate] = min(max(self.contact.x_heel - u_lip, -self.max_template_change), 0.0)
+            upper_b[rate] = max(min(self.contact.x_toe - u_lip, self.max_template_change), 0.0)
+            lower[rate + 1:m], upper_b[rate + 1:m] = fw_lo, fw_hi
             x, iterations = np.zeros(6), 0
             v_ = self._vars
             found = None
@@ -385,8 +395,8 @@ class ContactConsistentAnchor:
                 # template: min w_s s^2 + w_d (r delta)^2 + w_f (r_fw tau)^2 with sigma = 0,
                 # on scaled variables.
                 tv = self._template_vars
-                scaled = rows[:, tv] / self._scale[tv]
-                y, iterations = self._solve(self._identity_t, self._zero_t, scaled, lower, upper_b)
+                scaled = rows[:m, tv] / self._scale[tv]
+                y, iterations = self._solve(self._identity_t, self._zero_t, scaled, lower[:m], upper_b[:m])
                 if y is not None:
                     x[tv] = y / self._scale[tv]
                     found = 'template'
@@ -395,28 +405,26 @@ class ContactConsistentAnchor:
                 # |u - u_interface|^2 + w |q_ddot - p|^2, with the template's share of the change
                 # (r delta) paid as the rest (sigma): the cost of the decay and relaxed stages.
                 w = self.posture_weight
-                hess = (w * cols.T @ cols + self._relaxed_weights)[np.ix_(v_, v_)]
+                hess = (w * cols.T @ cols + self._relaxed_weights)[self._hess_vars]
                 grad = w * cols[:, v_].T @ (q_exact - p)
             if self.realisation == 'decay':
                 # decay: that compromise with sigma kept where V still decays at lam.
                 e = self.design.error(x_task, x_lip)
-                decay_row = np.zeros((1, 6))
-                decay_row[0, 3:] = e @ self._decay_b
-                y, iterations = self._solve(hess, grad, np.vstack([rows[:, v_], decay_row[:, v_]]),
-                                            np.r_[lower, -_INF],
-                                            np.r_[upper_b, DECAY_FRACTION * (e @ self._decay_d @ e)])
+                rows[m, :3], rows[m, 3:] = 0.0, e @ self._decay_b
+                lower[m], upper_b[m] = -_INF, DECAY_FRACTION * (e @ self._decay_d @ e)
+                y, iterations = self._solve(hess, grad, rows[:, v_], lower, upper_b)
                 if y is not None:
                     x[v_] = y
                     found = 'decay'
             if found is None:
                 # relaxed: the same compromise within the CWC and the torque limits only.
-                y, its = self._solve(hess, grad, rows[:, v_], lower, upper_b)
+                y, its = self._solve(hess, grad, rows[:m, v_], lower[:m], upper_b[:m])
                 iterations += its
                 if y is not None:
                     x[v_] = y
                     found = 'relaxed'
             if found is not None:
-                explained = bool(np.all(np.abs(x[3:]) < SIGMA_TOLERANCE))
+                explained = bool((np.abs(x[3:]) < SIGMA_TOLERANCE).all())
                 if explained:
                     x[3:] = 0.0
                     found = 'template' if found == 'relaxed' else found
@@ -439,7 +447,7 @@ class ContactConsistentAnchor:
         momentum up to the cap and returns what is beyond it (a row that always holds when
         there is no cap)."""
         rows, bounds = self._rows, self._bounds
-        rows[:-1], bounds[:-1] = cwc.momentum_rate_rows(x_task[[IX, IZ]], self.limits)
+        rows[:-1], bounds[:-1] = cwc.momentum_rate_rows(x_task[[IX, IZ]], self.limits, self._limit_wrench)
         k = float(x_task[IK])
         rows[-1, 0] = -1.0 if k < 0.0 else 1.0
         bounds[-1] = (self.momentum_cap_rate * (self.momentum_cap - abs(k)) if self.momentum_cap > 0.0
@@ -464,10 +472,11 @@ class ContactConsistentAnchor:
         """`exact`: the torque realises u_interface (no unexplained change sigma)."""
         limit = self.fl.torque_limit
         clipped = np.minimum(np.maximum(tau, -limit), limit)
-        if np.any(clipped != tau) and mass_matrix is not None:
+        if (clipped != tau).any() and mass_matrix is not None:
             q_ddot = np.linalg.solve(mass_matrix, clipped - bias)
         u_task = A @ q_ddot + a
-        margin = cwc.exact_cwc_margin(x_task[[IX, IZ]], u_task[1:], u_task[0], self.contact)
+        margin = cwc.exact_cwc_margin(x_task[[IX, IZ]], u_task[1:], u_task[0], self.contact,
+                                      self._contact_wrench)
         return AnchorResult(
             tau=clipped, q_ddot=q_ddot, x_task=x_task, u_task=u_task,
             u_task_interface=np.asarray(u_interface, dtype=float),
@@ -475,7 +484,7 @@ class ContactConsistentAnchor:
             u_lip_used=u_lip + delta, flywheel_plan=fw_plan, flywheel_used=fw_plan + d_fw,
             template_changed=delta != 0.0 or d_fw != 0.0, exact=exact,
             certified=(exact and stage != 'released') or stage == 'decay', stage=stage,
-            saturated=bool(np.any(np.abs(clipped) >= limit - 1e-2)), cwc_margin=margin,
+            saturated=bool((np.abs(clipped) >= limit - 1e-2).any()), cwc_margin=margin,
             iterations=int(iterations))
 
 

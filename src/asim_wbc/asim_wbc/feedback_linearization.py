@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesdd
 from scipy.optimize import lsq_linear
 
 from asim_interface.centroidal import CentroidalModel
@@ -70,6 +71,18 @@ def singular_damping(sigma_min: float) -> float:
 
 # Relative size under which a singular value or a null-space component counts as zero.
 NULL_SPACE_RANK_TOL = 1e-9
+
+
+def svd(a, full_matrices: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(u, s, vt) of numpy.linalg.svd, from LAPACK's gesdd called directly: numpy's own checks
+    and dispatch took two thirds of its time on the 3 x 4 maps of the control step, which takes
+    two of them. numpy calls the same routine; with the pinned wheels (scripts/setup.sh) the
+    factors agree bit for bit (test_feedback_linearization.py checks it). They are returned in
+    numpy's C order: the products that follow round differently on Fortran-ordered operands."""
+    u, s, vt, info = dgesdd(a, compute_uv=1, full_matrices=int(full_matrices))
+    if info != 0:
+        raise np.linalg.LinAlgError(f'SVD did not converge (gesdd info {info})')
+    return np.ascontiguousarray(u), s, np.ascontiguousarray(vt)
 
 
 class FixedFootBase:
@@ -215,7 +228,7 @@ class FeedbackLinearization(FixedFootBase):
         posture (the arms aligned: their columns of A coincide) the exact inverse asks for
         unbounded accelerations, so the inverse is damped there (damped True) and u_task is
         realised only approximately."""
-        u_sv, sigma, vt = np.linalg.svd(A, full_matrices=False)
+        u_sv, sigma, vt = svd(A, full_matrices=False)
         damping2 = singular_damping(float(sigma[-1]))
         correction = vt.T @ ((sigma / (sigma ** 2 + damping2)) * (u_sv.T @ (u_task - a - A @ p)))
         return p + correction, damping2 > 0.0
@@ -227,7 +240,7 @@ class FeedbackLinearization(FixedFootBase):
     def null_space_answer(self, tau, q_ddot, A, m_inv, x_task):
         """The torque tau + n s with the smallest |s| within the limits (n: the null space of
         A M^-1, along which the realised u_task does not change), or None if there is none."""
-        _, sigma, vt = np.linalg.svd(A @ m_inv)
+        _, sigma, vt = svd(A @ m_inv)
         n = vt[-1]
         if sigma[-1] < NULL_SPACE_RANK_TOL * sigma[0]:
             return None                  # singular: the line is not the only freedom left

@@ -57,7 +57,7 @@ from asim_interface.cwc import ContactParams
 from asim_interface.template import IK, ILX, ILZ, IX, IZ
 from asim_description import robot
 
-from .feedback_linearization import FixedFootBase, shared_parameters
+from .feedback_linearization import FixedFootBase, shared_parameters, svd
 
 # The CoM PD per axis (x, z; 1/s^2 and 1/s, per unit moving mass) and the angular momentum
 # decay rate (1/s) are parameters (config/wbc.yaml: qp_kp_com, qp_kd_com, qp_kd_angular). The
@@ -332,7 +332,7 @@ class QpTracker:
         # as in feedback linearization, and meets the momentum task only through the torque
         # limits.
         wa = self.weight_momentum[:, None] * A
-        _, sv, vt = np.linalg.svd(A)
+        _, sv, vt = svd(A)
         basis = vt[np.count_nonzero(sv > 1e-6 * sv[0]):]
         null = basis.T @ basis
         mass_matrix[self._lower] = mass_matrix.T[self._lower]

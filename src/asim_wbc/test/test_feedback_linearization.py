@@ -14,6 +14,7 @@ from asim_wbc.feedback_linearization import (
     FeedbackLinearizationResult,
     damping_torque,
     posture_error,
+    svd,
 )
 
 NOMINAL = np.array(robot.NOMINAL_POSTURE)
@@ -178,6 +179,25 @@ def test_input_shapes_are_checked(fl):
         fl.compute(NOMINAL, np.zeros(4), np.zeros(5))
     with pytest.raises(ValueError):
         fl.compute(NOMINAL[:3], np.zeros(4), np.zeros(3))
+
+
+def test_svd_is_numpys_bit_for_bit(fl):
+    # The committed results were computed with numpy.linalg.svd: the direct LAPACK call must give
+    # the same factors, and products with them must round the same way (memory order).
+    for q, v, u in _random_states(200):
+        _, A, a = fl.centroidal.maps(q, v)
+        for matrix in (A, A @ fl.inverse_inertia(q)):
+            for full in (True, False):
+                ours, numpys = svd(matrix, full), np.linalg.svd(matrix, full_matrices=full)
+                for mine, theirs in zip(ours, numpys):
+                    assert np.array_equal(mine, theirs)
+                w = np.resize(u, ours[2].shape[0])
+                assert np.array_equal(ours[0].T @ (u - a), numpys[0].T @ (u - a))
+                assert np.array_equal(ours[2].T @ w, numpys[2].T @ w)
+    broken = np.ones((3, 4))
+    broken[0, 0] = np.nan
+    with pytest.raises(np.linalg.LinAlgError):
+        svd(broken)
 
 
 def test_posture_error_of_an_arm_that_swung_a_full_turn_is_small(fl):
