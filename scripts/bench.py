@@ -15,6 +15,8 @@
                                     12 s of balance with three pushes
   scripts/bench.py --mpc --set NODE.PARAM=VALUE
                                     the same with a parameter of the packages' YAML changed
+  scripts/bench.py --mpc --runs N   the same N times: each time's median over the runs, and each
+                                    run's own (the machine's speed changes in spells of seconds)
   scripts/bench.py --step           where the time of one control step goes in the composed
                                     process (cProfile of its loop, per step)
   scripts/bench.py --multihost      the graph across two hosts made of network namespaces (needs
@@ -55,6 +57,8 @@ def main():
                         help='simulated seconds of the --graph lockstep run (default 10)')
     parser.add_argument('--json', type=Path, help='write the figures to this JSON file')
     parser.add_argument('--md', type=Path, help='--graph: also write the deployments side by side as a Markdown table')
+    parser.add_argument('--runs', type=int, default=1,
+                        help='--mpc: measure this many times and report the medians over the runs (default 1)')
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                         help='--mpc only: override a parameter of the packages\' YAML (repeatable)')
     args = parser.parse_args()
@@ -62,6 +66,8 @@ def main():
         parser.error('choose what to benchmark: --sim, --graph, --mpc, --step and/or --multihost')
     if args.set and (args.sim or args.graph):
         parser.error('--set applies to --mpc only')
+    if args.runs < 1 or (args.runs > 1 and not args.mpc):
+        parser.error('--runs takes a count >= 1 and applies to --mpc only')
     deployments = args.compose.split(',')
     if any(d not in ('control', 'none') for d in deployments):
         parser.error(f'--compose: unknown deployment in {args.compose!r} (control, none)')
@@ -77,7 +83,7 @@ def main():
         if args.sim:
             results.update(bench.bench_sim(args.seconds or 10.0, Path(tmp)))
         if args.mpc:
-            results.update(bench.bench_mpc(args.framework, args.set))
+            results.update(bench.bench_mpc(args.framework, args.set, args.runs))
         if args.step:
             results.update(bench.bench_step(args.seconds or 20.0, args.framework, Path(tmp)))
         if args.graph:

@@ -12,13 +12,24 @@ from asim_experiments.harness import ROOT
 def test_bench_of_the_controllers_alone_writes_its_figures(tmp_path):
     out = tmp_path / 'bench.json'
     run = subprocess.run([sys.executable, str(ROOT / 'scripts' / 'bench.py'), '--mpc', '--framework', 'standard',
-                          '--json', str(out)], capture_output=True, text=True, timeout=600)
+                          '--runs', '2', '--json', str(out)], capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout + run.stderr
     figures = json.loads(out.read_text())
     assert figures['alone_mpc_solves'] == 1200           # 12 s re-planned every 10 ms
     assert figures['alone_fallen'] == 'False'            # the pushes are below the limits
     assert 0 < figures['alone_mpc_solve_ms_p50'] <= figures['alone_mpc_solve_ms_p99'] <= figures['alone_mpc_solve_ms_max']
     assert 'alone_mpc_solve_ms_p99' in run.stdout
+    # Two runs: each figure is the median of the two runs' own, which are listed.
+    assert figures['alone_runs'] == 2
+    for key in ('control_ms_p50', 'control_ms_p99', 'mpc_solve_ms_p99'):
+        each = figures[f'alone_runs_{key}']
+        assert len(each) == 2 and figures[f'alone_{key}'] == round(sum(each) / 2, 3)
+
+
+def test_runs_are_refused_without_the_controllers_alone():
+    run = subprocess.run([sys.executable, str(ROOT / 'scripts' / 'bench.py'), '--sim', '--runs', '3'],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and '--runs' in run.stderr
 
 
 def test_bench_needs_something_to_measure():

@@ -350,7 +350,31 @@ MPC_BENCH_PUSHES = ((1.0, 'link3', (0.0, 0.0, 1.0), 4.0), (5.0, 'link3', (0.0, 0
 MPC_BENCH_SECONDS = 12.0
 
 
-def bench_mpc(framework: str, sets=()) -> dict:
+def bench_mpc(framework: str, sets=(), runs: int = 1) -> dict:
+    """The controllers alone (asim_experiments.closed_loop) over MPC_BENCH_SECONDS with
+    MPC_BENCH_PUSHES, `runs` times in this process. The times are the median over the runs of
+    each run's figure, with each run's figures alongside (alone_runs_*): this machine's speed
+    changes in spells of seconds, so a single run's p99 is often the slow spell's median. The
+    counts are the first run's: the runs are deterministic, so they repeat them."""
+    import numpy as np
+
+    per_run = [_bench_mpc_once(framework, sets) for _ in range(runs)]
+    results = dict(per_run[0])
+    if runs > 1:
+        for key in TIMED_MPC_FIGURES:
+            values = [r[key] for r in per_run]
+            results[key] = round(float(np.median(values)), 3)
+            results[f'alone_runs_{key[len("alone_"):]}'] = values
+        results['alone_runs'] = runs
+    return results
+
+
+# The figures of bench_mpc that are times (the rest are counts).
+TIMED_MPC_FIGURES = ('alone_mpc_solve_ms_p50', 'alone_mpc_solve_ms_p99', 'alone_mpc_solve_ms_max',
+                     'alone_control_ms_p50', 'alone_control_ms_p99')
+
+
+def _bench_mpc_once(framework: str, sets) -> dict:
     import numpy as np
     from asim_experiments.closed_loop import ClosedLoop
 
