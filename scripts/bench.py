@@ -14,7 +14,8 @@
                                     (asim_experiments.closed_loop): MPC solve and torque times over
                                     12 s of balance with three pushes
   scripts/bench.py --mpc --set NODE.PARAM=VALUE
-                                    the same with a parameter of the packages' YAML changed
+                                    the same with a parameter of the packages' YAML changed (also
+                                    --graph and --step, where it goes to run.sh)
   scripts/bench.py --mpc --runs N   the same N times: each time's median over the runs, and each
                                     run's own (the machine's speed changes in spells of seconds)
   scripts/bench.py --step           where the time of one control step goes in the composed
@@ -60,12 +61,12 @@ def main():
     parser.add_argument('--runs', type=int, default=1,
                         help='--mpc: measure this many times and report the medians over the runs (default 1)')
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
-                        help='--mpc only: override a parameter of the packages\' YAML (repeatable)')
+                        help='--mpc, --graph, --step: override a parameter of the packages\' YAML (repeatable)')
     args = parser.parse_args()
     if not (args.sim or args.graph or args.mpc or args.step or args.multihost):
         parser.error('choose what to benchmark: --sim, --graph, --mpc, --step and/or --multihost')
-    if args.set and (args.sim or args.graph):
-        parser.error('--set applies to --mpc only')
+    if args.set and (args.sim or args.multihost):
+        parser.error('--set applies to --mpc, --graph and --step only')
     if args.runs < 1 or (args.runs > 1 and not args.mpc):
         parser.error('--runs takes a count >= 1 and applies to --mpc only')
     deployments = args.compose.split(',')
@@ -85,10 +86,10 @@ def main():
         if args.mpc:
             results.update(bench.bench_mpc(args.framework, args.set, args.runs))
         if args.step:
-            results.update(bench.bench_step(args.seconds or 20.0, args.framework, Path(tmp)))
+            results.update(bench.bench_step(args.seconds or 20.0, args.framework, Path(tmp), args.set))
         if args.graph:
             results.update(bench.bench_graph(args.seconds or 60.0, args.lockstep_seconds, args.framework,
-                                             deployments, Path(tmp)))
+                                             deployments, Path(tmp), args.set))
         if args.multihost:
             from asim_experiments import multihost
             results.update(multihost.bench(Path(tmp), args.seconds or 20.0))

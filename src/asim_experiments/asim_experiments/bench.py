@@ -111,7 +111,13 @@ class CpuWindow:
         return out
 
 
-def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, extra_subscriber: bool) -> dict:
+def set_arguments(sets) -> list[str]:
+    """run.sh's arguments for NODE.PARAM=VALUE overrides."""
+    return [argument for override in sets for argument in ('--set', override)]
+
+
+def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, extra_subscriber: bool,
+                 sets=()) -> dict:
     """One realtime run of the whole graph (recorder and markers included); the figures the sim,
     the mpc and the controllers report, and, with `extra_subscriber`, this process also takes
     every /joint_states and /asim/robot_state (as `ros2 topic echo` or a user's logger would)."""
@@ -127,7 +133,7 @@ def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, ex
     # No --wait-for: the probe measures from the first /clock it gets, and takes no 1 kHz topic
     # unless asked to (extra_subscriber).
     graph = Graph(log_dir, '--framework', framework, '--mode', 'realtime', '--duration', str(seconds),
-                  '--compose', compose, '--bag-dir', str(log_dir))
+                  '--compose', compose, '--bag-dir', str(log_dir), *set_arguments(sets))
     probe = Probe(graph.domain_id)
     try:
         plans = probe.record(LipTrajectory, LIP_TRAJECTORY, depth=1000)
@@ -187,7 +193,7 @@ def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, ex
 LOCKSTEP_RUNS = 3
 
 
-def lockstep_run(log_dir: Path, framework: str, compose: str, seconds: float) -> dict:
+def lockstep_run(log_dir: Path, framework: str, compose: str, seconds: float, sets=()) -> dict:
     """Wall time of `seconds` of lockstep simulation of the whole graph (recorder, markers):
     the median real-time factor of LOCKSTEP_RUNS runs, and each run's."""
     import numpy as np
@@ -201,7 +207,7 @@ def lockstep_run(log_dir: Path, framework: str, compose: str, seconds: float) ->
     first_mark, last_mark = min(1.0, seconds / 4), seconds - min(0.5, seconds / 4)
     for _ in range(LOCKSTEP_RUNS):
         graph = Graph(log_dir, '--framework', framework, '--mode', 'lockstep', '--duration', str(seconds),
-                      '--compose', compose, '--bag-dir', str(log_dir))
+                      '--compose', compose, '--bag-dir', str(log_dir), *set_arguments(sets))
         probe = Probe(graph.domain_id)
         window = None
         try:
@@ -235,17 +241,19 @@ def lockstep_run(log_dir: Path, framework: str, compose: str, seconds: float) ->
     return figures
 
 
-def bench_graph(seconds: float, lockstep_seconds: float, framework: str, deployments, log_dir: Path) -> dict:
+def bench_graph(seconds: float, lockstep_seconds: float, framework: str, deployments, log_dir: Path,
+                sets=()) -> dict:
     """The whole graph in each deployment, one after the other on the same machine: realtime
-    (with and without an extra 1 kHz subscriber process) and lockstep."""
+    (with and without an extra 1 kHz subscriber process) and lockstep; `sets`, run.sh's --set
+    overrides (NODE.PARAM=VALUE)."""
     results = {}
     for compose in deployments:
-        figures = realtime_run(log_dir, framework, compose, seconds, extra_subscriber=False)
-        extra = realtime_run(log_dir, framework, compose, seconds / 2, extra_subscriber=True)
+        figures = realtime_run(log_dir, framework, compose, seconds, extra_subscriber=False, sets=sets)
+        extra = realtime_run(log_dir, framework, compose, seconds / 2, extra_subscriber=True, sets=sets)
         figures.update({f'extra_subscriber_{k}': v for k, v in extra.items()
                         if k in ('rtf', 'late_step_fraction', 'latency_ms_p99', 'fallen',
                                  'extra_subscriber_received')})
-        figures.update(lockstep_run(log_dir, framework, compose, lockstep_seconds))
+        figures.update(lockstep_run(log_dir, framework, compose, lockstep_seconds, sets))
         results[DEPLOYMENTS[compose]] = figures
     return results
 
@@ -263,7 +271,7 @@ STEP_PARTS = (
 )
 
 
-def bench_step(seconds: float, framework: str, log_dir: Path) -> dict:
+def bench_step(seconds: float, framework: str, log_dir: Path, sets=()) -> dict:
     """cProfile of the composed process over a realtime run with recorder and markers: per
     control step, the cumulative time of each part (cProfile slows Python code about twofold:
     read the shares)."""
@@ -275,7 +283,7 @@ def bench_step(seconds: float, framework: str, log_dir: Path) -> dict:
     os.environ['ASIM_PROFILE'] = str(prefix)
     try:
         graph = Graph(log_dir, '--framework', framework, '--mode', 'realtime', '--duration', str(seconds),
-                      '--bag-dir', str(log_dir))
+                      '--bag-dir', str(log_dir), *set_arguments(sets))
         graph.wait(seconds * 3 + 120)
         graph.stop()
     finally:
