@@ -111,11 +111,6 @@ class CpuWindow:
         return out
 
 
-def set_arguments(sets) -> list[str]:
-    """run.sh's arguments for NODE.PARAM=VALUE overrides."""
-    return [argument for override in sets for argument in ('--set', override)]
-
-
 def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, extra_subscriber: bool,
                  sets=()) -> dict:
     """One realtime run of the whole graph (recorder and markers included); the figures the sim,
@@ -127,7 +122,7 @@ def realtime_run(log_dir: Path, framework: str, compose: str, seconds: float, ex
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from asim_experiments.harness import Graph, Probe
+    from asim_experiments.harness import Graph, Probe, set_arguments
 
     results = {}
     # No --wait-for: the probe measures from the first /clock it gets, and takes no 1 kHz topic
@@ -199,7 +194,7 @@ def lockstep_run(log_dir: Path, framework: str, compose: str, seconds: float, se
     import numpy as np
     from rosgraph_msgs.msg import Clock
 
-    from asim_experiments.harness import Graph, Probe
+    from asim_experiments.harness import Graph, Probe, set_arguments
 
     factors, cpu = [], []
     # CPU is counted from 1 s of simulation (start-up and the first plans are over) to 0.5 s
@@ -277,7 +272,7 @@ def bench_step(seconds: float, framework: str, log_dir: Path, sets=()) -> dict:
     read the shares)."""
     import pstats
 
-    from asim_experiments.harness import Graph
+    from asim_experiments.harness import Graph, set_arguments
 
     prefix = log_dir / 'step-profile'
     os.environ['ASIM_PROFILE'] = str(prefix)

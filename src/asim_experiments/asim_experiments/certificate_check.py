@@ -154,14 +154,14 @@ def record_pushed_run(out: Path, sets=(), pushes=PUSHES, duration: float = RECOR
     from sensor_msgs.msg import JointState
 
     from asim_ros.messages import ns_from_stamp
-    from .harness import Graph, Probe, unique_domain_id
+    from .harness import Graph, Probe, set_arguments, unique_domain_id
 
     out.mkdir(parents=True, exist_ok=True)
     domain = unique_domain_id()
     probe = Probe(domain)
     args = ['--mode', 'lockstep', '--duration', f'{duration:g}', '--bag-dir', str(out / 'bags'),
             '--wait-for', probe.node.get_name()]
-    graph = Graph(out, *args, *(a for item in sets for a in ('--set', item)), domain_id=domain)
+    graph = Graph(out, *args, *set_arguments(sets), domain_id=domain)
     try:
         clock = probe.record(Clock, '/clock', depth=100)
         probe.announce(JointState, '/joint_states')     # last: the sim waits for it

@@ -29,6 +29,11 @@ PROBE_NODE = f'test_probe_{os.getpid()}'
 _domains = itertools.count()
 
 
+def set_arguments(sets) -> list[str]:
+    """run.sh's arguments for NODE.PARAM=VALUE overrides."""
+    return [argument for override in sets for argument in ('--set', override)]
+
+
 def domain_range() -> range:
     """The ROS domains the graphs started from here choose from: 101-200, or LO-HI from the
     environment variable ASIM_DOMAIN_RANGE (for a machine whose users share out the domains)."""

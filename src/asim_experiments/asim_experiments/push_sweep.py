@@ -83,17 +83,16 @@ class Trials:
         from asim_msgs.msg import RobotState
 
         from asim_interface.robot_models import template_and_contact
-        from asim_experiments.harness import PROBE_NODE, Graph, Probe
+        from asim_experiments.harness import PROBE_NODE, Graph, Probe, set_arguments
 
         self.framework = framework
         self.criteria = criteria
         sim = yaml_parameters('sim', sets)
         self.template, self.contact = template_and_contact(sim['friction'])  # judges trials
         self.period_ns = int(round(sim['control_period'] * 1e9))
-        extra = [x for s in sets for x in ('--set', s)]
         # Nothing is recorded or watched: no markers either (they would only cost CPU).
         self.graph = Graph(log_dir, '--framework', framework, '--mode', mode, '--no-record',
-                           '--no-markers', '--wait-for', PROBE_NODE, *extra,
+                           '--no-markers', '--wait-for', PROBE_NODE, *set_arguments(sets),
                            domain_id=domain_id)
         self.probe = Probe(self.graph.domain_id)
         self.states = self.probe.record(RobotState, ROBOT_STATE, depth=2000)

@@ -34,6 +34,7 @@ the edge of the box, vertex can admit a point that tight does not (the tests mea
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from itertools import product
 
 import numpy as np
@@ -93,6 +94,15 @@ class ContactParams:
     def half_length(self) -> float:
         return 0.5 * (self.x_toe - self.x_heel)
 
+    @cached_property
+    def _wrench_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        # Built once per contact (the control steps ask for them every period), read-only
+        # since every caller shares them.
+        rows = _build_wrench_rows(self)
+        for array in rows:
+            array.setflags(write=False)
+        return rows
+
 
 def default_contact_params(moving_mass: float, fixed_mass: float, x_heel: float, x_toe: float,
                            mu: float, fixed_com_x: float = 0.0,
@@ -128,12 +138,16 @@ def centre_of_pressure(wrench) -> float:
 
 
 def wrench_rows(params: ContactParams) -> tuple[np.ndarray, np.ndarray]:
-    """(A_w, b_w) with A_w @ [f_x, f_z, n_O] <= b_w: the CWC of the flat foot.
+    """(A_w, b_w) with A_w @ [f_x, f_z, n_O] <= b_w: the CWC of the flat foot (read-only arrays).
 
     Rows (WRENCH_ROW_NAMES): f_z >= f_min; f_x <= mu f_z; -f_x <= mu f_z;
     CoP <= x_toe as -n_O - x_toe f_z <= 0; CoP >= x_heel as n_O + x_heel f_z <= 0
     (the last two are the CoP bounds multiplied by f_z > 0).
     """
+    return params._wrench_rows
+
+
+def _build_wrench_rows(params: ContactParams) -> tuple[np.ndarray, np.ndarray]:
     mu = params.mu
     a_w = np.array([
         [0.0, -1.0, 0.0],
@@ -146,10 +160,9 @@ def wrench_rows(params: ContactParams) -> tuple[np.ndarray, np.ndarray]:
     return a_w, b_w
 
 
-def exact_cwc_margin(p, ldot, kdot: float, params: ContactParams, rows=None) -> np.ndarray:
-    """b_w - A_w w for the exact wrench: every entry >= 0 iff the CWC holds (N and N*m).
-    rows: wrench_rows(params), for a caller that keeps them (the control step)."""
-    a_w, b_w = wrench_rows(params) if rows is None else rows
+def exact_cwc_margin(p, ldot, kdot: float, params: ContactParams) -> np.ndarray:
+    """b_w - A_w w for the exact wrench: every entry >= 0 iff the CWC holds (N and N*m)."""
+    a_w, b_w = wrench_rows(params)
     return b_w - a_w @ np.array(contact_wrench(p, ldot, kdot, params))
 
 
@@ -158,12 +171,11 @@ def satisfies_exact_cwc(p, ldot, kdot: float, params: ContactParams, tol: float 
     return bool(np.all(exact_cwc_margin(p, ldot, kdot, params) >= -tol))
 
 
-def momentum_rate_rows(p, params: ContactParams, rows=None) -> tuple[np.ndarray, np.ndarray]:
+def momentum_rate_rows(p, params: ContactParams) -> tuple[np.ndarray, np.ndarray]:
     """(A_u, b_u) with A_u @ u_task <= b_u the EXACT CWC for a known CoM p (relative to O).
 
     With p fixed the wrench is affine in u_task = [k_dot, l_x_dot, l_z_dot], so the bilinear
     terms disappear: this is the form a whole-body QP uses on the measured state.
-    rows: wrench_rows(params), for a caller that keeps them (the control step).
     """
     px, pz = float(p[0]), float(p[1])
     # w = J u + w0, from contact_wrench.
@@ -173,7 +185,7 @@ def momentum_rate_rows(p, params: ContactParams, rows=None) -> tuple[np.ndarray,
     w0 = np.array([0.0, params.total_weight,
                    -px * params.moving_mass * params.g
                    - params.fixed_mass * params.g * params.fixed_com_x])
-    a_w, b_w = wrench_rows(params) if rows is None else rows
+    a_w, b_w = wrench_rows(params)
     return a_w @ jac, b_w - a_w @ w0
 
 

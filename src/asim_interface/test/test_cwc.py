@@ -1,4 +1,6 @@
 """Contact wrench, the CWC and its two linear inner approximations."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -55,6 +57,13 @@ def test_wrench_rows_match_their_definition(contact):
         inside = (w[1] >= contact.f_min and abs(w[0]) <= contact.mu * w[1]
                   and contact.x_heel <= cwc.centre_of_pressure(w) <= contact.x_toe)
         assert bool(np.all(a_w @ w <= b_w)) == inside
+    # Built once per contact and shared by every caller, so nobody may change them; a contact
+    # with other numbers gets rows of its own.
+    assert cwc.wrench_rows(contact)[0] is a_w
+    with pytest.raises(ValueError):
+        a_w[0, 0] = 1.0
+    steeper = replace(contact, mu=2.0 * contact.mu)
+    assert cwc.wrench_rows(steeper)[0][1, 1] == -2.0 * contact.mu
 
 
 def test_momentum_rate_rows_are_exact(contact):

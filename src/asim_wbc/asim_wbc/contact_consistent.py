@@ -296,11 +296,9 @@ class ContactConsistentAnchor:
         self._n_rows = self.nv + self._n_rate + len(self._template_vars) - 1
         self._template_rows = np.eye(6)[1:len(self._template_vars)]
         self._upper = np.triu_indices(self.nv, 1)       # crba fills the upper triangle
-        # The rate rows' storage, refilled per call, and the CWC's rows on the wrench (fixed).
+        # The rate rows' storage, refilled per call.
         self._rows = np.zeros((self._n_rate, 3))
         self._bounds = np.zeros(self._n_rate)
-        self._limit_wrench = cwc.wrench_rows(self.limits)
-        self._contact_wrench = cwc.wrench_rows(contact)
 
     @classmethod
     def from_parameters(cls, params, design: InterfaceDesign, contact: ContactParams,
@@ -447,7 +445,7 @@ class ContactConsistentAnchor:
         momentum up to the cap and returns what is beyond it (a row that always holds when
         there is no cap)."""
         rows, bounds = self._rows, self._bounds
-        rows[:-1], bounds[:-1] = cwc.momentum_rate_rows(x_task[[IX, IZ]], self.limits, self._limit_wrench)
+        rows[:-1], bounds[:-1] = cwc.momentum_rate_rows(x_task[[IX, IZ]], self.limits)
         k = float(x_task[IK])
         rows[-1, 0] = -1.0 if k < 0.0 else 1.0
         bounds[-1] = (self.momentum_cap_rate * (self.momentum_cap - abs(k)) if self.momentum_cap > 0.0
@@ -475,8 +473,7 @@ class ContactConsistentAnchor:
         if (clipped != tau).any() and mass_matrix is not None:
             q_ddot = np.linalg.solve(mass_matrix, clipped - bias)
         u_task = A @ q_ddot + a
-        margin = cwc.exact_cwc_margin(x_task[[IX, IZ]], u_task[1:], u_task[0], self.contact,
-                                      self._contact_wrench)
+        margin = cwc.exact_cwc_margin(x_task[[IX, IZ]], u_task[1:], u_task[0], self.contact)
         return AnchorResult(
             tau=clipped, q_ddot=q_ddot, x_task=x_task, u_task=u_task,
             u_task_interface=np.asarray(u_interface, dtype=float),
