@@ -26,7 +26,7 @@ class CentroidalModel:
         self.data = self.model.createData()
         self.mass = robot.moving_mass(self.model)
         self.nv = self.model.nv
-        self._rows = list(PLANAR_MOMENTUM_ROWS)
+        self._rows = np.array(PLANAR_MOMENTUM_ROWS)
 
     def task_state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """x_task = [x, z, k, l_x, l_z] at joint positions q and velocities v."""
@@ -45,4 +45,4 @@ class CentroidalModel:
         hg = ag @ v
         com = self.data.com[0]
         x_task = np.array([com[0], com[2], hg[4], hg[0], hg[2]])
-        return x_task, ag[self._rows, :], (d_ag[self._rows, :] @ v)    # (a copy: fancy indexing)
+        return x_task, ag.take(self._rows, axis=0), d_ag.take(self._rows, axis=0) @ v   # (copies)

@@ -74,7 +74,8 @@ shortened by `cop_margin` at both ends and with mu scaled by (1 - friction_margi
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -141,8 +142,8 @@ class AnchorResult:
         decay stage's answer, under which V still decays at the design's rate lam.
     stage: which of STAGES answered (module docstring).
     saturated: a torque is at its limit.
-    cwc_margin: exact CWC margins of u_task on the whole sole (cwc.WRENCH_ROW_NAMES; >= 0 holds).
     iterations: QP solver iterations (0 for the exact stage).
+    contact: the robot's contact (the whole sole, no margins), on which cwc_margin is measured.
     """
 
     tau: np.ndarray
@@ -160,8 +161,15 @@ class AnchorResult:
     certified: bool
     stage: str
     saturated: bool
-    cwc_margin: np.ndarray
     iterations: int
+    contact: ContactParams = field(repr=False)
+
+    @cached_property
+    def cwc_margin(self) -> np.ndarray:
+        """Exact CWC margins of u_task on the whole sole (cwc.WRENCH_ROW_NAMES; >= 0 holds).
+        Taken when first asked for: the wbc node reports them after the torque is out, so they
+        are not part of the control step's time."""
+        return cwc.exact_cwc_margin(self.x_task[[IX, IZ]], self.u_task[1:], self.u_task[0], self.contact)
 
     @property
     def restart_reason(self) -> str:
@@ -280,7 +288,7 @@ class ContactConsistentAnchor:
         self._decay_d = design.decay_matrix
         self._solve(np.eye(1), np.zeros(1), np.eye(1), -np.ones(1), np.ones(1))  # imports it
         # Without a flywheel its torque change tau is no variable of the QPs (nor its bound row).
-        flywheel = self.flywheel_torque_limit > 0.0
+        self._flywheel = flywheel = self.flywheel_torque_limit > 0.0
         self._vars = np.arange(6) if flywheel else np.array([0, 1, 3, 4, 5])
         self._template_vars = self._vars[:3] if flywheel else self._vars[:2]
         self._identity_t, self._zero_t = np.eye(len(self._template_vars)), np.zeros(len(self._template_vars))
@@ -295,7 +303,6 @@ class ContactConsistentAnchor:
         self._n_rate = len(cwc.WRENCH_ROW_NAMES) + 1
         self._n_rows = self.nv + self._n_rate + len(self._template_vars) - 1
         self._template_rows = np.eye(6)[1:len(self._template_vars)]
-        self._upper = np.triu_indices(self.nv, 1)       # crba fills the upper triangle
         # The rate rows' storage, refilled per call.
         self._rows = np.zeros((self._n_rate, 3))
         self._bounds = np.zeros(self._n_rate)
@@ -331,7 +338,9 @@ class ContactConsistentAnchor:
         x_task, A, a = fl.centroidal.maps(q, v)
         k_lip = float(np.asarray(x_lip, dtype=float)[IK])
         fw_plan, fw_lo, fw_hi = self._flywheel_bounds(k_lip)
-        u_plan = self.design.u_task(x_task, x_lip, [u_lip]) + self.r_fw * fw_plan
+        u_plan = self.design.u_task(x_task, x_lip, [u_lip])
+        if fw_plan:
+            u_plan = u_plan + self.r_fw * fw_plan
         if self.release == 'capture_point' and not (
                 self.contact.x_heel <= capture_point(self.template, x_task) <= self.contact.x_toe):
             # released: the plain feedback linearization (module docstring).
@@ -360,9 +369,7 @@ class ContactConsistentAnchor:
 
         # 2./3. the least template change, or the answer within V's decay, then the least
         # unexplained change (QPs).
-        mass_matrix = pin.crba(self.model, self.data, q).copy()
-        upper = self._upper
-        mass_matrix.T[upper] = mass_matrix[upper]
+        mass_matrix = fl.mass_matrix(q)
         bias = pin.nle(self.model, self.data, q, v) + damping
         u_sv, sigma_a, vt = svd(A)
         if sigma_a[-1] > 1e-6 * sigma_a[0]:
@@ -372,15 +379,17 @@ class ContactConsistentAnchor:
             tau_p = mass_matrix @ q_exact + bias
             # q_ddot per [s, delta, tau, sigma]
             cols = np.empty((self.nv, 6))
-            cols[:, 0], cols[:, 1], cols[:, 2], cols[:, 3:] = null, gain @ self.r, gain @ self.r_fw, gain
+            # (Without a flywheel, its column is no variable's: zeros.)
+            cols[:, 0], cols[:, 1], cols[:, 3:] = null, gain @ self.r, gain
+            cols[:, 2] = gain @ self.r_fw if self._flywheel else 0.0
             t_cols = mass_matrix @ cols
             # The rows in place (module docstring, the QPs' rows in __init__): numpy's stacking
             # functions took a tenth of the step.
             n, rate, m = self.nv, self.nv + self._n_rate, self._n_rows
             rows, lower, upper_b = np.empty((m + 1, 6)), np.empty(m + 1), np.empty(m + 1)
             rows[:n], lower[:n], upper_b[:n] = t_cols, -self._torque_bound - tau_p, self._torque_bound - tau_p
-            rows[n:rate, 0], rows[n:rate, 1], rows[n:rate, 2], rows[n:rate, 3:] = (
-                0.0, a_u @ self.r, a_u @ self.r_fw, a_u)
+            rows[n:rate, 0], rows[n:rate, 1], rows[n:rate, 3:] = 0.0, a_u @ self.r, a_u
+            rows[n:rate, 2] = a_u @ self.r_fw if self._flywheel else 0.0
             lower[n:rate], upper_b[n:rate] = -_INF, b_u - a_u @ u_plan
             rows[rate:m] = self._template_rows
             lower[rate] = min(max(self.contact.x_heel - u_lip, -self.max_template_change), 0.0)
@@ -422,7 +431,7 @@ class ContactConsistentAnchor:
                     x[v_] = y
                     found = 'relaxed'
             if found is not None:
-                explained = bool((np.abs(x[3:]) < SIGMA_TOLERANCE).all())
+                explained = bool(max(abs(x[3]), abs(x[4]), abs(x[5])) < SIGMA_TOLERANCE)
                 if explained:
                     x[3:] = 0.0
                     found = 'template' if found == 'relaxed' else found
@@ -430,8 +439,8 @@ class ContactConsistentAnchor:
                 tau = tau_p + t_cols @ x
                 delta = float(x[1]) if abs(x[1]) > DELTA_TOLERANCE else 0.0
                 d_fw = float(x[2]) if abs(x[2]) > FLYWHEEL_TOLERANCE else 0.0
-                return self._result(tau, q_ddot, x_task, A, a,
-                                    u_plan + self.r * delta + self.r_fw * d_fw, u_plan,
+                u_used = u_plan + self.r * delta + self.r_fw * d_fw if delta or d_fw else u_plan
+                return self._result(tau, q_ddot, x_task, A, a, u_used, u_plan,
                                     u_lip, fw_plan, delta, d_fw, found, explained, iterations,
                                     mass_matrix, bias)
         # 4. fallback: the plain feedback linearization's compromise within the torque limits.
@@ -473,7 +482,6 @@ class ContactConsistentAnchor:
         if (clipped != tau).any() and mass_matrix is not None:
             q_ddot = np.linalg.solve(mass_matrix, clipped - bias)
         u_task = A @ q_ddot + a
-        margin = cwc.exact_cwc_margin(x_task[[IX, IZ]], u_task[1:], u_task[0], self.contact)
         return AnchorResult(
             tau=clipped, q_ddot=q_ddot, x_task=x_task, u_task=u_task,
             u_task_interface=np.asarray(u_interface, dtype=float),
@@ -481,8 +489,8 @@ class ContactConsistentAnchor:
             u_lip_used=u_lip + delta, flywheel_plan=fw_plan, flywheel_used=fw_plan + d_fw,
             template_changed=delta != 0.0 or d_fw != 0.0, exact=exact,
             certified=(exact and stage != 'released') or stage == 'decay', stage=stage,
-            saturated=bool((np.abs(clipped) >= limit - 1e-2).any()), cwc_margin=margin,
-            iterations=int(iterations))
+            saturated=bool((np.abs(clipped) >= limit - 1e-2).any()),
+            iterations=int(iterations), contact=self.contact)
 
 
 # ---- dense QP: min 1/2 x'Hx + f'x s.t. lower <= C x <= upper; (x, iterations) or (None, its) ----

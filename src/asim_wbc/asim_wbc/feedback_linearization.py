@@ -120,6 +120,11 @@ class FixedFootBase:
         self.torque_limit = self._vector(torque_limit, 'torque_limit', allow_inf=True)
         if np.any(self.torque_limit <= 0.0):
             raise ValueError('torque_limit must be positive')
+        # crba fills the upper triangle of M only: flat indices of each entry above the diagonal
+        # and of its mirror image below it.
+        upper = np.triu_indices(self.nv, 1)
+        self._above = np.ravel_multi_index(upper, (self.nv, self.nv))
+        self._below = np.ravel_multi_index(upper[::-1], (self.nv, self.nv))
 
     def _vector(self, value, name: str, allow_inf: bool = False) -> np.ndarray:
         arr = np.broadcast_to(np.asarray(value, dtype=float), (self.nv,)).copy()
@@ -127,6 +132,13 @@ class FixedFootBase:
         if not np.all(ok):
             raise ValueError(f'{name} must be {"a number" if allow_inf else "finite"}')
         return arr
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """The joint-space inertia M(q), both triangles (a new array)."""
+        mass_matrix = pin.crba(self.model, self.data, q).copy()
+        flat = mass_matrix.reshape(-1)          # a view: the copy is C-ordered
+        flat[self._below] = flat[self._above]
+        return mass_matrix
 
     def posture_acceleration(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Joint acceleration the posture PD asks for, before null-space projection."""

@@ -219,7 +219,6 @@ class QpTracker:
         a_u, b_u = cwc.momentum_rate_rows(np.zeros(2), contact)
         self._row_scale = np.where(np.abs(a_u[:, 0]) > 0.0, contact.half_length, 1.0)
         self._n_cwc = a_u.shape[0]
-        self._lower = np.tril_indices(self.nv, -1)
         self._torque_bound = np.maximum(self.torque_limit - BOUND_BACKOFF, 0.5 * self.torque_limit)
         self._solver_settings = (eps_abs, eps_rel, max_iter, time_limit, check_termination)
         self._build(*self._solver_settings)
@@ -322,8 +321,7 @@ class QpTracker:
         _, A, a = self.centroidal.maps(q, v)
         u_des = self.desired_momentum_rate(x_task, lip_x, lip_l_x, lip_ddx)
         p = self.base.posture_acceleration(q, v)
-        # crba promises the upper triangle only; the lower one is mirrored from it below.
-        mass_matrix = pin.crba(self.model, self.data, q).copy()
+        mass_matrix = self.base.mass_matrix(q)
         bias = pin.nle(self.model, self.data, q, v) + self.joint_damping * v
 
         # Cost 1/2 q_ddot' H q_ddot + g' q_ddot (half the one in the module docstring).
@@ -335,7 +333,6 @@ class QpTracker:
         _, sv, vt = svd(A)
         basis = vt[np.count_nonzero(sv > 1e-6 * sv[0]):]
         null = basis.T @ basis
-        mass_matrix[self._lower] = mass_matrix.T[self._lower]
         hess = A.T @ wa + self.weight_posture * null
         hess[np.diag_indices(self.nv)] += self.weight_regularization
         grad = wa.T @ (a - u_des) - self.weight_posture * (null @ p)

@@ -109,6 +109,8 @@ def test_cwc_and_torque_limits_always_met(setup):
     for q, v, x_lip, u_lip in _states(template, anchor, 400, RNG_SEED + 1):
         res = anchor.compute(q, v, x_lip, u_lip)
         assert isinstance(res, AnchorResult) and res.stage in STAGES
+        # Plain Python flags: the report's bool fields refuse numpy's.
+        assert {type(res.exact), type(res.certified), type(res.template_changed), type(res.saturated)} == {bool}
         seen.add(res.stage)
         assert np.all(np.abs(res.tau) <= TORQUE_LIMIT)
         if res.stage == 'fallback':
@@ -117,6 +119,9 @@ def test_cwc_and_torque_limits_always_met(setup):
         np.testing.assert_allclose(realised, res.u_task, atol=1e-6, rtol=0)
         margin = cwc.exact_cwc_margin(x_task[[IX, IZ]], realised[1:], realised[0], anchor.limits)
         assert margin.min() > -1e-5, (res.stage, margin)
+        # The reported margin (taken when asked for) is the whole sole's, at the answer's rate.
+        np.testing.assert_allclose(res.cwc_margin, cwc.exact_cwc_margin(
+            x_task[[IX, IZ]], res.u_task[1:], res.u_task[0], contact), atol=1e-12, rtol=0)
         if res.exact:
             np.testing.assert_allclose(realised, res.u_task_interface, atol=1e-5, rtol=0)
         # The interface output reported is the interface's for the template input used, so the

@@ -181,6 +181,19 @@ def test_input_shapes_are_checked(fl):
         fl.compute(NOMINAL[:3], np.zeros(4), np.zeros(3))
 
 
+def test_mass_matrix_is_the_whole_symmetric_inertia(fl):
+    # crba fills the upper triangle only; the mirrored matrix is the one aba inverts.
+    data = fl.model.createData()
+    for q, v, _ in _random_states(20):
+        mass_matrix = fl.mass_matrix(q)
+        assert np.array_equal(mass_matrix, mass_matrix.T)
+        assert np.array_equal(np.triu(mass_matrix), np.triu(pin.crba(fl.model, data, q)))
+        tau = np.arange(1.0, 5.0)
+        np.testing.assert_allclose(mass_matrix @ pin.aba(fl.model, data, q, np.zeros(4), tau),
+                                   tau - pin.rnea(fl.model, data, q, np.zeros(4), np.zeros(4)),
+                                   atol=1e-9)
+
+
 def test_svd_is_numpys_bit_for_bit(fl):
     # The committed results were computed with numpy.linalg.svd: the direct LAPACK call must give
     # the same factors, and products with them must round the same way (memory order).
