@@ -2,6 +2,8 @@
 arguments before the project's environment is in force."""
 from __future__ import annotations
 
+import argparse
+
 
 def add_push_case_arguments(parser, default_note: str = 'the default cases') -> None:
     """--body, --point, --duration, --directions: which pushes a sweep or a bound tries."""
@@ -11,3 +13,20 @@ def add_push_case_arguments(parser, default_note: str = 'the default cases') -> 
     parser.add_argument('--duration', type=float, default=0.1, help='push duration, s (default 0.1)')
     parser.add_argument('--directions', nargs='+', default=['+x', '-x'], choices=['+x', '-x'],
                         help='push directions (default both; write a single -x as --directions=-x)')
+
+
+class _Preset(argparse.Action):
+    # Kept as ('preset', NAME) in the --set list, in order: the script expands it once in the
+    # environment (asim_ros.config.expand_presets), which reads the presets' YAML.
+    def __call__(self, parser, namespace, value, option_string=None):
+        setattr(namespace, self.dest, [*(getattr(namespace, self.dest) or []), ('preset', value)])
+
+
+def add_override_arguments(parser, applies_to: str = '') -> None:
+    """--set NODE.PARAM=VALUE and --preset NAME, both into args.set in the order given (a later
+    override wins), as scripts/run.sh takes them; `applies_to` starts their help."""
+    parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                        help=applies_to + "override a parameter of the packages' YAML (repeatable)")
+    parser.add_argument('--preset', action=_Preset, dest='set', metavar='NAME',
+                        help=applies_to + 'the --set options of a named preset of src/asim_ros/config/presets.yaml '
+                        '(e.g. contact_consistent_release)')

@@ -37,6 +37,7 @@ import tempfile
 from pathlib import Path
 
 import _bootstrap
+from _cli import add_override_arguments
 
 
 def main():
@@ -60,13 +61,12 @@ def main():
     parser.add_argument('--md', type=Path, help='--graph: also write the deployments side by side as a Markdown table')
     parser.add_argument('--runs', type=int, default=1,
                         help='--mpc: measure this many times and report the medians over the runs (default 1)')
-    parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
-                        help='--mpc, --graph, --step: override a parameter of the packages\' YAML (repeatable)')
+    add_override_arguments(parser, '--mpc, --graph, --step: ')
     args = parser.parse_args()
     if not (args.sim or args.graph or args.mpc or args.step or args.multihost):
         parser.error('choose what to benchmark: --sim, --graph, --mpc, --step and/or --multihost')
     if args.set and (args.sim or args.multihost):
-        parser.error('--set applies to --mpc, --graph and --step only')
+        parser.error('--set and --preset apply to --mpc, --graph and --step only')
     if args.runs < 1 or (args.runs > 1 and not args.mpc):
         parser.error('--runs takes a count >= 1 and applies to --mpc only')
     deployments = args.compose.split(',')
@@ -74,8 +74,12 @@ def main():
         parser.error(f'--compose: unknown deployment in {args.compose!r} (control, none)')
     _bootstrap.ensure_environment(__file__)
     from asim_experiments import bench
-    from asim_ros.config import override_errors
+    from asim_ros.config import expand_presets, override_errors
 
+    try:
+        args.set = expand_presets(args.set, _bootstrap.ROOT)
+    except ValueError as exc:
+        parser.error(f'--preset: {exc}')
     errors = override_errors(args.set, _bootstrap.ROOT)
     if errors:
         parser.error('; '.join(errors))

@@ -50,7 +50,7 @@ import sys
 from pathlib import Path
 
 import _bootstrap
-from _cli import add_push_case_arguments
+from _cli import add_override_arguments, add_push_case_arguments
 
 ROOT = _bootstrap.ROOT
 
@@ -70,8 +70,7 @@ def parse():
                    help='output folder (default results/; with --random results/random_pushes/)')
     p.add_argument('--json', type=Path,
                    help='also write the JSON here (default: OUT/push_sweep.json, with --random OUT/random_pushes.json)')
-    p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
-                   help='parameter override passed to run.sh (repeatable)')
+    add_override_arguments(p)
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
                    help='the graph\'s mode (default lockstep: deterministic trials; realtime: paced to '
                         'the wall clock, one framework after the other; default output: results/realtime/)')
@@ -116,6 +115,13 @@ def parse():
 def main() -> int:
     args = parse()
     _bootstrap.ensure_environment(__file__)
+    from asim_ros.config import expand_presets
+
+    try:
+        args.set = expand_presets(args.set, ROOT)
+    except ValueError as exc:
+        print(f'push_sweep.py: --preset: {exc}', file=sys.stderr)
+        return 2
     if args.random is not None:
         from asim_experiments.random_pushes import run
     else:

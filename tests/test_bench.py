@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from asim_experiments.harness import ROOT
 
 
@@ -32,10 +34,11 @@ def test_runs_are_refused_without_the_controllers_alone():
     assert run.returncode == 2 and '--runs' in run.stderr
 
 
-def test_overrides_are_refused_where_no_controller_runs():
-    run = subprocess.run([sys.executable, str(ROOT / 'scripts' / 'bench.py'), '--sim', '--set',
-                          'wbc.anchor=contact_consistent'], capture_output=True, text=True, timeout=120)
-    assert run.returncode == 2 and '--set applies to --mpc, --graph and --step only' in run.stderr
+@pytest.mark.parametrize('override', [['--set', 'wbc.anchor=contact_consistent'], ['--preset', 'contact_consistent_soft_hip']])
+def test_overrides_are_refused_where_no_controller_runs(override):
+    run = subprocess.run([sys.executable, str(ROOT / 'scripts' / 'bench.py'), '--sim', *override],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and '--set and --preset apply to --mpc, --graph and --step only' in run.stderr
 
 
 def test_bench_needs_something_to_measure():

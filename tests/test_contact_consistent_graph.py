@@ -43,11 +43,11 @@ def realisation(request):
     return request.param
 
 
-def record_pushed_run(module_graphs, name: str, sets, impulse: float):
-    """A lockstep run with the anchor's `sets` and one push of `impulse` on the top of the trunk,
-    recorded: (bag path, messages of the bag by topic, the graph's log)."""
+def record_pushed_run(module_graphs, name: str, sets, impulse: float, options=()):
+    """A lockstep run with the anchor's `sets` (after run.sh's `options`) and one push of `impulse`
+    on the top of the trunk, recorded: (bag path, messages of the bag by topic, the graph's log)."""
     bags = module_graphs.tmp_path / f'bags_{name}'
-    sets = [a for s in (ANCHOR, *sets) for a in ('--set', s)]
+    sets = [*options, *(a for s in (ANCHOR, *sets) for a in ('--set', s))]
     graph, probe = module_graphs.start('--mode', 'lockstep', '--duration', str(DURATION), *sets,
                                        '--bag-dir', str(bags), '--wait-for', PROBE)
     states = probe.record(RobotState, topics.ROBOT_STATE, depth=10000)     # the sim waits for it
@@ -183,16 +183,16 @@ def test_plot_reads_the_bag_with_the_anchor_reports(run, tmp_path):
     assert summary['anchor']['exact_percent'] <= summary['anchor']['certified_percent']
 
 
-SOFT_HIP = ('all.design_moment_weight=0.1', 'all.design_state_weights=[25.0,25.0,4.0,1.0,1.0]')
 RELEASED_IMPULSE = 4.5  # N*s on the top of the trunk: the capture point leaves the sole for a while
 
 
 @pytest.fixture(scope='module')
 def released_run(module_graphs):
-    """A push beyond the capture point with wbc.anchor_release: capture_point (the softer design),
-    recorded: the messages of the bag by topic."""
-    return record_pushed_run(module_graphs, 'released', ['wbc.anchor_release=capture_point', *SOFT_HIP],
-                             RELEASED_IMPULSE)[1]
+    """A push beyond the capture point with wbc.anchor_release: capture_point and the softer
+    design (the preset contact_consistent_release, as a user names it), recorded: the messages of
+    the bag by topic."""
+    return record_pushed_run(module_graphs, 'released', [], RELEASED_IMPULSE,
+                             options=('--preset', 'contact_consistent_release'))[1]
 
 
 def test_a_push_beyond_the_capture_point_is_released_uncertified_and_recovered(released_run):

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 from asim_experiments.harness import ROOT
+from asim_ros.config import preset_overrides
 
 SWEEP = ROOT / 'scripts' / 'push_sweep.py'
 FIELDS = {'body', 'point', 'direction', 'duration', 'proposed_max_impulse', 'standard_max_impulse',
@@ -28,7 +29,9 @@ def sweep(tmp_path: Path, *args: str, timeout: float) -> dict:
     case = result['cases'][0]
     assert result['settings'] == {'single_process': '--single-process' in args,
                                   'mode': 'realtime' if 'realtime' in args else 'lockstep',
-                                  'overrides': [args[i + 1] for i, a in enumerate(args) if a == '--set']}
+                                  'overrides': [o for i, a in enumerate(args) if a in ('--set', '--preset')
+                                                for o in (preset_overrides(args[i + 1]) if a == '--preset'
+                                                          else [args[i + 1]])]}
     # The top of link3 (2.25 m at the nominal posture) is above the CoM (1.93 m).
     assert 0.8 * case['j_lip'] < case['j_lip_at_point'] < case['j_lip']
     return case
@@ -71,10 +74,19 @@ def test_a_misspelt_override_is_refused_before_any_trial(tmp_path):
 
 
 def test_the_outputs_say_how_the_trials_ran(tmp_path):
+    # A preset is recorded as the overrides it stands for, in order among the --set ones.
     sweep(tmp_path, '--single-process', '--frameworks', 'standard', '--max-impulse', '3',
-          '--set', 'wbc.posture_kp=50', timeout=300)
+          '--preset', 'contact_consistent', '--set', 'wbc.posture_kp=50', timeout=300)
     table = (tmp_path / 'out' / 'push_sweep.md').read_text()
-    assert 'Single-process trials' in table and '`wbc.posture_kp=50`' in table
+    assert 'Single-process trials' in table and '`wbc.anchor=contact_consistent`, `wbc.posture_kp=50`' in table
+
+
+def test_an_unknown_preset_is_refused_before_any_trial(tmp_path):
+    for mode in ([], ['--single-process']):
+        run = subprocess.run([sys.executable, str(SWEEP), *mode, '--preset', 'soft',
+                              '--out', str(tmp_path / 'out')], capture_output=True, text=True, timeout=300)
+        assert run.returncode == 2 and "unknown preset 'soft'" in run.stderr, run.stdout + run.stderr
+    assert not (tmp_path / 'out').exists()
 
 
 def test_single_process_sweep_brackets_the_limit(tmp_path):

@@ -79,6 +79,33 @@ def _split_override(item: str) -> tuple[str, str, str | None]:
     return who, name, value if equals else None
 
 
+def presets(source_root: Path | None = None) -> dict[str, dict]:
+    """The named override sets of asim_ros's config/presets.yaml: {name: {'about': what it is,
+    'set': [NODE.PARAM=VALUE, ...]}}."""
+    import yaml
+
+    return yaml.safe_load(config_file('asim_ros', 'presets', source_root).read_text())
+
+
+def preset_overrides(name: str, source_root: Path | None = None) -> list[str]:
+    """The NODE.PARAM=VALUE overrides the preset `name` stands for, in order; ValueError naming
+    the presets when there is none of that name."""
+    known = presets(source_root)
+    if name not in known:
+        raise ValueError(f'unknown preset {name!r} (one of {", ".join(known)})')
+    return list(known[name]['set'])
+
+
+def expand_presets(items, source_root: Path | None = None) -> list[str]:
+    """NODE.PARAM=VALUE overrides from `items`, in which ('preset', NAME) stands for the overrides of
+    that preset at its place (how scripts/_cli.py keeps --preset among the --set options while it
+    parses without this module); ValueError for an unknown preset."""
+    out = []
+    for item in items:
+        out += preset_overrides(item[1], source_root) if isinstance(item, tuple) else [item]
+    return out
+
+
 def known_parameters(node: str, source_root: Path | None = None) -> tuple[set, dict]:
     """(every parameter name `node` takes, the values its files or defaults give them)."""
     values = yaml_parameters(node, (), source_root)

@@ -23,6 +23,9 @@ usage: scripts/run.sh [options]
   --set NODE.PARAM=VALUE          override one ROS parameter of one node (repeatable),
                                   e.g. --set sim.initial_posture=[0.1,0,-0.78,0.78];
                                   NODE "all" sets it for every node, e.g. --set all.friction=0.3
+  --preset NAME                   the --set options of a named preset of
+                                  src/asim_ros/config/presets.yaml, e.g. --preset contact_consistent_release
+                                  (the contact-consistent anchor's variants); a later --set wins
   --network localhost|subnet      localhost: DDS discovery and traffic stay on this machine's
                                   loopback; subnet: discovery by multicast on every interface
                                   (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET), for a graph split
@@ -84,8 +87,11 @@ class Options:
     sets: list = field(default_factory=list)
 
 
-def parse(argv: list[str]) -> Options:
-    """The options of run.sh (its network options already taken by scripts/network.sh)."""
+def parse(argv: list[str], root: Path | None = None) -> Options:
+    """The options of run.sh (its network options already taken by scripts/network.sh); a
+    --preset reads the presets of the checkout at `root` (the installed ones without it)."""
+    from asim_ros.config import preset_overrides
+
     o, args = Options(), list(argv)
     flags = {'--no-record': ('record', False), '--no-markers': ('markers', False), '--viewer': ('viewer', True)}
     valued = {'--framework': 'framework', '--mode': 'mode', '--duration': 'duration', '--bag-dir': 'bag_dir',
@@ -94,7 +100,7 @@ def parse(argv: list[str]) -> Options:
         arg = args.pop(0)
         if arg in flags:
             setattr(o, *flags[arg])
-        elif arg in (*valued, '--wait-for', '--set'):
+        elif arg in (*valued, '--wait-for', '--set', '--preset'):
             if not args:
                 raise UsageError(f'{arg} needs a value')
             value = args.pop(0)
@@ -102,6 +108,11 @@ def parse(argv: list[str]) -> Options:
                 o.wait_for.append(value)
             elif arg == '--set':
                 o.sets.append(value)
+            elif arg == '--preset':
+                try:
+                    o.sets.extend(preset_overrides(value, root))
+                except ValueError as exc:
+                    raise UsageError(f'--preset: {exc}') from None
             else:
                 setattr(o, valued[arg], Path(value) if arg == '--bag-dir' else value)
         else:
@@ -339,7 +350,8 @@ def main(argv=None) -> int:
     try:
         if not os.environ.get('ASIM_ROOT'):
             raise UsageError('ASIM_ROOT is not set: start the graph with scripts/run.sh')
-        return launch(parse(args), Path(os.environ['ASIM_ROOT']))
+        root = Path(os.environ['ASIM_ROOT'])
+        return launch(parse(args, root), root)
     except UsageError as exc:
         print(f'run.sh: {exc}', file=sys.stderr)
         return 2

@@ -1,5 +1,12 @@
 """The YAML parameters each node gets (as scripts/run.sh passes them) and the check of overrides."""
-from asim_ros.config import main, override_error, yaml_parameters
+from pathlib import Path
+
+import pytest
+
+from asim_ros.config import (expand_presets, main, override_error, override_errors, preset_overrides, presets,
+                             yaml_parameters)
+
+CHECKOUT = Path(__file__).resolve().parents[3]
 
 
 def test_each_node_gets_the_shared_files_then_its_own():
@@ -44,3 +51,39 @@ def test_the_override_check_exits_2_naming_each_bad_one(capsys):
     assert main(['mpc.max_iter=10', 'mpc.bogus=1', 'wbc.kp=2']) == 2
     err = capsys.readouterr().err
     assert "'bogus'" in err and "'kp'" in err and 'max_iter' not in err
+
+
+def test_every_preset_sets_parameters_of_the_yaml():
+    # A preset that named a parameter no node takes would run the defaults under its name.
+    named = presets(CHECKOUT)
+    assert {'contact_consistent', 'contact_consistent_soft_hip', 'contact_consistent_release',
+            'contact_consistent_release_lz_price'} <= named.keys()
+    for name, preset in named.items():
+        assert preset['about'] and preset['set'], name
+        assert override_errors(preset['set'], CHECKOUT) == [], name
+        assert preset_overrides(name, CHECKOUT) == preset['set']
+    # Each variant on top of the one before (presets.yaml, results/push_recovery.md).
+    chain = [named[name]['set'] for name in ('contact_consistent', 'contact_consistent_soft_hip',
+                                             'contact_consistent_release', 'contact_consistent_release_lz_price')]
+    for before, after in zip(chain, chain[1:]):
+        assert after[:len(before)] == before and len(after) > len(before)
+    release = yaml_parameters('wbc', preset_overrides('contact_consistent_release', CHECKOUT), CHECKOUT)
+    assert (release['anchor'], release['anchor_release'], release['design_moment_weight']) == \
+        ('contact_consistent', 'capture_point', 0.1)
+
+
+def test_an_unknown_preset_is_refused_naming_the_presets():
+    with pytest.raises(ValueError, match="unknown preset 'soft' .*contact_consistent_release_lz_price"):
+        preset_overrides('soft', CHECKOUT)
+
+
+def test_presets_and_sets_apply_in_the_order_given():
+    items = ['wbc.anchor=unconstrained', ('preset', 'contact_consistent_soft_hip'), 'all.design_moment_weight=0.5']
+    overrides = expand_presets(items, CHECKOUT)
+    assert overrides == ['wbc.anchor=unconstrained', *preset_overrides('contact_consistent_soft_hip', CHECKOUT),
+                         'all.design_moment_weight=0.5']
+    wbc = yaml_parameters('wbc', overrides, CHECKOUT)
+    assert wbc['anchor'] == 'contact_consistent' and wbc['design_moment_weight'] == 0.5
+    assert expand_presets([], CHECKOUT) == []
+    with pytest.raises(ValueError, match='unknown preset'):
+        expand_presets([('preset', 'soft')], CHECKOUT)

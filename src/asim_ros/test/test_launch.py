@@ -26,6 +26,8 @@ def test_the_defaults_are_the_documented_ones_from_the_yaml():
     (['--duration', 'nan'], "--duration must be a non-negative number of seconds, got 'nan'"),
     (['--duration'], '--duration needs a value'),
     (['--colour'], "unknown option '--colour'"),
+    (['--preset', 'soft'], "--preset: unknown preset 'soft'"),
+    (['--preset'], '--preset needs a value'),
 ])
 def test_a_bad_option_is_refused_saying_why(argv, says):
     with pytest.raises(UsageError, match=says.replace('(', r'\(').replace(')', r'\)')):
@@ -66,3 +68,14 @@ def test_the_log_excerpt_of_a_graph_keeps_why_it_stopped():
     assert log_excerpt('\n'.join(after), 10).splitlines() == after[-10:]
     short = '\n'.join([*before[-3:], '[run.sh] ' + exit_line('mpc', 2), 'KeyboardInterrupt'])
     assert log_excerpt(short, 40) == short
+
+
+def test_a_preset_stands_for_its_sets_where_it_is_given():
+    from asim_ros.config import preset_overrides
+
+    root = Path(__file__).resolve().parents[3]
+    preset = 'contact_consistent_release_lz_price'
+    o = parse(['--set', 'wbc.anchor_release=none', '--preset', preset, '--set', 'wbc.posture_kp=50'], root)
+    assert o.sets == ['wbc.anchor_release=none', *preset_overrides(preset, root), 'wbc.posture_kp=50']
+    written = yaml.safe_load(overrides_yaml(o, ['wbc'], Path('/bags')))
+    assert written['wbc']['ros__parameters']['anchor_release'] == 'capture_point'     # the later one wins
