@@ -108,3 +108,17 @@ def test_a_flat_sole_criterion_counts_rocking_on_the_toe_as_a_failure(tmp_path):
     assert case['max_foot_tilt_deg'] == 0.5
     assert 2.0 <= case['proposed_max_impulse'] < 4.0
     assert [4.0, False] in case['proposed_trials']
+
+
+@pytest.mark.parametrize('preset, folder', [
+    ('contact_consistent', 'contact_consistent_graph'),
+    ('contact_consistent_soft_hip', 'contact_consistent_soft_hip'),
+    ('contact_consistent_release', 'contact_consistent_release'),
+    ('contact_consistent_release_lz_price', 'contact_consistent_release_lz_price'),
+])
+def test_each_preset_is_what_its_committed_sweeps_ran(preset, folder):
+    # `--preset NAME` reproduces the committed figures it is named after (README), flat sole too.
+    sweeps = sorted((ROOT / 'results' / folder).glob('**/push_sweep.json'))
+    assert sweeps
+    for sweep_json in sweeps:
+        assert json.loads(sweep_json.read_text())['settings']['overrides'] == preset_overrides(preset), sweep_json
