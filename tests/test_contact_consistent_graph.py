@@ -246,8 +246,11 @@ def test_check_certificate_refuses_what_is_not_a_bag_and_a_set_without_a_run(tmp
     assert done.returncode == 2 and 'not a readable bag' in done.stderr, done.stderr
     done = subprocess.run([sys.executable, script, str(not_a_bag), '--set', ANCHOR],
                           capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2 and '--set needs --record' in done.stderr, done.stderr
+    assert done.returncode == 2 and '--set and --preset need --record' in done.stderr, done.stderr
     done = subprocess.run([sys.executable, script, '--record', str(tmp_path / 'run'), '--set', 'wbc.anchr=x'],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "wbc has no parameter 'anchr'" in done.stderr, done.stderr
+    done = subprocess.run([sys.executable, script, '--record', str(tmp_path / 'run'), '--preset', 'soft'],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "unknown preset 'soft'" in done.stderr, done.stderr
     assert not (tmp_path / 'run').exists()

@@ -11,15 +11,14 @@ and, stricter, whether it also stayed still (neither sliding nor turning: the fi
 assumes both; a sole that bounced slides for a few tens of ms while flat).
 Stretches that restart at every step of a push are not decay checks (one certificate each).
 
-    python -m asim_experiments.certificate_check BAG [--json FILE]     (scripts/check_certificate.py)
-    python -m asim_experiments.certificate_check --record DIR [--set NODE.PARAM=VALUE] [--json FILE]
+    scripts/check_certificate.py BAG [--json FILE]
+    scripts/check_certificate.py --record DIR [--set NODE.PARAM=VALUE | --preset NAME] [--json FILE]
 
 --record first records a lockstep run of the proposed graph with the pushes of PUSHES, one
 after the other, into DIR/bags (record_pushed_run), then checks its bag.
 """
 from __future__ import annotations
 
-import argparse
 import bisect
 import json
 import math
@@ -186,30 +185,13 @@ def record_pushed_run(out: Path, sets=(), pushes=PUSHES, duration: float = RECOR
     return bags[0]
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog='check_certificate.py', description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('bag', type=Path, nargs='?', help='a bag written by the recorder')
-    parser.add_argument('--record', type=Path, metavar='DIR',
-                        help='record a lockstep run with pushes into DIR first, and check its bag')
-    parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
-                        help='with --record: a parameter of the run (repeatable)')
-    parser.add_argument('--json', type=Path, help='also write the figures to this file')
-    args = parser.parse_args(argv)
-    if (args.bag is None) == (args.record is None):
-        parser.error('give a BAG or --record DIR')
-    if args.set and args.record is None:
-        parser.error('--set needs --record')
+def run(bag: Path | None, record: Path | None, sets, json_path: Path | None) -> int:
+    """scripts/check_certificate.py once its arguments are checked: the figures of `bag`, or of a
+    run recorded into `record` with the overrides `sets` first, printed as JSON (and written to
+    `json_path`); 2 if the bag is not readable."""
     from asim_bag.bag import BagReadError
 
-    bag_path = args.bag
-    if args.record is not None:
-        from asim_ros.config import override_errors
-
-        errors = override_errors(args.set)
-        if errors:
-            parser.error('; '.join(errors))
-        bag_path = record_pushed_run(args.record, args.set)
+    bag_path = bag if record is None else record_pushed_run(record, sets)
     try:
         result = check_bag(bag_path)
     except BagReadError as exc:
@@ -217,10 +199,6 @@ def main(argv=None) -> int:
         return 2
     text = json.dumps(result, indent=2)
     print(text)
-    if args.json:
-        args.json.write_text(text + '\n')
+    if json_path:
+        json_path.write_text(text + '\n')
     return 0
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())
