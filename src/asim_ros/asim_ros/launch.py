@@ -162,9 +162,11 @@ def overrides_yaml(o: Options, nodes: list[str], bag_dir: Path) -> str:
         lines += ['/**:', '  ros__parameters:'] + [f'    {kv.split("=", 1)[0]}: {kv.split("=", 1)[1]}' for kv in shared]
     for node, params in run_parameters(o, nodes, bag_dir).items():
         lines += [f'{node}:', '  ros__parameters:'] + [f'    {k}: {v}' for k, v in params.items()]
+        # The `all` ones again, in their place: rcl takes the last value of a parameter in the
+        # file, so each override wins over the ones before it, as in asim_ros.config.yaml_parameters.
         for s in o.sets:
             who, kv = s.split('.', 1)
-            if who == node:
+            if who in (node, 'all'):
                 lines.append(f'    {kv.split("=", 1)[0]}: {kv.split("=", 1)[1]}')
     return '\n'.join(lines) + '\n'
 

@@ -79,3 +79,15 @@ def test_a_preset_stands_for_its_sets_where_it_is_given():
     assert o.sets == ['wbc.anchor_release=none', *preset_overrides(preset, root), 'wbc.posture_kp=50']
     written = yaml.safe_load(overrides_yaml(o, ['wbc'], Path('/bags')))
     assert written['wbc']['ros__parameters']['anchor_release'] == 'capture_point'     # the later one wins
+
+
+@pytest.mark.parametrize('sets, value', [
+    (['wbc.posture_kp=7', 'all.posture_kp=9'], 9),
+    (['all.posture_kp=9', 'wbc.posture_kp=7'], 7),
+])
+def test_the_later_override_wins_for_the_node_as_without_ros(sets, value):
+    from asim_ros.config import yaml_parameters
+
+    o = parse([a for s in sets for a in ('--set', s)])
+    written = yaml.safe_load(overrides_yaml(o, ['wbc', 'mpc'], Path('/bags')))
+    assert written['wbc']['ros__parameters']['posture_kp'] == value == yaml_parameters('wbc', sets)['posture_kp']
