@@ -74,15 +74,12 @@ def main():
         parser.error(f'--compose: unknown deployment in {args.compose!r} (control, none)')
     _bootstrap.ensure_environment(__file__)
     from asim_experiments import bench
-    from asim_ros.config import expand_presets, override_errors
+    from asim_ros.config import checked_overrides
 
     try:
-        args.set = expand_presets(args.set, _bootstrap.ROOT)
+        args.set = checked_overrides(args.set, _bootstrap.ROOT)
     except ValueError as exc:
-        parser.error(f'--preset: {exc}')
-    errors = override_errors(args.set, _bootstrap.ROOT)
-    if errors:
-        parser.error('; '.join(errors))
+        parser.error(str(exc))
     results = {}
     with tempfile.TemporaryDirectory(prefix='asim-bench-') as tmp:
         if args.sim:

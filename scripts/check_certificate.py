@@ -33,15 +33,12 @@ def main() -> int:
         parser.error('--set and --preset need --record')
     _bootstrap.ensure_environment(__file__)
     from asim_experiments.certificate_check import run
-    from asim_ros.config import expand_presets, override_errors
+    from asim_ros.config import checked_overrides
 
     try:
-        args.set = expand_presets(args.set, _bootstrap.ROOT)
+        args.set = checked_overrides(args.set, _bootstrap.ROOT)
     except ValueError as exc:
-        parser.error(f'--preset: {exc}')
-    errors = override_errors(args.set, _bootstrap.ROOT)
-    if errors:
-        parser.error('; '.join(errors))
+        parser.error(str(exc))
     return run(args.bag, args.record, args.set, args.json)
 
 

@@ -63,13 +63,17 @@ def test_realtime_is_refused_where_there_is_no_wall_clock(tmp_path):
     assert not (tmp_path / 'out').exists()
 
 
-def test_a_misspelt_override_is_refused_before_any_trial(tmp_path):
-    # Neither the nodes nor the single-process loop would notice it: the sweep would measure
-    # the defaults under the name of the change.
+@pytest.mark.parametrize('override, says', [
+    (['--set', 'mpc.cwc_margin=0.1'], "no parameter 'cwc_margin'"),
+    (['--preset', 'soft'], "unknown preset 'soft'"),
+])
+def test_a_misspelt_override_or_preset_is_refused_before_any_trial(tmp_path, override, says):
+    # Neither the nodes nor the single-process loop would notice a misspelt parameter: the sweep
+    # would measure the defaults under the name of the change.
     for mode in ([], ['--single-process']):
-        run = subprocess.run([sys.executable, str(SWEEP), *mode, '--set', 'mpc.cwc_margin=0.1',
+        run = subprocess.run([sys.executable, str(SWEEP), *mode, *override,
                               '--out', str(tmp_path / 'out')], capture_output=True, text=True, timeout=300)
-        assert run.returncode == 2 and "no parameter 'cwc_margin'" in run.stderr, run.stdout + run.stderr
+        assert run.returncode == 2 and says in run.stderr, run.stdout + run.stderr
     assert not (tmp_path / 'out').exists()
 
 
@@ -79,14 +83,6 @@ def test_the_outputs_say_how_the_trials_ran(tmp_path):
           '--preset', 'contact_consistent', '--set', 'wbc.posture_kp=50', timeout=300)
     table = (tmp_path / 'out' / 'push_sweep.md').read_text()
     assert 'Single-process trials' in table and '`wbc.anchor=contact_consistent`, `wbc.posture_kp=50`' in table
-
-
-def test_an_unknown_preset_is_refused_before_any_trial(tmp_path):
-    for mode in ([], ['--single-process']):
-        run = subprocess.run([sys.executable, str(SWEEP), *mode, '--preset', 'soft',
-                              '--out', str(tmp_path / 'out')], capture_output=True, text=True, timeout=300)
-        assert run.returncode == 2 and "unknown preset 'soft'" in run.stderr, run.stdout + run.stderr
-    assert not (tmp_path / 'out').exists()
 
 
 def test_single_process_sweep_brackets_the_limit(tmp_path):

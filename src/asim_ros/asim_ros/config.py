@@ -106,6 +106,20 @@ def expand_presets(items, source_root: Path | None = None) -> list[str]:
     return out
 
 
+def checked_overrides(items, source_root: Path | None = None) -> list[str]:
+    """The overrides of `items` with their presets expanded (expand_presets), each checked against
+    the YAML (override_errors); ValueError saying what is wrong otherwise: a tool's --set and
+    --preset options, ready for run.sh or the single-process loop."""
+    try:
+        overrides = expand_presets(items, source_root)
+    except ValueError as exc:
+        raise ValueError(f'--preset: {exc}') from None
+    errors = override_errors(overrides, source_root)
+    if errors:
+        raise ValueError('; '.join(errors))
+    return overrides
+
+
 def known_parameters(node: str, source_root: Path | None = None) -> tuple[set, dict]:
     """(every parameter name `node` takes, the values its files or defaults give them)."""
     values = yaml_parameters(node, (), source_root)

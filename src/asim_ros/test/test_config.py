@@ -3,8 +3,8 @@ from pathlib import Path
 
 import pytest
 
-from asim_ros.config import (expand_presets, main, override_error, override_errors, preset_overrides, presets,
-                             yaml_parameters)
+from asim_ros.config import (checked_overrides, expand_presets, main, override_error, override_errors, preset_overrides,
+                             presets, yaml_parameters)
 
 CHECKOUT = Path(__file__).resolve().parents[3]
 
@@ -87,3 +87,12 @@ def test_presets_and_sets_apply_in_the_order_given():
     assert expand_presets([], CHECKOUT) == []
     with pytest.raises(ValueError, match='unknown preset'):
         expand_presets([('preset', 'soft')], CHECKOUT)
+
+
+def test_checked_overrides_say_what_is_wrong():
+    assert checked_overrides([('preset', 'contact_consistent'), 'wbc.posture_kp=50'], CHECKOUT) == \
+        ['wbc.anchor=contact_consistent', 'wbc.posture_kp=50']
+    with pytest.raises(ValueError, match="--preset: unknown preset 'soft'"):
+        checked_overrides([('preset', 'soft')], CHECKOUT)
+    with pytest.raises(ValueError, match="wbc has no parameter 'anchr'"):
+        checked_overrides([('preset', 'contact_consistent'), 'wbc.anchr=x'], CHECKOUT)
