@@ -13,12 +13,17 @@ Writes into DIR (default: <bag stem>_plots/ next to the bag):
                     and CoP x against the sole limits (foot_x + heel / toe of the sole)
   momentum.png      centroidal angular momentum k (/asim/robot_state)
   torques.png       joint torques (/asim/joint_torque), one line per joint
+  anchor.png        the contact-consistent anchor (/asim/anchor): the smallest CWC margin of the
+                    momentum rate it realised, the part of the interface's u_task it did not
+                    realise, and the steps it did not certify or released, shaded
   summary.json      max error, certificate compliance (% of certificates with holds), the bound's
                     restarts (count per reason, spans, the longest certified stretch), minimum
                     CoP margin while in contact, pushes, fallen and why, run duration, messages
                     per topic, whether the bag is truncated, and why any figure was skipped;
-                    with the contact-consistent anchor (/asim/anchor) its answers per stage
-                    and the share it answered exactly (anchor: null without the topic)
+                    with the contact-consistent anchor (/asim/anchor) its answers per stage,
+                    the shares it certified and answered exactly, its smallest CWC margin and
+                    the largest part of u_task it did not realise (anchor: null without the
+                    topic)
 
 After a fall the figures end AFTER_FALL_S past it, with the axes of the standing part.
 

@@ -176,7 +176,7 @@ def test_plot_reads_the_bag_with_the_anchor_reports(run, tmp_path):
     assert 'Traceback' not in done.stderr
     summary = json.loads((tmp_path / 'summary.json').read_text())
     assert summary['message_counts'][topics.ANCHOR] == len(recorded[topics.ANCHOR])
-    assert set(summary['figures']) == {'certificate', 'com_cop', 'momentum', 'torques'}
+    assert set(summary['figures']) == {'certificate', 'com_cop', 'momentum', 'torques', 'anchor'}
     stages = summary['anchor']['stages']
     assert sum(stages.values()) == len(recorded[topics.ANCHOR])
     assert 0 < summary['anchor']['certified_percent'] <= 100

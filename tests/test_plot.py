@@ -1,5 +1,6 @@
 """scripts/plot.py on bags built here with known contents: figures, summary.json, a bag cut
-short, a bag without the certificate topic, and a file that is not a bag."""
+short, a bag without the certificate topic, one with the contact-consistent anchor's reports,
+and a file that is not a bag."""
 from __future__ import annotations
 
 import json
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from asim_msgs.msg import Certificate, JointTorque, MomentumRate, PushEvent, RobotState
+from asim_msgs.msg import AnchorReport, Certificate, JointTorque, MomentumRate, PushEvent, RobotState
 
 from asim_bag import bag
 from asim_ros.config import yaml_parameters
@@ -110,12 +111,37 @@ def push_event(body, start, duration, fx, fz) -> PushEvent:
     return m
 
 
+# The contact-consistent anchor's reports (a bag of its own): known stages and extremes
+RELAXED = set(range(50, 60))                        # neither exact nor certified
+RELEASED = set(range(100, 105))                     # released: not certified
+MIN_CWC_STEP, MIN_CWC = 102, -0.75                  # the realised rate leaves the cone (rocking)
+MAX_UNREALISED_STEP, MAX_UNREALISED = 55, 12.0      # N of u_task not realised
+ANCHOR_TOPIC = {'/asim/anchor': 'asim_msgs/msg/AnchorReport'}
+
+
+def anchor_report(k: int) -> AnchorReport:
+    m = AnchorReport()
+    _stamp(m.header.stamp, k * DT)
+    m.header.frame_id = 'foot'
+    m.stage = 'relaxed' if k in RELAXED else 'released' if k in RELEASED else 'decay' if k % 4 else 'exact'
+    m.exact = m.stage == 'exact'
+    m.certified = m.stage in ('exact', 'decay')
+    m.u_task_interface = [0.1, -2.0, 0.5]
+    unrealised = (MAX_UNREALISED if k == MAX_UNREALISED_STEP else 3.0 if k in RELAXED
+                  else 0.0 if m.exact else 0.2)
+    m.u_task = [0.1, -2.0 + unrealised, 0.5]        # the difference lies along l_x_dot
+    m.cwc_margin = MIN_CWC if k == MIN_CWC_STEP else 1.0 + 0.5 * math.sin(k * DT)
+    m.u_lip_plan = m.u_lip_used = 0.02
+    return m
+
+
 def write_bag(path: Path, topics=TOPICS, flush_every=None, **replaced) -> dict:
     """The run above, interleaved per step as the recorder would see it; returns the counts.
     `replaced`: another maker for a topic, by its last name (certificate=..., momentum_rate=...)."""
     counts = {t: 0 for t in topics}
     makers = {'/asim/robot_state': robot_state, '/asim/certificate': certificate,
-              '/asim/momentum_rate': momentum_rate, '/asim/joint_torque': joint_torque}
+              '/asim/momentum_rate': momentum_rate, '/asim/joint_torque': joint_torque,
+              '/asim/anchor': anchor_report}
     makers.update({topic: replaced[topic.rsplit('/', 1)[1]] for topic in makers
                    if topic.rsplit('/', 1)[1] in replaced})
     pushes = {round(start / DT): (body, start, d, fx, fz) for body, start, d, fx, fz in PUSHES}
@@ -206,7 +232,31 @@ def test_figures_and_summary(full_bag, tmp_path):
     assert s['sim_duration_s'] == pytest.approx((N - 1) * DT)
     assert s['figures'] == {'certificate': 'certificate.png', 'com_cop': 'com_cop.png',
                             'momentum': 'momentum.png', 'torques': 'torques.png'}
-    assert s['skipped'] == {}
+    assert set(s['skipped']) == {'anchor'} and 'contact-consistent anchor' in s['skipped']['anchor']
+    assert not (out / 'anchor.png').exists()
+
+
+def test_anchor_reports_give_their_figure_and_figures(tmp_path):
+    path = tmp_path / 'contact_consistent.mcap'
+    counts = write_bag(path, topics={**TOPICS, **ANCHOR_TOPIC})
+    out = tmp_path / 'out'
+    r = run_plot(path, '-o', out)
+    assert r.returncode == 0, r.stderr
+    assert 'Traceback' not in r.stderr
+    assert_good_png(out / 'anchor.png')
+    s = json.loads((out / 'summary.json').read_text())
+    assert s['figures']['anchor'] == 'anchor.png' and s['skipped'] == {}
+    assert s['message_counts']['/asim/anchor'] == counts['/asim/anchor'] == N
+    anchor = s['anchor']
+    exact = sum(1 for k in range(N) if k % 4 == 0 and k not in RELAXED | RELEASED)
+    assert anchor['stages'] == {'exact': exact, 'decay': N - exact - len(RELAXED) - len(RELEASED),
+                                'relaxed': len(RELAXED), 'released': len(RELEASED)}
+    assert anchor['exact_percent'] == pytest.approx(100.0 * exact / N)
+    assert anchor['certified_percent'] == pytest.approx(100.0 * (N - len(RELAXED) - len(RELEASED)) / N)
+    assert anchor['min_cwc_margin'] == MIN_CWC
+    assert anchor['min_cwc_margin_at_s'] == pytest.approx(MIN_CWC_STEP * DT)
+    assert anchor['max_unrealised'] == pytest.approx(MAX_UNREALISED)
+    assert anchor['max_unrealised_at_s'] == pytest.approx(MAX_UNREALISED_STEP * DT)
 
 
 def test_default_output_dir_is_next_to_the_bag(tmp_path):

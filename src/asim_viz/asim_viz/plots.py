@@ -24,6 +24,7 @@ FIGURES = {   # name -> file
     'com_cop': 'com_cop.png',
     'momentum': 'momentum.png',
     'torques': 'torques.png',
+    'anchor': 'anchor.png',
 }
 EXIT_NOT_A_BAG = 2
 MAX_SPANS_LISTED = 20
@@ -73,10 +74,13 @@ class Run:
         self.pushes = []
         # /asim/recording_gaps: what the recorder marked as recorded late or lost
         self.gaps = []
-        # /asim/anchor (the contact-consistent anchor layer only): answers per stage
+        # /asim/anchor (the contact-consistent anchor layer only): answers per stage, and per
+        # report its CWC margin, the part of the interface's u_task it did not realise (N, the
+        # norm of the difference), whether it certified the step and whether it was released
         self.anchor_stages: Counter = Counter()
         self.anchor_exact = 0
         self.anchor_certified = 0
+        self.a_t, self.a_margin, self.a_unrealised, self.a_certified, self.a_released = [], [], [], [], []
 
     # one method per topic, given the deserialized message
     def robot_state(self, m):
@@ -131,6 +135,11 @@ class Run:
         self.anchor_stages[m.stage] += 1
         self.anchor_exact += bool(m.exact)
         self.anchor_certified += bool(m.certified)
+        self.a_t.append(seconds(m.header.stamp))
+        self.a_margin.append(m.cwc_margin)
+        self.a_unrealised.append(math.dist(m.u_task, m.u_task_interface))
+        self.a_certified.append(bool(m.certified))
+        self.a_released.append(m.stage == 'released')
 
     def recording_gaps(self, m):
         self.gaps.extend(recording_gaps.from_message(m))
@@ -331,6 +340,41 @@ def plot_torques(run: Run, path: Path) -> None:
     _save(fig, ax, path)
 
 
+def _spans(times, flags) -> list[tuple[float, float]]:
+    """(first, last) time of each run of consecutive true flags."""
+    spans, start, last = [], None, None
+    for t, flag in zip(times, flags):
+        if flag and start is None:
+            start = t
+        elif not flag and start is not None:
+            spans.append((start, last))
+            start = None
+        last = t
+    if start is not None:
+        spans.append((start, last))
+    return spans
+
+
+def plot_anchor(run: Run, path: Path) -> None:
+    import numpy as np
+    fig, ax = _figure('Contact-consistent anchor: CWC margin and the interface output it did not realise', run)
+    t = np.asarray(run.a_t)
+    ax.plot(t, run.a_margin, lw=1.0, color='C0', label='smallest CWC margin of the realised rate (N or N·m)')
+    ax.plot(t, run.a_unrealised, lw=1.0, color='C3', label='|u_task - interface u_task| (N)')
+    ax.axhline(0.0, color='0.5', lw=0.8)
+    stages = ', '.join(f'{name} {n}' for name, n in sorted(run.anchor_stages.items()))
+    for flags, colour, what in ((~np.asarray(run.a_certified, dtype=bool), 'C1', 'not certified'),
+                                (np.asarray(run.a_released, dtype=bool), 'C6', 'released')):
+        for i, (start, end) in enumerate(_spans(run.a_t, flags)):
+            ax.axvspan(start, max(end, start + 1e-3), color=colour, alpha=0.3, lw=0,
+                       label=f'{what} ({int(flags.sum())} steps)' if i == 0 else None)
+    ax.plot([], [], ' ', label=f'stages: {stages}')
+    ax.set_ylabel('N (CoP rows: N·m)')
+    _mark_events(ax, run)
+    _limit_to_standing(ax, run, values=[(t, run.a_margin), (t, run.a_unrealised)])
+    _save(fig, ax, path)
+
+
 # -- summary --------------------------------------------------------------------------------------
 
 def summarize(run: Run, bag_path: Path, out_dir: Path, truncated: bool, problem, channels,
@@ -390,6 +434,8 @@ def summarize(run: Run, bag_path: Path, out_dir: Path, truncated: bool, problem,
         'reports': answers, 'stages': dict(sorted(run.anchor_stages.items())),
         'exact_percent': 100.0 * run.anchor_exact / answers,
         'certified_percent': 100.0 * run.anchor_certified / answers,
+        **_extreme('min_cwc_margin', run.a_t, run.a_margin, min),
+        **_extreme('max_unrealised', run.a_t, run.a_unrealised, max),
     } if answers else None
     summary['recording_gaps'] = [dict(vars(g), text=g.describe()) for g in run.gaps]
     if run.rs_t:
@@ -402,6 +448,15 @@ def summarize(run: Run, bag_path: Path, out_dir: Path, truncated: bool, problem,
     else:
         summary.update(fallen=None, fallen_reason=None, fallen_at_s=None, episodes=[], figures_end_s=None)
     return summary
+
+
+def _extreme(name: str, times, values, pick) -> dict:
+    """{name: the finite value `pick` chooses, name_at_s: its time} (None, None without one)."""
+    finite = [(v, t) for v, t in zip(values, times) if math.isfinite(v)]
+    if not finite:
+        return {name: None, f'{name}_at_s': None}
+    value, t = pick(finite, key=lambda pair: pair[0])
+    return {name: float(value), f'{name}_at_s': t}
 
 
 def _json_safe(obj):
@@ -461,7 +516,8 @@ def plot(args) -> int:
             return f'{topic} has an unexpected type ({run.wrong_type[topic]})'
         if n == 0:
             why = f'no {topic} messages in the bag'
-            return why + (' (a standard-framework run has none)' if topic == T_CERTIFICATE else '')
+            return why + {T_CERTIFICATE: ' (a standard-framework run has none)',
+                          T_ANCHOR: ' (only the contact-consistent anchor publishes it)'}.get(topic, '')
         return f'none of the {n} {topic} messages could be decoded'
 
     from asim_description.robot import sole_geometry
@@ -471,6 +527,7 @@ def plot(args) -> int:
          lambda: run.rs_t),
         ('momentum', [T_ROBOT_STATE], lambda p: plot_momentum(run, p), lambda: run.rs_t),
         ('torques', [T_JOINT_TORQUE], lambda p: plot_torques(run, p), lambda: run.torque),
+        ('anchor', [T_ANCHOR], lambda p: plot_anchor(run, p), lambda: run.a_t),
     ]
     for name, needed, draw, data in plans:
         if not data():
