@@ -33,6 +33,10 @@ from asim_ros.topics import (CLOCK, JOINT_STATES, JOINT_TORQUE, PUSH_EVENT, PUSH
 
 # s of wall time the realtime loop may fall behind before it gives the time up.
 MAX_LAG = 0.005
+# Real-time factor below which the realtime loop reports itself behind (diagnostics WARN, and
+# the end-of-run summary says it): the chain of one step needs more than its period, on a slow
+# machine or in a slow spell of one, or with a costlier controller (docs/speed.md).
+BEHIND_RTF = 0.95
 # Lockstep: the composed nodes' deferred work is done at least every this many steps.
 LOCKSTEP_IDLE_EVERY = 10
 
@@ -75,6 +79,19 @@ class TorqueInbox:
 
     def clear(self):
         self.latest, self.latest_stamp_ns = None, -1
+
+
+def loop_status(fallen_reason: str | None, late_fraction: float, pace: tuple[float, float] | None):
+    """(level, message) of the sim's diagnostics, the gravest first: the robot fell (its reason),
+    more than 1% of the steps were answered late, or the realtime loop is behind real time
+    (`pace`: its real-time factor over the last `seconds`, None in lockstep or before a step)."""
+    if fallen_reason is not None:
+        return ERROR, f'balance lost: {fallen_reason}'
+    if late_fraction > 0.01:
+        return WARN, f'{100 * late_fraction:.1f}% of steps answered late'
+    if pace is not None and pace[0] < BEHIND_RTF:
+        return WARN, f'behind real time: {pace[0]:.2f} of it over the last {pace[1]:.1f} s'
+    return OK, 'running'
 
 
 class SimNode(Composable):
@@ -129,7 +146,8 @@ class SimNode(Composable):
         # The last 10 s at 1 kHz: the diagnostics give the latency of now, and the percentiles
         # computed each second stay cheap (a 120 000-sample window cost a 1 MB array a second).
         self.latency_ms: deque[float] = deque(maxlen=10_000)
-        self.rtf_mark = (time.monotonic(), 0)
+        self.rtf_mark = (time.monotonic(), 0)       # (wall s, step) where the report's window starts
+        self.loop_span = None                       # ((wall s, step) at the loop's start, ... at its end)
         self.diagnostics = Diagnostics(self, self.report)
         self.viewer = None
         if declare(self, 'viewer', bool, "open MuJoCo's interactive viewer (needs a display)"):
@@ -348,16 +366,14 @@ class SimNode(Composable):
         wall0, step0 = self.rtf_mark
         self.rtf_mark = (now, self.step_index)
         rtf = (self.step_index - step0) * self.period_ns / 1e9 / max(now - wall0, 1e-9)
+        stepped = self.step_index > step0
         late_fraction = (c['late'] + c['missing']) / max(c['steps'], 1)
         values = dict(c, mode=self.mode, sim_time=self.stamp_ns / 1e9, rtf=rtf,
                       late_fraction=late_fraction, dropped_torques=sum(self.torque.rejected.values()),
                       episode=self.episode, fallen=self.sim.fallen)
         values.update(self.latency_percentiles())
-        if self.sim.fallen:
-            return ERROR, f'balance lost: {self.sim.fallen_reason}', values
-        if late_fraction > 0.01:
-            return WARN, f'{100 * late_fraction:.1f}% of steps answered late', values
-        return OK, 'running', values
+        pace = (rtf, now - wall0) if self.mode == 'realtime' and stepped else None
+        return (*loop_status(self.sim.fallen_reason if self.sim.fallen else None, late_fraction, pace), values)
 
     def latency_percentiles(self) -> dict[str, float]:
         """Median and p99 of the state -> torque latency over the last 10 s (empty before any)."""
@@ -373,7 +389,19 @@ class SimNode(Composable):
                    f'p99 {lat["latency_ms_p99"]:.2f} ms (last {len(self.latency_ms)})' if lat else '')
         return (f'{c["steps"]} steps: {c["answered"]} answered in time, {c["late"]} late (held), '
                 f'{c["missing"]} without any torque; dropped torque messages: {self.torque.rejected or 0}'
-                + latency)
+                + latency + self.pace())
+
+    def pace(self) -> str:
+        """'' unless realtime: then the real-time factor of the whole loop and its stalls, and
+        whether it kept up."""
+        if self.mode != 'realtime' or self.loop_span is None:
+            return ''
+        (wall0, step0), end = self.loop_span
+        wall1, step1 = end or (time.monotonic(), self.step_index)
+        rtf = (step1 - step0) * self.period_ns / 1e9 / max(wall1 - wall0, 1e-9)
+        verdict = 'BEHIND real time' if rtf < BEHIND_RTF else 'kept real time'
+        return (f'; {verdict}: {rtf:.2f} of it over the run, {self.counters["overruns"]} stalls over '
+                f'{MAX_LAG * 1e3:.0f} ms')
 
     # --- the process's loop ----------------------------------------------------------------
     def drive(self, executor, idle=lambda: None):
@@ -387,6 +415,8 @@ class SimNode(Composable):
             self.publish_state()
         period = self.period_ns / 1e9
         wall_start = time.monotonic()
+        self.rtf_mark = (wall_start, self.step_index)
+        self.loop_span = ((wall_start, self.step_index), None)
         while rclpy.ok() and not self.finished:
             if self.mode == 'lockstep':
                 if not self.answered and not self.reset_due or self.step_index % LOCKSTEP_IDLE_EVERY == 0:
@@ -426,6 +456,7 @@ class SimNode(Composable):
                     self.publish_robot_state()
                     idle()
             self.advance()
+        self.loop_span = (self.loop_span[0], (time.monotonic(), self.step_index))
         if rclpy.ok():
             self.publish_robot_state()
             idle()

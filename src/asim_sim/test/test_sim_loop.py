@@ -3,7 +3,8 @@
 A composed control process on a machine short of CPU finishes each step after its deadline. The
 loop must still take the events that come from outside (plans, requests to /asim/push): here an
 `idle` that costs more than a control period makes every step late, and a client in another
-DDS participant asks /asim/push for an answer.
+DDS participant asks /asim/push for an answer. Such a loop cannot keep real time, and its
+end-of-run summary says so; the status its diagnostics give (loop_status) is checked on its own.
 """
 from __future__ import annotations
 
@@ -12,6 +13,9 @@ import os
 import subprocess
 import sys
 import textwrap
+
+from asim_ros.diagnostics import ERROR, OK, WARN
+from asim_sim.sim_node import loop_status
 
 SCRIPT = textwrap.dedent('''
     import json, os, threading, time
@@ -55,7 +59,8 @@ SCRIPT = textwrap.dedent('''
     asker.start()
     sim.drive(executor, late_step)
     asker.join(timeout=30)
-    print(json.dumps({'answers': answers, 'steps': sim.step_index, 'overruns': sim.counters['overruns']}))
+    print(json.dumps({'answers': answers, 'steps': sim.step_index, 'overruns': sim.counters['overruns'],
+                      'summary': sim.summary()}))
 ''')
 
 
@@ -68,3 +73,15 @@ def test_a_realtime_loop_late_on_every_step_still_answers_push():
     assert result['overruns'] > 0, result            # the loop was really late
     # Every request was answered while the loop ran (before, none was: a late step never spun).
     assert len(result['answers']) == 3 and None not in result['answers'], result
+    # Each step costs at least 1.5 ms of a 1 ms period: the loop is behind, and says by how much.
+    rtf = float(result['summary'].split('BEHIND real time: ')[1].split(' ')[0])
+    assert 0.0 < rtf < 0.7, result['summary']
+    assert f"{result['overruns']} stalls over 5 ms" in result['summary'], result['summary']
+
+
+def test_loop_status_names_the_gravest_problem_first():
+    assert loop_status(None, 0.0, None) == (OK, 'running')
+    assert loop_status(None, 0.0, (0.99, 1.0)) == (OK, 'running')
+    assert loop_status(None, 0.0, (0.71, 1.0)) == (WARN, 'behind real time: 0.71 of it over the last 1.0 s')
+    assert loop_status(None, 0.02, (0.71, 1.0)) == (WARN, '2.0% of steps answered late')
+    assert loop_status('foot tilted', 0.02, (0.71, 1.0)) == (ERROR, 'balance lost: foot tilted')
