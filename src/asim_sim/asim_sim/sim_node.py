@@ -365,14 +365,13 @@ class SimNode(Composable):
         now = time.monotonic()
         wall0, step0 = self.rtf_mark
         self.rtf_mark = (now, self.step_index)
-        rtf = (self.step_index - step0) * self.period_ns / 1e9 / max(now - wall0, 1e-9)
-        stepped = self.step_index > step0
+        rtf = self.real_time_factor(self.rtf_mark, (wall0, step0))
         late_fraction = (c['late'] + c['missing']) / max(c['steps'], 1)
         values = dict(c, mode=self.mode, sim_time=self.stamp_ns / 1e9, rtf=rtf,
                       late_fraction=late_fraction, dropped_torques=sum(self.torque.rejected.values()),
                       episode=self.episode, fallen=self.sim.fallen)
         values.update(self.latency_percentiles())
-        pace = (rtf, now - wall0) if self.mode == 'realtime' and stepped else None
+        pace = (rtf, now - wall0) if self.mode == 'realtime' and self.step_index > step0 else None
         return (*loop_status(self.sim.fallen_reason if self.sim.fallen else None, late_fraction, pace), values)
 
     def latency_percentiles(self) -> dict[str, float]:
@@ -391,14 +390,17 @@ class SimNode(Composable):
                 f'{c["missing"]} without any torque; dropped torque messages: {self.torque.rejected or 0}'
                 + latency + self.pace())
 
+    def real_time_factor(self, now: tuple[float, int], since: tuple[float, int]) -> float:
+        """Simulated over wall time between two (wall s, step) marks."""
+        return (now[1] - since[1]) * self.period_ns / 1e9 / max(now[0] - since[0], 1e-9)
+
     def pace(self) -> str:
         """'' unless realtime: then the real-time factor of the whole loop and its stalls, and
         whether it kept up."""
         if self.mode != 'realtime' or self.loop_span is None:
             return ''
-        (wall0, step0), end = self.loop_span
-        wall1, step1 = end or (time.monotonic(), self.step_index)
-        rtf = (step1 - step0) * self.period_ns / 1e9 / max(wall1 - wall0, 1e-9)
+        start, end = self.loop_span
+        rtf = self.real_time_factor(end or (time.monotonic(), self.step_index), start)
         verdict = 'BEHIND real time' if rtf < BEHIND_RTF else 'kept real time'
         return (f'; {verdict}: {rtf:.2f} of it over the run, {self.counters["overruns"]} stalls over '
                 f'{MAX_LAG * 1e3:.0f} ms')

@@ -74,13 +74,11 @@ class Run:
         self.pushes = []
         # /asim/recording_gaps: what the recorder marked as recorded late or lost
         self.gaps = []
-        # /asim/anchor (the contact-consistent anchor layer only): answers per stage, and per
-        # report its CWC margin, the part of the interface's u_task it did not realise (N, the
-        # norm of the difference), whether it certified the step and whether it was released
-        self.anchor_stages: Counter = Counter()
-        self.anchor_exact = 0
-        self.anchor_certified = 0
-        self.a_t, self.a_margin, self.a_unrealised, self.a_certified, self.a_released = [], [], [], [], []
+        # /asim/anchor (the contact-consistent anchor layer only), per report: its stage, whether
+        # it was exact and certified, its CWC margin and the part of the interface's u_task it did
+        # not realise (N, the norm of the difference)
+        self.a_t, self.a_stage, self.a_exact, self.a_certified = [], [], [], []
+        self.a_margin, self.a_unrealised = [], []
 
     # one method per topic, given the deserialized message
     def robot_state(self, m):
@@ -132,14 +130,12 @@ class Run:
         })
 
     def anchor(self, m):
-        self.anchor_stages[m.stage] += 1
-        self.anchor_exact += bool(m.exact)
-        self.anchor_certified += bool(m.certified)
         self.a_t.append(seconds(m.header.stamp))
+        self.a_stage.append(m.stage)
+        self.a_exact.append(bool(m.exact))
+        self.a_certified.append(bool(m.certified))
         self.a_margin.append(m.cwc_margin)
         self.a_unrealised.append(math.dist(m.u_task, m.u_task_interface))
-        self.a_certified.append(bool(m.certified))
-        self.a_released.append(m.stage == 'released')
 
     def recording_gaps(self, m):
         self.gaps.extend(recording_gaps.from_message(m))
@@ -362,9 +358,9 @@ def plot_anchor(run: Run, path: Path) -> None:
     ax.plot(t, run.a_margin, lw=1.0, color='C0', label='smallest CWC margin of the realised rate (N or N·m)')
     ax.plot(t, run.a_unrealised, lw=1.0, color='C3', label='|u_task - interface u_task| (N)')
     ax.axhline(0.0, color='0.5', lw=0.8)
-    stages = ', '.join(f'{name} {n}' for name, n in sorted(run.anchor_stages.items()))
+    stages = ', '.join(f'{name} {n}' for name, n in sorted(Counter(run.a_stage).items()))
     for flags, colour, what in ((~np.asarray(run.a_certified, dtype=bool), 'C1', 'not certified'),
-                                (np.asarray(run.a_released, dtype=bool), 'C6', 'released')):
+                                (np.asarray(run.a_stage) == 'released', 'C6', 'released')):
         for i, (start, end) in enumerate(_spans(run.a_t, flags)):
             ax.axvspan(start, max(end, start + 1e-3), color=colour, alpha=0.3, lw=0,
                        label=f'{what} ({int(flags.sum())} steps)' if i == 0 else None)
@@ -429,11 +425,11 @@ def summarize(run: Run, bag_path: Path, out_dir: Path, truncated: bool, problem,
     else:
         summary['min_cop_margin'] = summary['min_cop_margin_at_s'] = None
     summary['pushes'] = run.pushes
-    answers = sum(run.anchor_stages.values())
+    answers = len(run.a_t)
     summary['anchor'] = {
-        'reports': answers, 'stages': dict(sorted(run.anchor_stages.items())),
-        'exact_percent': 100.0 * run.anchor_exact / answers,
-        'certified_percent': 100.0 * run.anchor_certified / answers,
+        'reports': answers, 'stages': dict(sorted(Counter(run.a_stage).items())),
+        'exact_percent': 100.0 * sum(run.a_exact) / answers,
+        'certified_percent': 100.0 * sum(run.a_certified) / answers,
         **_extreme('min_cwc_margin', run.a_t, run.a_margin, min),
         **_extreme('max_unrealised', run.a_t, run.a_unrealised, max),
     } if answers else None
