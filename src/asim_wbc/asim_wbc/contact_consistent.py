@@ -328,7 +328,8 @@ class ContactConsistentAnchor:
 
     def compute(self, q, v, x_lip, u_lip: float) -> AnchorResult:
         """Torques for joint positions q, velocities v (4 each), the template state x_lip (5)
-        and the plan's template input u_lip (CoP, m from the foot origin)."""
+        and the plan's template input u_lip (CoP, m from the foot origin). The stages of the
+        module docstring, in its order."""
         q = np.asarray(q, dtype=float)
         v = np.asarray(v, dtype=float)
         if q.shape != (self.nv,) or v.shape != (self.nv,):
@@ -352,85 +353,22 @@ class ContactConsistentAnchor:
         a_u, b_u = self._rate_rows(x_task)
         damping = fl.joint_damping * v
 
-        # 1. exact: the plain feedback linearization, when it is exact and inside the cone.
         if (self.realisation == 'interface' and not damped
                 and (a_u @ u_plan <= b_u + EXACT_TOLERANCE).all()):
-            tau = pin.rnea(self.model, self.data, q, v, q_p) + damping
-            answer = None
-            if (np.abs(tau) <= fl.torque_limit).all():
-                answer = (tau, q_p)
-            else:
-                within = fl.null_space_answer(tau, q_p, A, fl.inverse_inertia(q), x_task)
-                if within is not None:
-                    answer = (within.tau, within.q_ddot)
-            if answer is not None:
-                return self._result(answer[0], answer[1], x_task, A, a, u_plan, u_plan, u_lip,
+            exact = self._exact(q, v, q_p, A, x_task, damping)
+            if exact is not None:
+                return self._result(exact[0], exact[1], x_task, A, a, u_plan, u_plan, u_lip,
                                     fw_plan, 0.0, 0.0, 'exact', True, 0)
 
-        # 2./3. the least template change, or the answer within V's decay, then the least
-        # unexplained change (QPs).
         mass_matrix = fl.mass_matrix(q)
         bias = pin.nle(self.model, self.data, q, v) + damping
-        u_sv, sigma_a, vt = svd(A)
-        if sigma_a[-1] > 1e-6 * sigma_a[0]:
-            gain = vt[:3].T @ (u_sv.T / sigma_a[:, None])          # A^+ (A has full row rank)
-            null = vt[-1]
-            q_exact = q_p if not damped else p + gain @ (u_plan - a - A @ p)
-            tau_p = mass_matrix @ q_exact + bias
-            # q_ddot per [s, delta, tau, sigma]
-            cols = np.empty((self.nv, 6))
-            # (Without a flywheel, its column is no variable's: zeros.)
-            cols[:, 0], cols[:, 1], cols[:, 3:] = null, gain @ self.r, gain
-            cols[:, 2] = gain @ self.r_fw if self._flywheel else 0.0
-            t_cols = mass_matrix @ cols
-            # The rows in place (module docstring, the QPs' rows in __init__): numpy's stacking
-            # functions took a tenth of the step.
-            n, rate, m = self.nv, self.nv + self._n_rate, self._n_rows
-            rows, lower, upper_b = np.empty((m + 1, 6)), np.empty(m + 1), np.empty(m + 1)
-            rows[:n], lower[:n], upper_b[:n] = t_cols, -self._torque_bound - tau_p, self._torque_bound - tau_p
-            rows[n:rate, 0], rows[n:rate, 1], rows[n:rate, 3:] = 0.0, a_u @ self.r, a_u
-            rows[n:rate, 2] = a_u @ self.r_fw if self._flywheel else 0.0
-            lower[n:rate], upper_b[n:rate] = -_INF, b_u - a_u @ u_plan
-            rows[rate:m] = self._template_rows
-            lower[rate] = min(max(self.contact.x_heel - u_lip, -self.max_template_change), 0.0)
-            upper_b[rate] = max(min(self.contact.x_toe - u_lip, self.max_template_change), 0.0)
-            lower[rate + 1:m], upper_b[rate + 1:m] = fw_lo, fw_hi
-            x, iterations = np.zeros(6), 0
-            v_ = self._vars
-            found = None
-            if self.realisation == 'interface':
-                # template: min w_s s^2 + w_d (r delta)^2 + w_f (r_fw tau)^2 with sigma = 0,
-                # on scaled variables.
-                tv = self._template_vars
-                scaled = rows[:m, tv] / self._scale[tv]
-                y, iterations = self._solve(self._identity_t, self._zero_t, scaled, lower[:m], upper_b[:m])
-                if y is not None:
-                    x[tv] = y / self._scale[tv]
-                    found = 'template'
-            if found is None:
-                # The compromise of the plain feedback linearization's saturated answer,
-                # |u - u_interface|^2 + w |q_ddot - p|^2, with the template's share of the change
-                # (r delta) paid as the rest (sigma): the cost of the decay and relaxed stages.
-                w = self.posture_weight
-                hess = (w * cols.T @ cols + self._relaxed_weights)[self._hess_vars]
-                grad = w * cols[:, v_].T @ (q_exact - p)
-            if self.realisation == 'decay':
-                # decay: that compromise with sigma kept where V still decays at lam.
-                e = self.design.error(x_task, x_lip)
-                rows[m, :3], rows[m, 3:] = 0.0, e @ self._decay_b
-                lower[m], upper_b[m] = -_INF, DECAY_FRACTION * (e @ self._decay_d @ e)
-                y, iterations = self._solve(hess, grad, rows[:, v_], lower, upper_b)
-                if y is not None:
-                    x[v_] = y
-                    found = 'decay'
-            if found is None:
-                # relaxed: the same compromise within the CWC and the torque limits only.
-                y, its = self._solve(hess, grad, rows[:m, v_], lower[:m], upper_b[:m])
-                iterations += its
-                if y is not None:
-                    x[v_] = y
-                    found = 'relaxed'
-            if found is not None:
+        problem = self._qp_problem(A, a, p, q_p, damped, u_plan, a_u, b_u, mass_matrix, bias,
+                                   u_lip, fw_lo, fw_hi)
+        if problem is not None:
+            q_exact, tau_p, cols, t_cols, rows, lower, upper = problem
+            answer = self._qp_stages(x_task, x_lip, p, q_exact, cols, rows, lower, upper)
+            if answer is not None:
+                x, found, iterations = answer
                 explained = bool(max(abs(x[3]), abs(x[4]), abs(x[5])) < SIGMA_TOLERANCE)
                 if explained:
                     x[3:] = 0.0
@@ -447,6 +385,87 @@ class ContactConsistentAnchor:
         answer = fl.saturated_answer(q, v, u_plan, x_task, A, a, p, damping, fl.inverse_inertia(q))
         return self._result(answer.tau, answer.q_ddot, x_task, A, a, u_plan, u_plan, u_lip, fw_plan,
                             0.0, 0.0, 'fallback', False, 0)
+
+    def _exact(self, q, v, q_p, A, x_task, damping):
+        """1. exact: (tau, q_ddot) of the plain feedback linearization's exact answer for u_task
+        (already inside the cone) within the torque limits, its null-space step included; None
+        when none is."""
+        fl = self.fl
+        tau = pin.rnea(self.model, self.data, q, v, q_p) + damping
+        if (np.abs(tau) <= fl.torque_limit).all():
+            return tau, q_p
+        within = fl.null_space_answer(tau, q_p, A, fl.inverse_inertia(q), x_task)
+        return None if within is None else (within.tau, within.q_ddot)
+
+    def _qp_problem(self, A, a, p, q_p, damped, u_plan, a_u, b_u, mass_matrix, bias, u_lip,
+                    fw_lo, fw_hi):
+        """The QPs' terms on x = [s, delta, tau, sigma] (module docstring): (q_exact, tau_p,
+        cols, t_cols, rows, lower, upper), with q_ddot = q_exact + cols x, tau = tau_p + t_cols x
+        and the rows of __init__ (the last, the decay stage's, filled by _qp_stages); None when A
+        has lost rank (no exact solutions to move along)."""
+        u_sv, sigma_a, vt = svd(A)
+        if not sigma_a[-1] > 1e-6 * sigma_a[0]:
+            return None
+        gain = vt[:3].T @ (u_sv.T / sigma_a[:, None])          # A^+ (A has full row rank)
+        null = vt[-1]
+        q_exact = q_p if not damped else p + gain @ (u_plan - a - A @ p)
+        tau_p = mass_matrix @ q_exact + bias
+        # q_ddot per [s, delta, tau, sigma]
+        cols = np.empty((self.nv, 6))
+        # (Without a flywheel, its column is no variable's: zeros.)
+        cols[:, 0], cols[:, 1], cols[:, 3:] = null, gain @ self.r, gain
+        cols[:, 2] = gain @ self.r_fw if self._flywheel else 0.0
+        t_cols = mass_matrix @ cols
+        # The rows in place (the QPs' rows in __init__): numpy's stacking functions took a tenth
+        # of the step.
+        n, rate, m = self.nv, self.nv + self._n_rate, self._n_rows
+        rows, lower, upper = np.empty((m + 1, 6)), np.empty(m + 1), np.empty(m + 1)
+        rows[:n], lower[:n], upper[:n] = t_cols, -self._torque_bound - tau_p, self._torque_bound - tau_p
+        rows[n:rate, 0], rows[n:rate, 1], rows[n:rate, 3:] = 0.0, a_u @ self.r, a_u
+        rows[n:rate, 2] = a_u @ self.r_fw if self._flywheel else 0.0
+        lower[n:rate], upper[n:rate] = -_INF, b_u - a_u @ u_plan
+        rows[rate:m] = self._template_rows
+        lower[rate] = min(max(self.contact.x_heel - u_lip, -self.max_template_change), 0.0)
+        upper[rate] = max(min(self.contact.x_toe - u_lip, self.max_template_change), 0.0)
+        lower[rate + 1:m], upper[rate + 1:m] = fw_lo, fw_hi
+        return q_exact, tau_p, cols, t_cols, rows, lower, upper
+
+    def _qp_stages(self, x_task, x_lip, p, q_exact, cols, rows, lower, upper):
+        """2./3. the least template change (realisation 'interface'), or the answer within V's
+        decay ('decay'), then the least unexplained change: (x, stage, iterations), or None when
+        no QP is feasible."""
+        x, iterations = np.zeros(6), 0
+        v_, m = self._vars, self._n_rows
+        if self.realisation == 'interface':
+            # template: min w_s s^2 + w_d (r delta)^2 + w_f (r_fw tau)^2 with sigma = 0,
+            # on scaled variables.
+            tv = self._template_vars
+            scaled = rows[:m, tv] / self._scale[tv]
+            y, iterations = self._solve(self._identity_t, self._zero_t, scaled, lower[:m], upper[:m])
+            if y is not None:
+                x[tv] = y / self._scale[tv]
+                return x, 'template', iterations
+        # The compromise of the plain feedback linearization's saturated answer,
+        # |u - u_interface|^2 + w |q_ddot - p|^2, with the template's share of the change
+        # (r delta) paid as the rest (sigma): the cost of the decay and relaxed stages.
+        w = self.posture_weight
+        hess = (w * cols.T @ cols + self._relaxed_weights)[self._hess_vars]
+        grad = w * cols[:, v_].T @ (q_exact - p)
+        if self.realisation == 'decay':
+            # decay: that compromise with sigma kept where V still decays at lam.
+            e = self.design.error(x_task, x_lip)
+            rows[m, :3], rows[m, 3:] = 0.0, e @ self._decay_b
+            lower[m], upper[m] = -_INF, DECAY_FRACTION * (e @ self._decay_d @ e)
+            y, iterations = self._solve(hess, grad, rows[:, v_], lower, upper)
+            if y is not None:
+                x[v_] = y
+                return x, 'decay', iterations
+        # relaxed: the same compromise within the CWC and the torque limits only.
+        y, its = self._solve(hess, grad, rows[:m, v_], lower[:m], upper[:m])
+        if y is None:
+            return None
+        x[v_] = y
+        return x, 'relaxed', iterations + its
 
     def _rate_rows(self, x_task) -> tuple[np.ndarray, np.ndarray]:
         """(rows, bounds) on u = [k_dot, l_x_dot, l_z_dot]: the exact CWC at the measured CoM and
