@@ -355,9 +355,11 @@ class ContactConsistentAnchor:
 
         if (self.realisation == 'interface' and not damped
                 and (a_u @ u_plan <= b_u + EXACT_TOLERANCE).all()):
-            exact = self._exact(q, v, q_p, A, x_task, damping)
+            # 1. exact: the plain feedback linearization's exact answer within the torque limits
+            # (its null-space step included), u_task being inside the cone.
+            exact, _ = fl.exact_answer(q, v, q_p, A, x_task, damping)
             if exact is not None:
-                return self._result(exact[0], exact[1], x_task, A, a, u_plan, u_plan, u_lip,
+                return self._result(exact.tau, exact.q_ddot, x_task, A, a, u_plan, u_plan, u_lip,
                                     fw_plan, 0.0, 0.0, 'exact', True, 0)
 
         mass_matrix = fl.mass_matrix(q)
@@ -385,17 +387,6 @@ class ContactConsistentAnchor:
         answer = fl.saturated_answer(q, v, u_plan, x_task, A, a, p, damping, fl.inverse_inertia(q))
         return self._result(answer.tau, answer.q_ddot, x_task, A, a, u_plan, u_plan, u_lip, fw_plan,
                             0.0, 0.0, 'fallback', False, 0)
-
-    def _exact(self, q, v, q_p, A, x_task, damping):
-        """1. exact: (tau, q_ddot) of the plain feedback linearization's exact answer for u_task
-        (already inside the cone) within the torque limits, its null-space step included; None
-        when none is."""
-        fl = self.fl
-        tau = pin.rnea(self.model, self.data, q, v, q_p) + damping
-        if (np.abs(tau) <= fl.torque_limit).all():
-            return tau, q_p
-        within = fl.null_space_answer(tau, q_p, A, fl.inverse_inertia(q), x_task)
-        return None if within is None else (within.tau, within.q_ddot)
 
     def _qp_problem(self, A, a, p, q_p, damped, u_plan, a_u, b_u, mass_matrix, bias, u_lip,
                     fw_lo, fw_hi):

@@ -223,15 +223,21 @@ class FeedbackLinearization(FixedFootBase):
         q_ddot, _ = self.posture_projection(A, a, p, u_task)
 
         damping = self.joint_damping * v
-        tau = pin.rnea(self.model, self.data, q, v, q_ddot) + damping
+        exact, m_inv = self.exact_answer(q, v, q_ddot, A, x_task, damping)
+        if exact is not None:
+            return exact
+        return self.saturated_answer(q, v, u_task, x_task, A, a, p, damping, m_inv)
 
-        if self._limited and (np.abs(tau) > self.torque_limit).any():
-            m_inv = self.inverse_inertia(q)
-            within = self.null_space_answer(tau, q_ddot, A, m_inv, x_task)
-            if within is not None:
-                return within
-            return self.saturated_answer(q, v, u_task, x_task, A, a, p, damping, m_inv)
-        return FeedbackLinearizationResult(tau, q_ddot, x_task, False, self._zero_error)
+    def exact_answer(self, q, v, q_ddot, A, x_task, damping):
+        """(answer, m_inv): the torque that realises q_ddot (inverse dynamics plus the compensated
+        joint damping) when it is within the torque limits, else the one nearest it along the
+        null space that is (null_space_answer); answer None when neither is. m_inv is M^-1 at q
+        when it was needed (the caller's compromise takes it), else None."""
+        tau = pin.rnea(self.model, self.data, q, v, q_ddot) + damping
+        if not (self._limited and (np.abs(tau) > self.torque_limit).any()):
+            return FeedbackLinearizationResult(tau, q_ddot, x_task, False, self._zero_error), None
+        m_inv = self.inverse_inertia(q)
+        return self.null_space_answer(tau, q_ddot, A, m_inv, x_task), m_inv
 
     @staticmethod
     def posture_projection(A, a, p, u_task) -> tuple[np.ndarray, bool]:
