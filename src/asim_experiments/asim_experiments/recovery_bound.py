@@ -169,12 +169,43 @@ class AnchorModel:
                                    f'h_dot {h_dot} vs {cmm @ a + drift}')
 
 
-def planning_contact(contact):
-    """The contact cone the plan keeps to: the sole shortened and friction scaled (margins above)."""
+def planning_contact(contact, cop_margin: float = COP_MARGIN, friction_scale: float = FRICTION_SCALE):
+    """The contact cone a plan keeps to: the sole shortened by cop_margin (m) at heel and toe and
+    friction scaled (by default the witnesses' margins, above)."""
     from dataclasses import replace
 
-    return replace(contact, x_heel=contact.x_heel + COP_MARGIN, x_toe=contact.x_toe - COP_MARGIN,
-                   mu=FRICTION_SCALE * contact.mu)
+    return replace(contact, x_heel=contact.x_heel + cop_margin, x_toe=contact.x_toe - cop_margin,
+                   mu=friction_scale * contact.mu)
+
+
+def transcribe(opti, anchor: AnchorModel, contact, q_start, v_start, *, n: int, dt: float, forces,
+               torque_limit: float, min_com_height: float, fixed_steps: int = 0, fixed_torque=None):
+    """The transcription of the module docstring on a CasADi Opti, from (q_start, v_start) (numbers
+    or Opti parameters) over n steps: the variables Q, V (nv x n+1) and A (nv x n), the torque
+    expressions of the steps, and the running cost. forces: the push force of each step (N);
+    contact: the cone the trajectory keeps to (planning_contact); for the first fixed_steps steps
+    the torque equals fixed_torque."""
+    import casadi as ca
+    from asim_interface.cwc import wrench_rows
+
+    a_w, b_w = wrench_rows(contact)
+    Q, V, A = opti.variable(anchor.nv, n + 1), opti.variable(anchor.nv, n + 1), opti.variable(anchor.nv, n)
+    opti.subject_to(Q[:, 0] == q_start)
+    opti.subject_to(V[:, 0] == v_start)
+    cost = 0
+    taus = []
+    for k in range(n):
+        opti.subject_to(V[:, k + 1] == V[:, k] + dt * A[:, k])
+        opti.subject_to(Q[:, k + 1] == Q[:, k] + dt * V[:, k + 1])
+        tau, wrench, com = anchor.inverse_dynamics(Q[:, k], V[:, k], A[:, k], forces[k])
+        opti.subject_to(opti.bounded(-torque_limit, tau, torque_limit))
+        if k < fixed_steps:
+            opti.subject_to(tau == fixed_torque)
+        opti.subject_to(ca.mtimes(ca.DM(a_w), wrench) <= ca.DM(b_w))
+        opti.subject_to(com[1] >= min_com_height)
+        cost += dt * (ca.sumsqr(tau) / torque_limit ** 2 + ACCELERATION_WEIGHT * ca.sumsqr(A[:, k]))
+        taus.append(tau)
+    return Q, V, A, taus, cost
 
 
 def plan_recovery(anchor: AnchorModel, push: Push, contact, q0, *, torque_limit: float,
@@ -185,33 +216,19 @@ def plan_recovery(anchor: AnchorModel, push: Push, contact, q0, *, torque_limit:
     For the first `reaction_delay` s of the push the torque stays the standing one (the push is
     not yet known); from then on the plan knows the push."""
     import casadi as ca
-    from asim_interface.cwc import wrench_rows
 
     n = int(round(horizon / dt))
     n_push = max(1, int(round(push.duration / dt)))
     if n <= n_push:
         raise ValueError(f'horizon {horizon} s must be longer than the push ({push.duration} s)')
-    a_w, b_w = wrench_rows(planning_contact(contact))
     q0 = np.asarray(q0, dtype=float)
     n_blind = int(round(reaction_delay / dt))
-    standing = standing_torque(anchor, q0)
     opti = ca.Opti()
-    Q, V, A = opti.variable(anchor.nv, n + 1), opti.variable(anchor.nv, n + 1), opti.variable(anchor.nv, n)
-    opti.subject_to(Q[:, 0] == q0)
-    opti.subject_to(V[:, 0] == 0)
-    cost = 0
-    taus = []
-    for k in range(n):
-        opti.subject_to(V[:, k + 1] == V[:, k] + dt * A[:, k])
-        opti.subject_to(Q[:, k + 1] == Q[:, k] + dt * V[:, k + 1])
-        tau, wrench, com = anchor.inverse_dynamics(Q[:, k], V[:, k], A[:, k], push.force_x if k < n_push else 0.0)
-        opti.subject_to(opti.bounded(-torque_limit, tau, torque_limit))
-        if k < n_blind:
-            opti.subject_to(tau == standing)
-        opti.subject_to(ca.mtimes(ca.DM(a_w), wrench) <= ca.DM(b_w))
-        opti.subject_to(com[1] >= min_com_height)
-        cost += dt * (ca.sumsqr(tau) / torque_limit ** 2 + ACCELERATION_WEIGHT * ca.sumsqr(A[:, k]))
-        taus.append(tau)
+    forces = [push.force_x if k < n_push else 0.0 for k in range(n)]
+    Q, V, A, taus, cost = transcribe(opti, anchor, planning_contact(contact), q0, 0, n=n, dt=dt,
+                                     forces=forces, torque_limit=torque_limit,
+                                     min_com_height=min_com_height, fixed_steps=n_blind,
+                                     fixed_torque=standing_torque(anchor, q0))
     _, _, com_end = anchor.inverse_dynamics(Q[:, n], V[:, n], ca.DM.zeros(anchor.nv), 0.0)
     opti.subject_to(V[:, n] == 0)
     rest = REST_OFFSET_SCALE * rest_offset

@@ -1,0 +1,180 @@
+#!/usr/bin/env python3
+"""What does a whole-body MPC recover that sees only the state, as the project's controllers do?
+
+The witnesses of scripts/recovery_bound.py know the push 20 ms after it starts and plan the
+whole recovery at once. Here the same model, torque limit and contact cone are planned over a
+receding horizon from the measured joint state, with no push in the model
+(asim_experiments.whole_body_mpc), on the MuJoCo robot; after --handover s the standard
+framework's controllers take over, as after a witness. The robot waits for each solve: this is
+such a controller with unlimited computing. --known-push-after S gives it the witnesses'
+knowledge of the push instead. Judged by the sweeps' recovery criteria (--max-tilt as in
+push_sweep.py).
+
+  scripts/whole_body_mpc.py --max-tilt 0.5                   default cases, impulses 3.5 to 5.5
+  scripts/whole_body_mpc.py --body link4 --point 0 0 1.05 --directions +x --impulses 3.5 3.75
+  scripts/whole_body_mpc.py --max-tilt 0.5 --known-push-after 0.02
+
+Writes OUT/whole_body_mpc.md and OUT/whole_body_mpc.json: {"cases": [{"body", "point",
+"direction", "duration", "trials": [{"impulse", "recovered", "why", "max_tilt_deg", "solves",
+"unconverged", "solve_s_median"}], "max_recovered_impulse"}], "settings" (horizon, dt,
+replan_period, handover, cop_margin, friction_scale, known_push_after), "max_foot_tilt_deg"}
+(impulses in N*s; max_recovered_impulse: the largest recovered impulse below the first failure).
+About two minutes per impulse.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import _bootstrap
+from _cli import add_push_case_arguments
+
+ROOT = _bootstrap.ROOT
+DEFAULT_IMPULSES = (3.5, 4.0, 4.5, 5.0, 5.5)
+
+
+def parse(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_push_case_arguments(p, 'the default cases of push_sweep.py')
+    p.add_argument('--impulses', type=float, nargs='+', default=list(DEFAULT_IMPULSES),
+                   help='impulses to try in ascending order until one fails, N*s (default 3.5 to 5.5 in steps of 0.5)')
+    p.add_argument('--horizon', type=float, default=1.0, help='planning horizon, s (default 1)')
+    p.add_argument('--dt', type=float, default=0.02, help='knot spacing, s (default 0.02)')
+    p.add_argument('--replan-period', type=float, default=0.02, metavar='S', help='s between plans (default 0.02)')
+    p.add_argument('--handover', type=float, default=2.5, metavar='S',
+                   help='s after the push start at which the standard framework takes over (default 2.5)')
+    p.add_argument('--max-tilt', type=float, default=None, metavar='DEG',
+                   help='stricter criterion: the sole must also stay flat, its tilt never above DEG')
+    p.add_argument('--cop-margin', type=float, default=0.03, metavar='M',
+                   help='m of sole the plans keep from heel and toe (default 0.03; the witnesses keep 0.05)')
+    p.add_argument('--friction-scale', type=float, default=0.95, metavar='S',
+                   help='share of the friction coefficient the plans use (default 0.95; the witnesses use 0.9)')
+    p.add_argument('--known-push-after', type=float, default=None, metavar='S',
+                   help='the MPC knows the push\'s force and end from S s after it starts, as the witnesses of '
+                        'recovery_bound.py do (default: it never knows it)')
+    p.add_argument('--all', action='store_true', help='try every impulse, also after a failure')
+    p.add_argument('--out', type=Path, default=ROOT / 'results' / 'whole_body_mpc',
+                   help='output folder (default results/whole_body_mpc/)')
+    args = p.parse_args(argv)
+    bad = [f'{name} {value}' for name, value, ok in (
+        ('--duration', args.duration, 0.0 < args.duration <= 1.0),
+        ('--dt', args.dt, 0.0 < args.dt <= 0.05),
+        ('--replan-period', args.replan_period, args.dt <= args.replan_period <= 0.1),
+        ('--horizon', args.horizon, args.replan_period < args.horizon <= 3.0),
+        ('--handover', args.handover, args.duration <= args.handover <= 4.0),
+        ('--max-tilt', args.max_tilt, args.max_tilt is None or 0.0 < args.max_tilt < 5.0),
+        ('--cop-margin', args.cop_margin, 0.0 <= args.cop_margin < 0.1),
+        ('--friction-scale', args.friction_scale, 0.0 < args.friction_scale <= 1.0),
+        ('--known-push-after', args.known_push_after,
+         args.known_push_after is None or 0.0 <= args.known_push_after <= args.duration),
+    ) if not (ok and all(math.isfinite(x) for x in [value] if x is not None))]
+    bad += [f'--impulses {j}' for j in args.impulses if not (math.isfinite(j) and 0.0 < j <= 50.0)]
+    if bad:
+        p.error('out of range: ' + ', '.join(bad) + ' (duration (0, 1] s, dt (0, 0.05] s, replan-period '
+                '[dt, 0.1] s, horizon (replan-period, 3] s, handover [duration, 4] s, max-tilt (0, 5) deg, '
+                'cop-margin [0, 0.1) m, friction-scale (0, 1], known-push-after [0, duration] s, '
+                'impulses (0, 50] N*s)')
+    if args.body and args.point is None:
+        p.error('--body needs --point')
+    return args
+
+
+def run_case(case, args, log) -> dict:
+    from asim_experiments.recovery_bound import AnchorModel, Push
+    from asim_experiments.whole_body_mpc import MpcSettings, WholeBodyMPC, run_trial
+    from asim_experiments.witness import finishing_controller
+    from asim_interface.robot_models import template_and_contact
+    from asim_ros.config import yaml_parameters
+    from asim_sim.balance import RecoveryCriteria
+    from asim_sim.simulation import BalancerSim, SimConfig
+
+    wbc_p = yaml_parameters('wbc')
+    config = SimConfig.from_parameters(yaml_parameters('sim'))
+    _, contact = template_and_contact(mu=config.friction)
+    criteria = RecoveryCriteria(max_foot_tilt_deg=args.max_tilt)
+    sim = BalancerSim(config)
+    settings = MpcSettings(horizon=args.horizon, dt=args.dt, replan_period=args.replan_period,
+                           handover=args.handover, cop_margin=args.cop_margin, friction_scale=args.friction_scale)
+    # The model holds no push force (the force argument stays 0): only the body is named.
+    anchor = AnchorModel(Push(case['body'], tuple(case['point']), 0.0, case['duration']), contact)
+    anchor.check()
+    mpc = WholeBodyMPC(anchor, contact, torque_limit=config.torque_limit,
+                       min_com_height=config.thresholds.min_com_height_ratio * sim.nominal_com_z,
+                       settings=settings, push_delay=args.known_push_after)
+    sign = 1.0 if case['direction'] == '+x' else -1.0
+    trials, best, failed = [], None, False
+    for impulse in sorted(args.impulses):
+        if failed and not args.all:
+            break
+        push = Push(case['body'], tuple(case['point']), sign * impulse / case['duration'], case['duration'])
+        started = time.monotonic()
+        r = run_trial(mpc, push, sim, criteria, wbc_p['posture_kp'], wbc_p['posture_kd'], contact.sole_centre,
+                      finishing_controller('standard', sim))
+        trials.append(dict(impulse=impulse, recovered=r.recovered, why=r.why, max_tilt_deg=round(r.max_tilt_deg, 3),
+                           solves=r.solves, unconverged=r.unconverged, solve_s_median=round(r.solve_s_median, 3)))
+        if r.recovered and not failed:
+            best = impulse
+        failed = failed or not r.recovered
+        log(f'{case["body"]} {case["direction"]} {impulse:5.2f} N*s: {r.why} (tilt {r.max_tilt_deg:.2f} deg, '
+            f'{r.unconverged}/{r.solves} solves unconverged, median {r.solve_s_median:.2f} s) '
+            f'[{time.monotonic() - started:.0f} s]')
+    return dict(case, trials=trials, max_recovered_impulse=best)
+
+
+def write_outputs(rows, args) -> None:
+    args.out.mkdir(parents=True, exist_ok=True)
+    settings = dict(horizon=args.horizon, dt=args.dt, replan_period=args.replan_period, handover=args.handover,
+                    cop_margin=args.cop_margin, friction_scale=args.friction_scale,
+                    known_push_after=args.known_push_after)
+    (args.out / 'whole_body_mpc.json').write_text(json.dumps(
+        dict(cases=rows, settings=settings, max_foot_tilt_deg=args.max_tilt), indent=1) + '\n')
+    lines = ['| body | point | direction | trials (N·s: outcome, largest sole tilt) | largest recovered (N·s) |',
+             '|---|---|---|---|---|']
+    for r in rows:
+        cells = '; '.join(f'{t["impulse"]:g}: {"recovered" if t["recovered"] else "failed"} '
+                          f'({t["max_tilt_deg"]:.2f}°)' for t in r['trials'])
+        best = r['max_recovered_impulse']
+        lines.append(f'| {r["body"]} | {tuple(r["point"])} | {r["direction"]} | {cells} | '
+                     f'{"none" if best is None else f"{best:g}"} |')
+    flat = '' if args.max_tilt is None else f', the sole never tilted more than {args.max_tilt}°'
+    known = ('without the push' if args.known_push_after is None
+             else f'that knows the push from {args.known_push_after:g} s after its start')
+    lines += ['', f'Whole-body MPC of the fixed-foot model {known} (horizon {args.horizon} s, knots '
+              f'{args.dt} s, a plan every {args.replan_period} s from the measured joint state, the sole shortened '
+              f'by {args.cop_margin} m at heel and toe and {args.friction_scale} of mu, the robot waiting '
+              f'for each solve), the standard framework from {args.handover} s after the push start; recovered = '
+              f'not fallen{flat} and back at rest 4 s after the push, as in push_sweep.py.']
+    (args.out / 'whole_body_mpc.md').write_text('\n'.join(lines) + '\n')
+
+
+def main(argv=None) -> int:
+    args = parse(argv)
+    _bootstrap.ensure_environment(__file__)
+    from asim_experiments.push_sweep import case_error, cases_from
+    from asim_ros.config import yaml_parameters
+    from asim_sim.simulation import BalancerSim, SimConfig
+
+    cases = cases_from(args)
+    reason = case_error(BalancerSim(SimConfig.from_parameters(yaml_parameters('sim'))), cases)
+    if reason:
+        print(f'whole_body_mpc.py: error: {reason}', file=sys.stderr)
+        return 2
+    started = time.monotonic()
+
+    def log(msg):
+        print(f'[{time.monotonic() - started:6.0f} s] {msg}', flush=True)
+
+    rows = [run_case(c, args, log) for c in cases]
+    write_outputs(rows, args)
+    print((args.out / 'whole_body_mpc.md').read_text())
+    print(f'wrote {args.out / "whole_body_mpc.json"}, {args.out / "whole_body_mpc.md"} '
+          f'in {time.monotonic() - started:.0f} s')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,189 @@
+"""A whole-body MPC of the anchor that sees only the state: how far do the witnesses' motions
+get without knowing the push?
+
+The witnesses of recovery_bound.py know the push's force and end 20 ms after it starts. This
+controller knows nothing of it. Every `replan_period` it plans the fixed-foot model's motion over
+`horizon` from the measured joint state, with the witnesses' transcription, torque limit and
+contact cone (recovery_bound.transcribe) and no push in the model, and plays it as the witnesses'
+replay does (the plan's torque plus a joint PD towards its path). Each plan ends softly at rest:
+the joint velocities and the CoM's offset from the sole centre at the horizon are priced, not
+imposed, so a state that no plan brings to rest within the horizon still gets the best one.
+After `handover` s the standing controller takes over, as after a witness's plan.
+
+The robot waits for each solve (a median of 0.2-0.5 s of IPOPT here, against a 20 ms
+replanning period), so this measures what such a controller does with unlimited computing, not
+a controller that runs at 1 kHz here. Like a missing witness, a push it does not recover proves
+nothing about every whole-body MPC: IPOPT is local and its costs are one choice
+(results/push_recovery.md lists the ones tried).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .recovery_bound import AnchorModel, Push, RecoveryPlan, planning_contact, transcribe
+
+# Prices of the soft rest at the horizon, against the running cost (recovery_bound.transcribe:
+# squared torque per limit squared, per s): per (rad/s)^2 of joint velocity and per m^2 of CoM
+# offset from the sole centre.
+TERMINAL_VELOCITY_WEIGHT = 10.0
+TERMINAL_COM_WEIGHT = 1.0e5
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """horizon, dt, replan_period, handover in s; the contact cone's margins (m of sole at heel
+    and toe, the share of mu kept; recovery_bound.planning_contact); IPOPT's iteration budget per
+    solve. The defaults are the ones measured in results/push_recovery.md: smaller margins than
+    the witnesses' (0.05 m, 0.9), which lost on the trunk there."""
+    horizon: float = 1.0
+    dt: float = 0.02
+    replan_period: float = 0.02
+    handover: float = 2.5
+    cop_margin: float = 0.03
+    friction_scale: float = 0.95
+    max_iter: int = 300
+
+    def __post_init__(self):
+        if not 0.0 < self.dt <= self.replan_period < self.horizon:
+            raise ValueError(f'need 0 < dt <= replan_period < horizon, got dt {self.dt}, '
+                             f'replan_period {self.replan_period}, horizon {self.horizon}')
+        if not (self.handover >= 0.0 and self.max_iter > 0 and 0.0 <= self.cop_margin < 0.1
+                and 0.0 < self.friction_scale <= 1.0):
+            raise ValueError(f'need handover >= 0, max_iter > 0, cop_margin in [0, 0.1) and friction_scale '
+                             f'in (0, 1], got {self.handover}, {self.max_iter}, {self.cop_margin}, '
+                             f'{self.friction_scale}')
+
+
+class WholeBodyMPC:
+    """One NLP over the horizon, built once; solve(q, v, t) plans from a state measured t s after
+    the push started, warm-started from the last plan shifted by the time since it was made.
+
+    push_delay: None (the push is not known: the measured state is all the MPC has), or the s
+    after its start from which the push of the trial (reset(push); its point must be the
+    anchor's) is known, as the witnesses know it: from then on the plans hold its force on the
+    knots before its end."""
+
+    def __init__(self, anchor: AnchorModel, contact, *, torque_limit: float, min_com_height: float,
+                 settings: MpcSettings = MpcSettings(), push_delay: float | None = None):
+        import casadi as ca
+
+        self.anchor, self.settings = anchor, settings
+        self.push_delay, self._push = push_delay, None
+        self.n = n = int(round(settings.horizon / settings.dt))
+        opti = ca.Opti()
+        self._q0, self._v0 = opti.parameter(anchor.nv), opti.parameter(anchor.nv)
+        # Without a known push the force stays the number 0, not a parameter set to 0: the NLP is
+        # then the one the figures of results/push_recovery.md were measured with.
+        self._force = opti.parameter(n) if push_delay is not None else None
+        forces = [self._force[k] for k in range(n)] if push_delay is not None else [0.0] * n
+        Q, V, A, taus, cost = transcribe(opti, anchor, self.cone(contact), self._q0, self._v0, n=n,
+                                         dt=settings.dt, forces=forces, torque_limit=torque_limit,
+                                         min_com_height=min_com_height)
+        _, _, com_end = anchor.inverse_dynamics(Q[:, n], V[:, n], ca.DM.zeros(anchor.nv), 0.0)
+        cost += (TERMINAL_VELOCITY_WEIGHT * ca.sumsqr(V[:, n])
+                 + TERMINAL_COM_WEIGHT * (com_end[0] - contact.sole_centre) ** 2)
+        opti.minimize(cost)
+        opti.solver('ipopt', {'print_time': False, 'expand': True},
+                    {'print_level': 0, 'max_iter': settings.max_iter, 'tol': 1e-5, 'acceptable_tol': 1e-3,
+                     'sb': 'yes'})
+        self._opti, self._vars, self._tau = opti, (Q, V, A), ca.horzcat(*taus)
+        self._last: tuple[RecoveryPlan, float] | None = None
+
+    def cone(self, contact):
+        """The contact cone the plans keep to."""
+        return planning_contact(contact, self.settings.cop_margin, self.settings.friction_scale)
+
+    def reset(self, push: Push | None = None) -> None:
+        """A new trial: forget the last plan (the next solve starts from the measured state held
+        still); `push` is the trial's, known from push_delay on (ignored when it is None)."""
+        self._last, self._push = None, push
+
+    def solve(self, q, v, t: float) -> tuple[bool, RecoveryPlan]:
+        """(converged, plan) from joint positions q and velocities v measured at time t (s). When
+        IPOPT does not converge the plan is its last iterate: the caller keeps the previous plan
+        if it has one."""
+        opti, (Q, V, A) = self._opti, self._vars
+        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        opti.set_value(self._q0, q)
+        opti.set_value(self._v0, v)
+        if self._force is not None:
+            push, dt = self._push, self.settings.dt
+            known = push is not None and t >= self.push_delay
+            opti.set_value(self._force, [push.force_x if known and t + k * dt < push.duration else 0.0
+                                         for k in range(self.n)])
+        if self._last is None:
+            opti.set_initial(Q, np.tile(q[:, None], (1, self.n + 1)))
+            opti.set_initial(V, 0.0)
+            opti.set_initial(A, 0.0)
+        else:
+            plan, made = self._last
+            s = min(int(round((t - made) / plan.dt)), self.n - 1)
+            hold = np.zeros((self.anchor.nv, s))
+            opti.set_initial(Q, np.hstack([plan.q[:, s:], np.repeat(plan.q[:, -1:], s, axis=1)]))
+            opti.set_initial(V, np.hstack([plan.v[:, s:], hold]))
+            opti.set_initial(A, np.hstack([plan.a[:, s:], hold]))
+        try:
+            value, converged = opti.solve().value, True
+        except RuntimeError:
+            value, converged = opti.debug.value, False
+        nv, n = self.anchor.nv, self.n
+        plan = RecoveryPlan(self.settings.dt, np.array(value(Q)).reshape(nv, n + 1),
+                            np.array(value(V)).reshape(nv, n + 1), np.array(value(A)).reshape(nv, n),
+                            np.array(value(self._tau)).reshape(nv, n))
+        if converged or self._last is None:
+            self._last = (plan, t)
+        return converged, plan
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    recovered: bool
+    why: str
+    max_tilt_deg: float
+    solves: int
+    unconverged: int
+    solve_s_median: float
+
+
+def run_trial(mpc: WholeBodyMPC, push: Push, sim, criteria, kp, kd, centre: float, finish) -> TrialResult:
+    """The push on the MuJoCo robot from its reset state, the MPC replanning every replan_period
+    until handover, then `finish()` (a standing controller stepping sim and returning its ground
+    truth); judged by `criteria` as the sweeps' trials are."""
+    import time
+
+    settings = mpc.settings
+    sim.reset()
+    mpc.reset(push)
+    start = sim.time
+    sim.start_push(push.body, (push.force_x, 0.0, 0.0), push.point, push.duration)
+    end = push.duration + criteria.settle_time + 0.1
+    every = max(1, int(round(settings.replan_period / sim.config.control_period)))
+    limit = sim.config.torque_limit
+    truths, walls, unconverged, plan, made, step = [], [], 0, None, 0.0, 0
+    while sim.time - start < end:
+        t = sim.time - start
+        if t < settings.handover:
+            q, v = sim.joint_positions(), sim.joint_velocities()
+            if step % every == 0:
+                began = time.perf_counter()
+                converged, new = mpc.solve(q, v, t)
+                walls.append(time.perf_counter() - began)
+                unconverged += not converged
+                if converged or plan is None:
+                    plan, made = new, t
+            q_ref, v_ref, tau = plan.reference(t - made)
+            if tau is None:          # past the plan's horizon: hold its last posture
+                tau = plan.tau[:, -1]
+            sim.step(np.clip(tau + kp * (q_ref - q) + kd * (v_ref - v), -limit, limit))
+            truth = sim.ground_truth()
+        else:
+            truth = finish()
+        truths.append(truth)
+        step += 1
+        if truth.fallen:
+            break
+    ok, why = criteria.assess_ground_truth(truths, start + push.duration, centre, mpc.anchor.mass)
+    return TrialResult(ok, why, float(np.degrees(max(abs(g.foot[2]) for g in truths))), len(walls),
+                       unconverged, float(np.median(walls)) if walls else 0.0)
