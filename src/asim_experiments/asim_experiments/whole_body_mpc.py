@@ -151,19 +151,23 @@ def run_trial(mpc: WholeBodyMPC, push: Push, sim, criteria, kp, kd, centre: floa
     """The push on the MuJoCo robot from its reset state, the MPC replanning every replan_period
     until handover, then `finish()` (a standing controller stepping sim and returning its ground
     truth); judged by `criteria` as the sweeps' trials are."""
+    import math
     import time
 
     settings = mpc.settings
-    sim.reset()
+    # Time from 0 and counted in steps: with the simulation's running clock the same trial
+    # rounded its instants differently after each earlier one, and so answered differently.
+    sim.reset(time=0.0)
     mpc.reset(push)
     start = sim.time
     sim.start_push(push.body, (push.force_x, 0.0, 0.0), push.point, push.duration)
-    end = push.duration + criteria.settle_time + 0.1
-    every = max(1, int(round(settings.replan_period / sim.config.control_period)))
+    period = sim.config.control_period
+    steps = int(math.ceil((push.duration + criteria.settle_time + 0.1) / period - 1e-9))
+    every = max(1, int(round(settings.replan_period / period)))
     limit = sim.config.torque_limit
-    truths, walls, unconverged, plan, made, step = [], [], 0, None, 0.0, 0
-    while sim.time - start < end:
-        t = sim.time - start
+    truths, walls, unconverged, plan, made = [], [], 0, None, 0.0
+    for step in range(steps):
+        t = step * period
         if t < settings.handover:
             q, v = sim.joint_positions(), sim.joint_velocities()
             if step % every == 0:
@@ -181,7 +185,6 @@ def run_trial(mpc: WholeBodyMPC, push: Push, sim, criteria, kp, kd, centre: floa
         else:
             truth = finish()
         truths.append(truth)
-        step += 1
         if truth.fallen:
             break
     ok, why = criteria.assess_ground_truth(truths, start + push.duration, centre, mpc.anchor.mass)
