@@ -74,8 +74,8 @@ class WholeBodyMPC:
         self.n = n = int(round(settings.horizon / settings.dt))
         opti = ca.Opti()
         self._q0, self._v0 = opti.parameter(anchor.nv), opti.parameter(anchor.nv)
-        # Without a known push the force stays the number 0, not a parameter set to 0: the NLP is
-        # then the one the figures of results/push_recovery.md were measured with.
+        # Without a known push the force is the number 0, not a parameter: the NLP then holds no
+        # push terms at all.
         self._force = opti.parameter(n) if push_delay is not None else None
         forces = [self._force[k] for k in range(n)] if push_delay is not None else [0.0] * n
         Q, V, A, taus, cost = transcribe(opti, anchor, self.cone(contact), self._q0, self._v0, n=n,
@@ -139,6 +139,8 @@ class WholeBodyMPC:
 
 @dataclass(frozen=True)
 class TrialResult:
+    """One trial: recovered and why (the criteria's words), the sole's largest tilt (deg), the
+    number of solves, how many did not converge, and their median wall time (s)."""
     recovered: bool
     why: str
     max_tilt_deg: float
