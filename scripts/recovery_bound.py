@@ -34,7 +34,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 from pathlib import Path
 
 import _bootstrap
@@ -82,27 +81,9 @@ def parse(argv=None):
 def main(argv=None) -> int:
     args = parse(argv)
     _bootstrap.ensure_environment(__file__)
-    from asim_experiments.push_sweep import case_error, cases_from
-    from asim_experiments.witness import run_case, write_outputs
-    from asim_ros.config import yaml_parameters
-    from asim_sim.simulation import BalancerSim, SimConfig
+    from asim_experiments.witness import run_case, run_over_cases, write_outputs
 
-    cases = cases_from(args)
-    reason = case_error(BalancerSim(SimConfig.from_parameters(yaml_parameters('sim'))), cases)
-    if reason:
-        print(f'recovery_bound.py: error: {reason}', file=sys.stderr)
-        return 2
-    started = time.monotonic()
-
-    def log(msg):
-        print(f'[{time.monotonic() - started:6.0f} s] {msg}', flush=True)
-
-    rows = [run_case(c, args, log) for c in cases]
-    write_outputs(rows, args)
-    print((args.out / 'recovery_bound.md').read_text())
-    print(f'wrote {args.out / "recovery_bound.json"}, {args.out / "recovery_bound.md"} '
-          f'in {time.monotonic() - started:.0f} s')
-    return 0
+    return run_over_cases(args, run_case, write_outputs, 'recovery_bound')
 
 
 if __name__ == '__main__':

@@ -24,10 +24,8 @@ About two minutes per impulse.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import _bootstrap
@@ -83,97 +81,13 @@ def parse(argv=None):
     return args
 
 
-def run_case(case, args, log) -> dict:
-    from asim_experiments.recovery_bound import AnchorModel, Push
-    from asim_experiments.whole_body_mpc import MpcSettings, WholeBodyMPC, run_trial
-    from asim_experiments.witness import finishing_controller
-    from asim_interface.robot_models import template_and_contact
-    from asim_ros.config import yaml_parameters
-    from asim_sim.balance import RecoveryCriteria
-    from asim_sim.simulation import BalancerSim, SimConfig
-
-    wbc_p = yaml_parameters('wbc')
-    config = SimConfig.from_parameters(yaml_parameters('sim'))
-    _, contact = template_and_contact(mu=config.friction)
-    criteria = RecoveryCriteria(max_foot_tilt_deg=args.max_tilt)
-    sim = BalancerSim(config)
-    settings = MpcSettings(horizon=args.horizon, dt=args.dt, replan_period=args.replan_period,
-                           handover=args.handover, cop_margin=args.cop_margin, friction_scale=args.friction_scale)
-    # The model holds no push force (the force argument stays 0): only the body is named.
-    anchor = AnchorModel(Push(case['body'], tuple(case['point']), 0.0, case['duration']), contact)
-    anchor.check()
-    mpc = WholeBodyMPC(anchor, contact, torque_limit=config.torque_limit,
-                       min_com_height=config.thresholds.min_com_height_ratio * sim.nominal_com_z,
-                       settings=settings, push_delay=args.known_push_after)
-    sign = 1.0 if case['direction'] == '+x' else -1.0
-    trials, best, failed = [], None, False
-    for impulse in sorted(args.impulses):
-        if failed and not args.all:
-            break
-        push = Push(case['body'], tuple(case['point']), sign * impulse / case['duration'], case['duration'])
-        started = time.monotonic()
-        r = run_trial(mpc, push, sim, criteria, wbc_p['posture_kp'], wbc_p['posture_kd'], contact.sole_centre,
-                      finishing_controller('standard', sim))
-        trials.append(dict(impulse=impulse, recovered=r.recovered, why=r.why, max_tilt_deg=round(r.max_tilt_deg, 3),
-                           solves=r.solves, unconverged=r.unconverged, solve_s_median=round(r.solve_s_median, 3)))
-        if r.recovered and not failed:
-            best = impulse
-        failed = failed or not r.recovered
-        log(f'{case["body"]} {case["direction"]} {impulse:5.2f} N*s: {r.why} (tilt {r.max_tilt_deg:.2f} deg, '
-            f'{r.unconverged}/{r.solves} solves unconverged, median {r.solve_s_median:.2f} s) '
-            f'[{time.monotonic() - started:.0f} s]')
-    return dict(case, trials=trials, max_recovered_impulse=best)
-
-
-def write_outputs(rows, args) -> None:
-    args.out.mkdir(parents=True, exist_ok=True)
-    settings = dict(horizon=args.horizon, dt=args.dt, replan_period=args.replan_period, handover=args.handover,
-                    cop_margin=args.cop_margin, friction_scale=args.friction_scale,
-                    known_push_after=args.known_push_after)
-    (args.out / 'whole_body_mpc.json').write_text(json.dumps(
-        dict(cases=rows, settings=settings, max_foot_tilt_deg=args.max_tilt), indent=1) + '\n')
-    lines = ['| body | point | direction | trials (N·s: outcome, largest sole tilt) | largest recovered (N·s) |',
-             '|---|---|---|---|---|']
-    for r in rows:
-        cells = '; '.join(f'{t["impulse"]:g}: {"recovered" if t["recovered"] else "failed"} '
-                          f'({t["max_tilt_deg"]:.2f}°)' for t in r['trials'])
-        best = r['max_recovered_impulse']
-        lines.append(f'| {r["body"]} | {tuple(r["point"])} | {r["direction"]} | {cells} | '
-                     f'{"none" if best is None else f"{best:g}"} |')
-    flat = '' if args.max_tilt is None else f', the sole never tilted more than {args.max_tilt}°'
-    known = ('without the push' if args.known_push_after is None
-             else f'that knows the push from {args.known_push_after:g} s after its start')
-    lines += ['', f'Whole-body MPC of the fixed-foot model {known} (horizon {args.horizon} s, knots '
-              f'{args.dt} s, a plan every {args.replan_period} s from the measured joint state, the sole shortened '
-              f'by {args.cop_margin} m at heel and toe and {args.friction_scale} of mu, the robot waiting '
-              f'for each solve), the standard framework from {args.handover} s after the push start; recovered = '
-              f'not fallen{flat} and back at rest 4 s after the push, as in push_sweep.py.']
-    (args.out / 'whole_body_mpc.md').write_text('\n'.join(lines) + '\n')
-
-
 def main(argv=None) -> int:
     args = parse(argv)
     _bootstrap.ensure_environment(__file__)
-    from asim_experiments.push_sweep import case_error, cases_from
-    from asim_ros.config import yaml_parameters
-    from asim_sim.simulation import BalancerSim, SimConfig
+    from asim_experiments.whole_body_mpc import run_case, write_outputs
+    from asim_experiments.witness import run_over_cases
 
-    cases = cases_from(args)
-    reason = case_error(BalancerSim(SimConfig.from_parameters(yaml_parameters('sim'))), cases)
-    if reason:
-        print(f'whole_body_mpc.py: error: {reason}', file=sys.stderr)
-        return 2
-    started = time.monotonic()
-
-    def log(msg):
-        print(f'[{time.monotonic() - started:6.0f} s] {msg}', flush=True)
-
-    rows = [run_case(c, args, log) for c in cases]
-    write_outputs(rows, args)
-    print((args.out / 'whole_body_mpc.md').read_text())
-    print(f'wrote {args.out / "whole_body_mpc.json"}, {args.out / "whole_body_mpc.md"} '
-          f'in {time.monotonic() - started:.0f} s')
-    return 0
+    return run_over_cases(args, run_case, write_outputs, 'whole_body_mpc')
 
 
 if __name__ == '__main__':

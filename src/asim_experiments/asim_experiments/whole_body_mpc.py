@@ -18,6 +18,9 @@ nothing about every whole-body MPC: IPOPT is local and its costs are one choice
 """
 from __future__ import annotations
 
+import json
+import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -153,9 +156,6 @@ def run_trial(mpc: WholeBodyMPC, push: Push, sim, criteria, kp, kd, centre: floa
     """The push on the MuJoCo robot from its reset state, the MPC replanning every replan_period
     until handover, then `finish()` (a standing controller stepping sim and returning its ground
     truth); judged by `criteria` as the sweeps' trials are."""
-    import math
-    import time
-
     settings = mpc.settings
     # Time from 0 and counted in steps: with the simulation's running clock the same trial
     # rounded its instants differently after each earlier one, and so answered differently.
@@ -192,3 +192,66 @@ def run_trial(mpc: WholeBodyMPC, push: Push, sim, criteria, kp, kd, centre: floa
     ok, why = criteria.assess_ground_truth(truths, start + push.duration, centre, mpc.anchor.mass)
     return TrialResult(ok, why, float(np.degrees(max(abs(g.foot[2]) for g in truths))), len(walls),
                        unconverged, float(np.median(walls)) if walls else 0.0)
+
+
+# ---- the protocol of scripts/whole_body_mpc.py (its options in `args`) ----
+
+def run_case(case: dict, args, log) -> dict:
+    """One case's impulses in ascending order (until the first failure, unless args.all): the
+    case with its trials and the largest impulse recovered below the first failure."""
+    from .witness import finishing_controller, trial_setting
+
+    config, contact, criteria, sim, wbc_p = trial_setting(args.max_tilt)
+    settings = MpcSettings(horizon=args.horizon, dt=args.dt, replan_period=args.replan_period,
+                           handover=args.handover, cop_margin=args.cop_margin, friction_scale=args.friction_scale)
+    # The model holds no push force (the force argument stays 0): only the body is named.
+    anchor = AnchorModel(Push(case['body'], tuple(case['point']), 0.0, case['duration']), contact)
+    anchor.check()
+    mpc = WholeBodyMPC(anchor, contact, torque_limit=config.torque_limit,
+                       min_com_height=config.thresholds.min_com_height_ratio * sim.nominal_com_z,
+                       settings=settings, push_delay=args.known_push_after)
+    sign = 1.0 if case['direction'] == '+x' else -1.0
+    trials, best, failed = [], None, False
+    for impulse in sorted(args.impulses):
+        if failed and not args.all:
+            break
+        push = Push(case['body'], tuple(case['point']), sign * impulse / case['duration'], case['duration'])
+        started = time.monotonic()
+        r = run_trial(mpc, push, sim, criteria, wbc_p['posture_kp'], wbc_p['posture_kd'], contact.sole_centre,
+                      finishing_controller('standard', sim))
+        trials.append(dict(impulse=impulse, recovered=r.recovered, why=r.why, max_tilt_deg=round(r.max_tilt_deg, 3),
+                           solves=r.solves, unconverged=r.unconverged, solve_s_median=round(r.solve_s_median, 3)))
+        if r.recovered and not failed:
+            best = impulse
+        failed = failed or not r.recovered
+        log(f'{case["body"]} {case["direction"]} {impulse:5.2f} N*s: {r.why} (tilt {r.max_tilt_deg:.2f} deg, '
+            f'{r.unconverged}/{r.solves} solves unconverged, median {r.solve_s_median:.2f} s) '
+            f'[{time.monotonic() - started:.0f} s]')
+    return dict(case, trials=trials, max_recovered_impulse=best)
+
+
+def write_outputs(rows, args) -> None:
+    """OUT/whole_body_mpc.json and OUT/whole_body_mpc.md."""
+    args.out.mkdir(parents=True, exist_ok=True)
+    settings = dict(horizon=args.horizon, dt=args.dt, replan_period=args.replan_period, handover=args.handover,
+                    cop_margin=args.cop_margin, friction_scale=args.friction_scale,
+                    known_push_after=args.known_push_after)
+    (args.out / 'whole_body_mpc.json').write_text(json.dumps(
+        dict(cases=rows, settings=settings, max_foot_tilt_deg=args.max_tilt), indent=1) + '\n')
+    lines = ['| body | point | direction | trials (N·s: outcome, largest sole tilt) | largest recovered (N·s) |',
+             '|---|---|---|---|---|']
+    for r in rows:
+        cells = '; '.join(f'{t["impulse"]:g}: {"recovered" if t["recovered"] else "failed"} '
+                          f'({t["max_tilt_deg"]:.2f}°)' for t in r['trials'])
+        best = r['max_recovered_impulse']
+        lines.append(f'| {r["body"]} | {tuple(r["point"])} | {r["direction"]} | {cells} | '
+                     f'{"none" if best is None else f"{best:g}"} |')
+    flat = '' if args.max_tilt is None else f', the sole never tilted more than {args.max_tilt}°'
+    known = ('without the push' if args.known_push_after is None
+             else f'that knows the push from {args.known_push_after:g} s after its start')
+    lines += ['', f'Whole-body MPC of the fixed-foot model {known} (horizon {args.horizon} s, knots '
+              f'{args.dt} s, a plan every {args.replan_period} s from the measured joint state, the sole shortened '
+              f'by {args.cop_margin} m at heel and toe and {args.friction_scale} of mu, the robot waiting '
+              f'for each solve), the standard framework from {args.handover} s after the push start; recovered = '
+              f'not fallen{flat} and back at rest 4 s after the push, as in push_sweep.py.']
+    (args.out / 'whole_body_mpc.md').write_text('\n'.join(lines) + '\n')

@@ -1,6 +1,7 @@
 """The witness protocol of scripts/recovery_bound.py: for each case and impulse, a recovery
 trajectory of the fixed-foot model (asim_experiments.recovery_bound), replayed on the MuJoCo
-robot and judged by the sweeps' recovery criteria; the reports."""
+robot and judged by the sweeps' recovery criteria; the reports. scripts/whole_body_mpc.py shares
+its trials' setting, its run over the cases and its finishing controller."""
 from __future__ import annotations
 
 import json
@@ -27,8 +28,10 @@ def finishing_controller(framework: str, sim):
     return loop.step
 
 
-def run_case(case: dict, args, log) -> dict:
-    from asim_experiments.recovery_bound import AnchorModel, Push, plan_recovery, replay
+def trial_setting(max_tilt):
+    """What a series of trials on the MuJoCo robot shares: (the sim node's SimConfig, the robot's
+    contact parameters, the sweeps' RecoveryCriteria with max_tilt (deg, or None), a
+    BalancerSim, the wbc's parameters)."""
     from asim_interface.robot_models import template_and_contact
     from asim_sim.balance import RecoveryCriteria
     from asim_ros.config import yaml_parameters
@@ -37,8 +40,42 @@ def run_case(case: dict, args, log) -> dict:
     sim_p, wbc_p = yaml_parameters('sim'), yaml_parameters('wbc')
     config = SimConfig.from_parameters(sim_p)
     _, contact = template_and_contact(mu=config.friction)
-    criteria = RecoveryCriteria(max_foot_tilt_deg=args.max_tilt)
-    sim = BalancerSim(config)
+    criteria = RecoveryCriteria(max_foot_tilt_deg=max_tilt)
+    return config, contact, criteria, BalancerSim(config), wbc_p
+
+
+def run_over_cases(args, run_case, write_outputs, name: str) -> int:
+    """A script's run over its cases (push_sweep.cases_from): 2 when the simulation refuses one of
+    them (its reason on stderr), else run_case(case, args, log) for each with a timed log, then
+    write_outputs(rows, args) writes OUT/name.md and OUT/name.json; the table is printed. The
+    exit code."""
+    import sys
+
+    from asim_experiments.push_sweep import case_error, cases_from
+    from asim_ros.config import yaml_parameters
+    from asim_sim.simulation import BalancerSim, SimConfig
+
+    cases = cases_from(args)
+    reason = case_error(BalancerSim(SimConfig.from_parameters(yaml_parameters('sim'))), cases)
+    if reason:
+        print(f'{name}.py: error: {reason}', file=sys.stderr)
+        return 2
+    started = time.monotonic()
+
+    def log(msg):
+        print(f'[{time.monotonic() - started:6.0f} s] {msg}', flush=True)
+
+    rows = [run_case(c, args, log) for c in cases]
+    write_outputs(rows, args)
+    print((args.out / f'{name}.md').read_text())
+    print(f'wrote {args.out / f"{name}.json"}, {args.out / f"{name}.md"} in {time.monotonic() - started:.0f} s')
+    return 0
+
+
+def run_case(case: dict, args, log) -> dict:
+    from asim_experiments.recovery_bound import AnchorModel, Push, plan_recovery, replay
+
+    config, contact, criteria, sim, wbc_p = trial_setting(args.max_tilt)
     sign = 1.0 if case['direction'] == '+x' else -1.0
     trials, guess, best = [], None, None
     # The symbols depend on the push point only (the force is an argument): built once per case.
