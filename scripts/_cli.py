@@ -15,6 +15,13 @@ def add_push_case_arguments(parser, default_note: str = 'the default cases') -> 
                         help='push directions (default both; write a single -x as --directions=-x)')
 
 
+def require_point_with_body(parser, args) -> None:
+    """Stop with a usage error when --body comes without --point: for the scripts whose model has
+    no default point on a body (push_sweep.py takes the body's origin instead)."""
+    if args.body and args.point is None:
+        parser.error('--body needs --point')
+
+
 class _Preset(argparse.Action):
     # Kept as ('preset', NAME) in the --set list, in order: the script expands it once in the
     # environment (asim_ros.config.expand_presets), which reads the presets' YAML.

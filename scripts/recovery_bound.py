@@ -37,7 +37,7 @@ import sys
 from pathlib import Path
 
 import _bootstrap
-from _cli import add_push_case_arguments
+from _cli import add_push_case_arguments, require_point_with_body
 
 ROOT = _bootstrap.ROOT
 DEFAULT_IMPULSES = (3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0)
@@ -73,8 +73,7 @@ def parse(argv=None):
         p.error('out of range: ' + ', '.join(bad) + ' (duration (0, 1] s, dt (0, 0.05] s, horizon at '
                 'least duration + 0.5 s and at most 10 s, reaction-delay [0, duration] s, max-tilt (0, 5) deg, '
                 'impulses (0, 50] N*s)')
-    if args.body and args.point is None:
-        p.error('--body needs --point')
+    require_point_with_body(p, args)
     return args
 
 

@@ -29,7 +29,7 @@ import sys
 from pathlib import Path
 
 import _bootstrap
-from _cli import add_push_case_arguments
+from _cli import add_push_case_arguments, require_point_with_body
 
 ROOT = _bootstrap.ROOT
 DEFAULT_IMPULSES = (3.5, 4.0, 4.5, 5.0, 5.5)
@@ -76,8 +76,7 @@ def parse(argv=None):
                 '[dt, 0.1] s, horizon (replan-period, 3] s, handover [duration, 4] s, max-tilt (0, 5) deg, '
                 'cop-margin [0, 0.1) m, friction-scale (0, 1], known-push-after [0, duration] s, '
                 'impulses (0, 50] N*s)')
-    if args.body and args.point is None:
-        p.error('--body needs --point')
+    require_point_with_body(p, args)
     return args
 
 

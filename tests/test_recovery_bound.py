@@ -91,6 +91,11 @@ def test_a_planned_recovery_keeps_its_constraints_and_recovers_on_the_robot(cont
     ok, why, tilt = replay(plan, push, sim, RecoveryCriteria(), 100.0, 20.0, anchor, contact.sole_centre)
     assert ok, why
     assert tilt < 0.5
+    # A replay answers the same whatever the simulation did before it in the process.
+    for _ in range(333):
+        sim.step(standing)
+    again = replay(plan, push, sim, RecoveryCriteria(), 100.0, 20.0, anchor, contact.sole_centre)
+    assert again == (ok, why, tilt)
 
 
 @pytest.mark.parametrize('option', [['--impulses', '-1'], ['--impulses', 'nan'], ['--dt', '0'],

@@ -28,6 +28,7 @@ dynamics and centroidal momentum before use (`AnchorModel.check`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -264,14 +265,19 @@ def replay(plan: RecoveryPlan, push: Push, sim, criteria, kp, kd, anchor: Anchor
     returns its ground truth (a standing controller: the replay only approximates the plan, and
     the small drift it leaves must be taken back); without it the last posture is held
     (gravity torque + PD). Returns (recovered, why, max sole tilt in deg)."""
-    sim.reset()
+    # Time from 0 and counted in steps, as whole_body_mpc.run_trial: with the simulation's running
+    # clock a replay's instants rounded differently after each earlier one in the process, so a
+    # witness could depend on which impulses were replayed before it.
+    sim.reset(time=0.0)
     start = sim.time
     sim.start_push(push.body, (push.force_x, 0.0, 0.0), push.point, push.duration)
-    end = push.duration + criteria.settle_time + 0.1
+    period = sim.config.control_period
+    steps = int(math.ceil((push.duration + criteria.settle_time + 0.1) / period - 1e-9))
     truths = []
     hold = None
-    while sim.time - start < end:
-        q_ref, v_ref, tau = plan.reference(sim.time - start)
+    for step in range(steps):
+        t = step * period
+        q_ref, v_ref, tau = plan.reference(t)
         if tau is None and finish is not None:
             truth = finish()
         else:
@@ -279,7 +285,7 @@ def replay(plan: RecoveryPlan, push: Push, sim, criteria, kp, kd, anchor: Anchor
                 if hold is None:
                     hold = standing_torque(anchor, q_ref)
                 tau = hold
-            if sim.time - start >= plan.blind:
+            if t >= plan.blind - 1e-9:
                 tau = tau + kp * (q_ref - sim.joint_positions()) + kd * (v_ref - sim.joint_velocities())
             sim.step(tau)
             truth = sim.ground_truth()
