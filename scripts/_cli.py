@@ -3,6 +3,7 @@ arguments before the project's environment is in force."""
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def add_push_case_arguments(parser, default_note: str = 'the default cases') -> None:
@@ -13,6 +14,18 @@ def add_push_case_arguments(parser, default_note: str = 'the default cases') -> 
     parser.add_argument('--duration', type=float, default=0.1, help='push duration, s (default 0.1)')
     parser.add_argument('--directions', nargs='+', default=['+x', '-x'], choices=['+x', '-x'],
                         help='push directions (default both; write a single -x as --directions=-x)')
+
+
+def refuse_out_of_range(parser, checks, impulses, ranges: str) -> None:
+    """Stop with a usage error naming every option out of its range. `checks` holds (option,
+    value, ok) with value a number or None (not given): a value that is not finite is out of range
+    whatever ok says. Every impulse must be finite and in (0, 50] N*s. `ranges` closes the message
+    with each option's range."""
+    bad = [f'{name} {value}' for name, value, ok in checks
+           if not (ok and (value is None or math.isfinite(value)))]
+    bad += [f'--impulses {j}' for j in impulses if not (math.isfinite(j) and 0.0 < j <= 50.0)]
+    if bad:
+        parser.error('out of range: ' + ', '.join(bad) + f' ({ranges}, impulses (0, 50] N*s)')
 
 
 def require_point_with_body(parser, args) -> None:

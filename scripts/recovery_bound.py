@@ -32,12 +32,11 @@ Writes OUT/recovery_bound.md and OUT/recovery_bound.json: {"cases": [{"body", "p
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
 import _bootstrap
-from _cli import add_push_case_arguments, require_point_with_body
+from _cli import add_push_case_arguments, refuse_out_of_range, require_point_with_body
 
 ROOT = _bootstrap.ROOT
 DEFAULT_IMPULSES = (3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0)
@@ -61,18 +60,14 @@ def parse(argv=None):
     p.add_argument('--out', type=Path, default=ROOT / 'results' / 'recovery_bound',
                    help='output folder (default results/recovery_bound/)')
     args = p.parse_args(argv)
-    bad = [f'{name} {value}' for name, value, ok in (
+    refuse_out_of_range(p, (
         ('--duration', args.duration, 0.0 < args.duration <= 1.0),
         ('--dt', args.dt, 0.0 < args.dt <= 0.05),
         ('--horizon', args.horizon, args.duration + 0.5 <= args.horizon <= 10.0),
         ('--reaction-delay', args.reaction_delay, 0.0 <= args.reaction_delay <= args.duration),
         ('--max-tilt', args.max_tilt, args.max_tilt is None or 0.0 < args.max_tilt < 5.0),
-    ) if not (ok and all(math.isfinite(x) for x in [value] if x is not None))]
-    bad += [f'--impulses {j}' for j in args.impulses if not (math.isfinite(j) and 0.0 < j <= 50.0)]
-    if bad:
-        p.error('out of range: ' + ', '.join(bad) + ' (duration (0, 1] s, dt (0, 0.05] s, horizon at '
-                'least duration + 0.5 s and at most 10 s, reaction-delay [0, duration] s, max-tilt (0, 5) deg, '
-                'impulses (0, 50] N*s)')
+    ), args.impulses, 'duration (0, 1] s, dt (0, 0.05] s, horizon at least duration + 0.5 s and at most '
+       '10 s, reaction-delay [0, duration] s, max-tilt (0, 5) deg')
     require_point_with_body(p, args)
     return args
 

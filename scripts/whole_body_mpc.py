@@ -24,12 +24,11 @@ About two minutes per impulse.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
 import _bootstrap
-from _cli import add_push_case_arguments, require_point_with_body
+from _cli import add_push_case_arguments, refuse_out_of_range, require_point_with_body
 
 ROOT = _bootstrap.ROOT
 DEFAULT_IMPULSES = (3.5, 4.0, 4.5, 5.0, 5.5)
@@ -58,7 +57,7 @@ def parse(argv=None):
     p.add_argument('--out', type=Path, default=ROOT / 'results' / 'whole_body_mpc',
                    help='output folder (default results/whole_body_mpc/)')
     args = p.parse_args(argv)
-    bad = [f'{name} {value}' for name, value, ok in (
+    refuse_out_of_range(p, (
         ('--duration', args.duration, 0.0 < args.duration <= 1.0),
         ('--dt', args.dt, 0.0 < args.dt <= 0.05),
         ('--replan-period', args.replan_period, args.dt <= args.replan_period <= 0.1),
@@ -69,13 +68,9 @@ def parse(argv=None):
         ('--friction-scale', args.friction_scale, 0.0 < args.friction_scale <= 1.0),
         ('--known-push-after', args.known_push_after,
          args.known_push_after is None or 0.0 <= args.known_push_after <= args.duration),
-    ) if not (ok and all(math.isfinite(x) for x in [value] if x is not None))]
-    bad += [f'--impulses {j}' for j in args.impulses if not (math.isfinite(j) and 0.0 < j <= 50.0)]
-    if bad:
-        p.error('out of range: ' + ', '.join(bad) + ' (duration (0, 1] s, dt (0, 0.05] s, replan-period '
-                '[dt, 0.1] s, horizon (replan-period, 3] s, handover [duration, 4] s, max-tilt (0, 5) deg, '
-                'cop-margin [0, 0.1) m, friction-scale (0, 1], known-push-after [0, duration] s, '
-                'impulses (0, 50] N*s)')
+    ), args.impulses, 'duration (0, 1] s, dt (0, 0.05] s, replan-period [dt, 0.1] s, horizon '
+       '(replan-period, 3] s, handover [duration, 4] s, max-tilt (0, 5) deg, cop-margin [0, 0.1) m, '
+       'friction-scale (0, 1], known-push-after [0, duration] s')
     require_point_with_body(p, args)
     return args
 
