@@ -7,8 +7,9 @@ receding horizon from the measured joint state, with no push in the model
 (asim_experiments.whole_body_mpc), on the MuJoCo robot; after --handover s the standard
 framework's controllers take over, as after a witness. The robot waits for each solve: this is
 such a controller with unlimited computing. --known-push-after S gives it the witnesses'
-knowledge of the push instead. Judged by the sweeps' recovery criteria (--max-tilt as in
-push_sweep.py).
+knowledge of the push instead, and --push-hold S with it a push observer's (the force seen that
+late, held S s ahead, its end not known). Judged by the sweeps' recovery criteria (--max-tilt as
+in push_sweep.py).
 
   scripts/whole_body_mpc.py --max-tilt 0.5                   default cases, impulses 3.5 to 5.5
   scripts/whole_body_mpc.py --body link4 --point 0 0 1.05 --directions +x --impulses 3.5 3.75
@@ -17,8 +18,8 @@ push_sweep.py).
 Writes OUT/whole_body_mpc.md and OUT/whole_body_mpc.json: {"cases": [{"body", "point",
 "direction", "duration", "trials": [{"impulse", "recovered", "why", "max_tilt_deg", "solves",
 "unconverged", "solve_s_median"}], "max_recovered_impulse"}], "settings" (horizon, dt,
-replan_period, handover, cop_margin, friction_scale, known_push_after), "max_foot_tilt_deg"}
-(impulses in N*s; max_recovered_impulse: the largest recovered impulse below the first failure).
+replan_period, handover, cop_margin, friction_scale, known_push_after, push_hold),
+"max_foot_tilt_deg"} (impulses in N*s; max_recovered_impulse: the largest recovered impulse below the first failure).
 About two minutes per impulse.
 """
 from __future__ import annotations
@@ -53,6 +54,9 @@ def parse(argv=None):
     p.add_argument('--known-push-after', type=float, default=None, metavar='S',
                    help='the MPC knows the push\'s force and end from S s after it starts, as the witnesses of '
                         'recovery_bound.py do (default: it never knows it)')
+    p.add_argument('--push-hold', type=float, default=None, metavar='S',
+                   help='with --known-push-after: the MPC does not know the push\'s end, it sees the force '
+                        'as it was that long ago (a push observer\'s view) and holds it S s ahead')
     p.add_argument('--all', action='store_true', help='try every impulse, also after a failure')
     p.add_argument('--out', type=Path, default=ROOT / 'results' / 'whole_body_mpc',
                    help='output folder (default results/whole_body_mpc/)')
@@ -68,9 +72,12 @@ def parse(argv=None):
         ('--friction-scale', args.friction_scale, 0.0 < args.friction_scale <= 1.0),
         ('--known-push-after', args.known_push_after,
          args.known_push_after is None or 0.0 <= args.known_push_after <= args.duration),
+        ('--push-hold', args.push_hold, args.push_hold is None
+         or (args.known_push_after is not None and 0.0 < args.push_hold <= args.horizon)),
     ), args.impulses, 'duration (0, 1] s, dt (0, 0.05] s, replan-period [dt, 0.1] s, horizon '
        '(replan-period, 3] s, handover [duration, 4] s, max-tilt (0, 5) deg, cop-margin [0, 0.1) m, '
-       'friction-scale (0, 1], known-push-after [0, duration] s')
+       'friction-scale (0, 1], known-push-after [0, duration] s, push-hold (0, horizon] s with '
+       'known-push-after')
     require_point_with_body(p, args)
     return args
 

@@ -11,7 +11,7 @@ import pytest
 
 from asim_experiments.harness import ROOT
 from asim_experiments.recovery_bound import AnchorModel, Push
-from asim_experiments.whole_body_mpc import MpcSettings, WholeBodyMPC, run_trial
+from asim_experiments.whole_body_mpc import MpcSettings, WholeBodyMPC, planned_forces, run_trial
 from asim_experiments.witness import finishing_controller
 from asim_interface import cwc
 from asim_interface.robot_models import template_and_contact
@@ -121,15 +121,35 @@ def test_a_known_push_enters_the_plans_from_its_delay(mpc, contact):
         assert np.all(a_w @ wrench <= b_w + 1e-5), (k, wrench)
 
 
+def test_a_push_observer_sees_the_force_late_and_does_not_foresee_its_end():
+    push = Push(*TRUNK, 20.0, 0.1)
+    # The witnesses' knowledge: the force on the knots before the push's end.
+    assert planned_forces(push, 0.04, 5, 0.02, 0.02) == [20.0, 20.0, 20.0, 0.0, 0.0]
+    # The observer's: the force held 0.03 s ahead (the knots at 0 and 0.02 s), whatever the end.
+    assert planned_forces(push, 0.04, 5, 0.02, 0.02, hold=0.03) == [20.0, 20.0, 0.0, 0.0, 0.0]
+    assert planned_forces(push, 0.1, 5, 0.02, 0.02, hold=0.03) == [20.0, 20.0, 0.0, 0.0, 0.0]
+    # It sees the end `delay` late, and nothing before `delay` or without a push.
+    assert planned_forces(push, 0.12, 5, 0.02, 0.02, hold=0.03) == [0.0] * 5
+    assert planned_forces(push, 0.01, 5, 0.02, 0.02, hold=0.03) == [0.0] * 5
+    assert planned_forces(None, 0.05, 5, 0.02, 0.02) == [0.0] * 5
+
+
+def test_a_hold_without_a_delay_is_refused(mpc, contact):
+    with pytest.raises(ValueError, match='push_hold'):
+        WholeBodyMPC(mpc.anchor, contact, torque_limit=SIM_CONFIG.torque_limit, min_com_height=0.5,
+                     settings=QUICK, push_hold=0.02)
+
+
 @pytest.mark.parametrize('option', [['--impulses', '-1'], ['--impulses', 'inf'], ['--dt', '0'],
                                     ['--replan-period', '0.001'], ['--horizon', '0.01'], ['--handover', '9'],
-                                    ['--known-push-after', '0.5'],
+                                    ['--known-push-after', '0.5'], ['--push-hold', '0.02'],
+                                    ['--known-push-after', '0.02', '--push-hold', '0'],
                                     ['--body', 'link3']])
 def test_bad_options_are_refused(tmp_path, option):
     run = subprocess.run([sys.executable, str(SCRIPT), *option, '--out', str(tmp_path / 'out')],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 2, run.stdout + run.stderr
-    assert option[0] in run.stderr
+    assert option[-2] in run.stderr.splitlines()[-1]     # the error line names the bad option
     assert not (tmp_path / 'out').exists()
 
 

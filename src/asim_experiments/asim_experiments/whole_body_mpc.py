@@ -66,14 +66,18 @@ class WholeBodyMPC:
     push_delay: None (the push is not known: the measured state is all the MPC has), or the s
     after its start from which the push of the trial (reset(push); its point must be the
     anchor's) is known, as the witnesses know it: from then on the plans hold its force on the
-    knots before its end."""
+    knots before its end. push_hold (with push_delay): the plans do not know the end; see
+    planned_forces."""
 
     def __init__(self, anchor: AnchorModel, contact, *, torque_limit: float, min_com_height: float,
-                 settings: MpcSettings = MpcSettings(), push_delay: float | None = None):
+                 settings: MpcSettings = MpcSettings(), push_delay: float | None = None,
+                 push_hold: float | None = None):
         import casadi as ca
 
+        if push_hold is not None and (push_delay is None or not push_hold > 0.0):
+            raise ValueError(f'push_hold needs a push_delay and must be positive, got {push_hold}')
         self.anchor, self.settings = anchor, settings
-        self.push_delay, self._push = push_delay, None
+        self.push_delay, self.push_hold, self._push = push_delay, push_hold, None
         self.n = n = int(round(settings.horizon / settings.dt))
         opti = ca.Opti()
         self._q0, self._v0 = opti.parameter(anchor.nv), opti.parameter(anchor.nv)
@@ -112,10 +116,8 @@ class WholeBodyMPC:
         opti.set_value(self._q0, q)
         opti.set_value(self._v0, v)
         if self._force is not None:
-            push, dt = self._push, self.settings.dt
-            known = push is not None and t >= self.push_delay
-            opti.set_value(self._force, [push.force_x if known and t + k * dt < push.duration else 0.0
-                                         for k in range(self.n)])
+            opti.set_value(self._force, planned_forces(self._push, t, self.n, self.settings.dt,
+                                                       self.push_delay, self.push_hold))
         if self._last is None:
             opti.set_initial(Q, np.tile(q[:, None], (1, self.n + 1)))
             opti.set_initial(V, 0.0)
@@ -138,6 +140,22 @@ class WholeBodyMPC:
         if converged or self._last is None:
             self._last = (plan, t)
         return converged, plan
+
+
+def planned_forces(push: Push | None, t: float, n: int, dt: float, delay: float,
+                   hold: float | None = None) -> list[float]:
+    """The push force (N, along x) on the n knots of a plan made at t s after the push started.
+
+    hold None: the witnesses' knowledge, the push's force and end from `delay` on. hold S: what a
+    push observer gives, the force as it was `delay` s ago, held on the knots of the next S s
+    because its end is not known; once the push is over the observer sees it `delay` late."""
+    if push is None or t < delay:
+        return [0.0] * n
+    if hold is None:
+        return [push.force_x if t + k * dt < push.duration else 0.0 for k in range(n)]
+    # 1e-9: t - delay is off by a rounding error on the knots where the push is seen to end.
+    seen = push.force_x if t - delay < push.duration - 1e-9 else 0.0
+    return [seen if k * dt < hold else 0.0 for k in range(n)]
 
 
 @dataclass(frozen=True)
@@ -209,7 +227,7 @@ def run_case(case: dict, args, log) -> dict:
     anchor.check()
     mpc = WholeBodyMPC(anchor, contact, torque_limit=config.torque_limit,
                        min_com_height=config.thresholds.min_com_height_ratio * sim.nominal_com_z,
-                       settings=settings, push_delay=args.known_push_after)
+                       settings=settings, push_delay=args.known_push_after, push_hold=args.push_hold)
     sign = 1.0 if case['direction'] == '+x' else -1.0
     trials, best, failed = [], None, False
     for impulse in sorted(args.impulses):
@@ -235,7 +253,7 @@ def write_outputs(rows, args) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     settings = dict(horizon=args.horizon, dt=args.dt, replan_period=args.replan_period, handover=args.handover,
                     cop_margin=args.cop_margin, friction_scale=args.friction_scale,
-                    known_push_after=args.known_push_after)
+                    known_push_after=args.known_push_after, push_hold=args.push_hold)
     (args.out / 'whole_body_mpc.json').write_text(json.dumps(
         dict(cases=rows, settings=settings, max_foot_tilt_deg=args.max_tilt), indent=1) + '\n')
     lines = ['| body | point | direction | trials (N·s: outcome, largest sole tilt) | largest recovered (N·s) |',
@@ -247,8 +265,13 @@ def write_outputs(rows, args) -> None:
         lines.append(f'| {r["body"]} | {tuple(r["point"])} | {r["direction"]} | {cells} | '
                      f'{"none" if best is None else f"{best:g}"} |')
     flat = '' if args.max_tilt is None else f', the sole never tilted more than {args.max_tilt}°'
-    known = ('without the push' if args.known_push_after is None
-             else f'that knows the push from {args.known_push_after:g} s after its start')
+    if args.known_push_after is None:
+        known = 'without the push'
+    elif args.push_hold is None:
+        known = f'that knows the push from {args.known_push_after:g} s after its start'
+    else:
+        known = (f'that sees the push\'s force {args.known_push_after:g} s late and holds it '
+                 f'{args.push_hold:g} s ahead, not knowing its end')
     lines += ['', f'Whole-body MPC of the fixed-foot model {known} (horizon {args.horizon} s, knots '
               f'{args.dt} s, a plan every {args.replan_period} s from the measured joint state, the sole shortened '
               f'by {args.cop_margin} m at heel and toe and {args.friction_scale} of mu, the robot waiting '
