@@ -19,7 +19,8 @@ Writes OUT/whole_body_mpc.md and OUT/whole_body_mpc.json: {"cases": [{"body", "p
 "direction", "duration", "trials": [{"impulse", "recovered", "why", "max_tilt_deg", "solves",
 "unconverged", "solve_s_median"}], "max_recovered_impulse"}], "settings" (horizon, dt,
 replan_period, handover, cop_margin, friction_scale, known_push_after, push_hold),
-"max_foot_tilt_deg"} (impulses in N*s; max_recovered_impulse: the largest recovered impulse below the first failure).
+"max_foot_tilt_deg"} (impulses in N*s; max_recovered_impulse: the largest recovered impulse
+below the first failure).
 About two minutes per impulse.
 """
 from __future__ import annotations

@@ -258,6 +258,16 @@ def standing_torque(anchor: AnchorModel, q) -> np.ndarray:
     return np.array(anchor.inverse_dynamics(np.asarray(q, dtype=float), zero, zero, 0.0)[0]).ravel()
 
 
+def start_trial(sim, push: Push, criteria) -> int:
+    """Reset the robot with its clock at 0 and start the push; returns the trial's length in
+    control steps (the push, the criteria's settle time and 0.1 s more). Trials count their time
+    from 0 in steps: with the simulation's running clock the same trial rounded its instants
+    differently after each earlier one in the process, and so answered differently."""
+    sim.reset(time=0.0)
+    sim.start_push(push.body, (push.force_x, 0.0, 0.0), push.point, push.duration)
+    return int(math.ceil((push.duration + criteria.settle_time + 0.1) / sim.config.control_period - 1e-9))
+
+
 def replay(plan: RecoveryPlan, push: Push, sim, criteria, kp, kd, anchor: AnchorModel, centre: float,
            finish=None):
     """Play the plan on the MuJoCo robot from its reset state: tau_plan + kp (q_ref - q) +
@@ -265,14 +275,7 @@ def replay(plan: RecoveryPlan, push: Push, sim, criteria, kp, kd, anchor: Anchor
     returns its ground truth (a standing controller: the replay only approximates the plan, and
     the small drift it leaves must be taken back); without it the last posture is held
     (gravity torque + PD). Returns (recovered, why, max sole tilt in deg)."""
-    # Time from 0 and counted in steps, as whole_body_mpc.run_trial: with the simulation's running
-    # clock a replay's instants rounded differently after each earlier one in the process, so a
-    # witness could depend on which impulses were replayed before it.
-    sim.reset(time=0.0)
-    start = sim.time
-    sim.start_push(push.body, (push.force_x, 0.0, 0.0), push.point, push.duration)
-    period = sim.config.control_period
-    steps = int(math.ceil((push.duration + criteria.settle_time + 0.1) / period - 1e-9))
+    steps, period = start_trial(sim, push, criteria), sim.config.control_period
     truths = []
     hold = None
     for step in range(steps):
@@ -293,5 +296,5 @@ def replay(plan: RecoveryPlan, push: Push, sim, criteria, kp, kd, anchor: Anchor
         if truth.fallen:
             break
     # Judged as push_sweep's trials are.
-    ok, why = criteria.assess_ground_truth(truths, start + push.duration, centre, anchor.mass)
+    ok, why = criteria.assess_ground_truth(truths, push.duration, centre, anchor.mass)
     return ok, why, float(np.degrees(max(abs(g.foot[2]) for g in truths)))

@@ -19,13 +19,12 @@ nothing about every whole-body MPC: IPOPT is local and its costs are one choice
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from .recovery_bound import AnchorModel, Push, RecoveryPlan, planning_contact, transcribe
+from .recovery_bound import AnchorModel, Push, RecoveryPlan, planning_contact, start_trial, transcribe
 
 # Prices of the soft rest at the horizon, against the running cost (recovery_bound.transcribe:
 # squared torque per limit squared, per s): per (rad/s)^2 of joint velocity and per m^2 of CoM
@@ -175,14 +174,8 @@ def run_trial(mpc: WholeBodyMPC, push: Push, sim, criteria, kp, kd, centre: floa
     until handover, then `finish()` (a standing controller stepping sim and returning its ground
     truth); judged by `criteria` as the sweeps' trials are."""
     settings = mpc.settings
-    # Time from 0 and counted in steps: with the simulation's running clock the same trial
-    # rounded its instants differently after each earlier one, and so answered differently.
-    sim.reset(time=0.0)
     mpc.reset(push)
-    start = sim.time
-    sim.start_push(push.body, (push.force_x, 0.0, 0.0), push.point, push.duration)
-    period = sim.config.control_period
-    steps = int(math.ceil((push.duration + criteria.settle_time + 0.1) / period - 1e-9))
+    steps, period = start_trial(sim, push, criteria), sim.config.control_period
     every = max(1, int(round(settings.replan_period / period)))
     limit = sim.config.torque_limit
     truths, walls, unconverged, plan, made = [], [], 0, None, 0.0
@@ -207,7 +200,7 @@ def run_trial(mpc: WholeBodyMPC, push: Push, sim, criteria, kp, kd, centre: floa
         truths.append(truth)
         if truth.fallen:
             break
-    ok, why = criteria.assess_ground_truth(truths, start + push.duration, centre, mpc.anchor.mass)
+    ok, why = criteria.assess_ground_truth(truths, push.duration, centre, mpc.anchor.mass)
     return TrialResult(ok, why, float(np.degrees(max(abs(g.foot[2]) for g in truths))), len(walls),
                        unconverged, float(np.median(walls)) if walls else 0.0)
 
