@@ -171,6 +171,36 @@ def overrides_yaml(o: Options, nodes: list[str], bag_dir: Path) -> str:
     return '\n'.join(lines) + '\n'
 
 
+# The run's parameter overrides live in the temporary directory under this prefix and the
+# launcher's pid, so that a later launch can remove the files of launchers that were killed
+# (SIGKILL leaves no chance to remove one's own).
+OVERRIDES_PREFIX = 'asim-run-'
+
+
+def write_overrides(text: str, directory: str | None = None) -> str:
+    """The path of a new file holding `text`, named after this process; first removes the files
+    of launchers that are no longer running."""
+    directory = directory or tempfile.gettempdir()
+    for stale in Path(directory).glob(f'{OVERRIDES_PREFIX}*.yaml'):
+        pid = stale.name[len(OVERRIDES_PREFIX):].split('-', 1)[0]
+        if pid.isdigit() and not _running(int(pid)):
+            stale.unlink(missing_ok=True)
+    fd, path = tempfile.mkstemp(prefix=f'{OVERRIDES_PREFIX}{os.getpid()}-', suffix='.yaml', dir=directory)
+    with os.fdopen(fd, 'w') as f:
+        f.write(text)
+    return path
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:     # another user's process
+        return True
+    return True
+
+
 def say(line: str):
     print(f'[run.sh] {line}', file=sys.stderr, flush=True)
 
@@ -281,9 +311,7 @@ def launch(o: Options, root: Path) -> int:
         say('--viewer: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set), so no viewer window; '
             'the graph runs headless. Render the recorded bag instead: scripts/render.py BAG -o run.mp4')
         o.viewer = False
-    fd, overrides = tempfile.mkstemp(prefix='asim-run-', suffix='.yaml')
-    with os.fdopen(fd, 'w') as f:
-        f.write(overrides_yaml(o, nodes, bag_dir.resolve()))
+    overrides = write_overrides(overrides_yaml(o, nodes, bag_dir.resolve()))
 
     def node_args(node: str) -> list[str]:
         files = [str(p) for p in parameter_files(node, root) if p.exists()]

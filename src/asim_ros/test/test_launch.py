@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from asim_ros.launch import (Options, UsageError, exit_line, log_excerpt, overrides_yaml, parse, run_parameters,
-                             with_yaml_defaults)
+from asim_ros.launch import (OVERRIDES_PREFIX, Options, UsageError, exit_line, log_excerpt, overrides_yaml, parse,
+                             run_parameters, with_yaml_defaults, write_overrides)
 
 
 def test_the_defaults_are_the_documented_ones_from_the_yaml():
@@ -91,3 +91,22 @@ def test_the_later_override_wins_for_the_node_as_without_ros(sets, value):
     o = parse([a for s in sets for a in ('--set', s)])
     written = yaml.safe_load(overrides_yaml(o, ['wbc', 'mpc'], Path('/bags')))
     assert written['wbc']['ros__parameters']['posture_kp'] == value == yaml_parameters('wbc', sets)['posture_kp']
+
+
+def test_the_overrides_file_of_a_killed_launcher_is_removed_by_the_next_one(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    dead = subprocess.Popen([sys.executable, '-c', 'pass'])
+    dead.wait()
+    left = tmp_path / f'{OVERRIDES_PREFIX}{dead.pid}-abcd.yaml'        # as a SIGKILLed launcher leaves it
+    alive = tmp_path / f'{OVERRIDES_PREFIX}{os.getppid()}-efgh.yaml'   # a launcher still running
+    other = tmp_path / 'unrelated.yaml'
+    for f in (left, alive, other):
+        f.write_text('x: 1\n')
+    path = write_overrides('sim: {}\n', str(tmp_path))
+    assert not left.exists()
+    assert alive.exists() and other.exists()
+    assert Path(path).read_text() == 'sim: {}\n'
+    assert Path(path).name.startswith(f'{OVERRIDES_PREFIX}{os.getpid()}-')
