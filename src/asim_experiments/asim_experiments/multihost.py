@@ -25,6 +25,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from asim_ros.process import running
+
 ROOT = Path(os.environ.get('ASIM_ROOT', Path(__file__).resolve().parents[3]))
 PREFIX = 'asimmh'
 SUBNET = '169.254.21.'          # the /30: .1 host A, .2 host B
@@ -52,16 +54,6 @@ def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
     return done
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def remove_leftovers() -> list[str]:
     """Removes the namespaces (and with them their links and qdiscs) that a process of this
     module left behind when it died; kills what still runs in them. Returns their names."""
@@ -70,7 +62,7 @@ def remove_leftovers() -> list[str]:
     for line in listed:
         name = line.split(' ')[0].strip()
         m = re.fullmatch(rf'{PREFIX}(\d+)(?:[ab]|probe)', name)
-        if not m or _alive(int(m.group(1))):
+        if not m or running(int(m.group(1))):
             continue
         _remove_namespace(name)
         removed.append(name)

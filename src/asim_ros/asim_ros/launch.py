@@ -60,6 +60,8 @@ import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from asim_ros.process import running
+
 FRAMEWORKS = ('proposed', 'standard')
 MODES = ('realtime', 'lockstep')
 COMPOSE = ('control', 'none')
@@ -183,22 +185,12 @@ def write_overrides(text: str, directory: str | None = None) -> str:
     directory = directory or tempfile.gettempdir()
     for stale in Path(directory).glob(f'{OVERRIDES_PREFIX}*.yaml'):
         pid = stale.name[len(OVERRIDES_PREFIX):].split('-', 1)[0]
-        if pid.isdigit() and not _running(int(pid)):
+        if pid.isdigit() and not running(int(pid)):
             stale.unlink(missing_ok=True)
     fd, path = tempfile.mkstemp(prefix=f'{OVERRIDES_PREFIX}{os.getpid()}-', suffix='.yaml', dir=directory)
     with os.fdopen(fd, 'w') as f:
         f.write(text)
     return path
-
-
-def _running(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:     # another user's process
-        return True
-    return True
 
 
 def say(line: str):
@@ -269,14 +261,10 @@ def _watch_parent(pid: int, graph: Graph):
     """A program that started the graph (a test, a benchmark) may name itself in ASIM_PARENT_PID:
     if it dies without stopping the graph, the graph stops by itself."""
     while not graph.stopping.is_set():
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
+        if not running(pid):
             graph.reason = signal.SIGTERM
             graph.stopping.set()
             return
-        except PermissionError:
-            pass
         graph.stopping.wait(1.0)
 
 

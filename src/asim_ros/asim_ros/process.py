@@ -35,6 +35,17 @@ PLANNER_FIFO_PRIORITY = 20
 BACKGROUND_NICE = 10
 
 
+def running(pid: int) -> bool:
+    """Whether a process with this pid exists (another user's counts)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def stop_with_parent(launcher_pid: int | None) -> None:
     """SIGTERM this process when its parent dies; exit now if the launcher is already gone."""
     try:

@@ -2,6 +2,9 @@
 anything; tests/ starts the graph through scripts/run.sh."""
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -94,10 +97,6 @@ def test_the_later_override_wins_for_the_node_as_without_ros(sets, value):
 
 
 def test_the_overrides_file_of_a_killed_launcher_is_removed_by_the_next_one(tmp_path):
-    import os
-    import subprocess
-    import sys
-
     dead = subprocess.Popen([sys.executable, '-c', 'pass'])
     dead.wait()
     left = tmp_path / f'{OVERRIDES_PREFIX}{dead.pid}-abcd.yaml'        # as a SIGKILLed launcher leaves it

@@ -11,6 +11,7 @@ import time
 
 import pytest
 
+from asim_ros import process
 from asim_ros.process import Role, split_cores
 
 
@@ -155,3 +156,10 @@ def test_on_one_core_the_chain_shares_it_at_normal_priority(role_name):
     result = json.loads(out.stdout)
     assert result['cores'] == [first] and result['policy']
     assert any('one core only' in note for note in result['notes'])
+
+
+def test_running_tells_a_live_process_from_an_exited_one():
+    gone = subprocess.Popen([sys.executable, '-c', 'pass'])
+    gone.wait()
+    assert process.running(os.getpid())
+    assert not process.running(gone.pid)
