@@ -28,6 +28,25 @@ def refuse_out_of_range(parser, checks, impulses, ranges: str) -> None:
         parser.error('out of range: ' + ', '.join(bad) + f' ({ranges}, impulses (0, 50] N*s)')
 
 
+def add_cone_margin_arguments(parser, cop_margin: float, friction_scale: float, note: str = '') -> None:
+    """--cop-margin and --friction-scale: the margins of the contact cone a plan keeps to
+    (asim_experiments.recovery_bound.planning_contact), with these defaults; `note` ends each help."""
+    parser.add_argument('--cop-margin', type=float, default=cop_margin, metavar='M',
+                        help=f'm of sole the plans keep from heel and toe (default {cop_margin:g}{note})')
+    parser.add_argument('--friction-scale', type=float, default=friction_scale, metavar='S',
+                        help=f'share of the friction coefficient the plans use (default {friction_scale:g}{note})')
+
+
+def cone_margin_checks(args) -> tuple:
+    """The range checks of add_cone_margin_arguments' options, for refuse_out_of_range (their
+    ranges: CONE_MARGIN_RANGES)."""
+    return (('--cop-margin', args.cop_margin, 0.0 <= args.cop_margin < 0.1),
+            ('--friction-scale', args.friction_scale, 0.0 < args.friction_scale <= 1.0))
+
+
+CONE_MARGIN_RANGES = 'cop-margin [0, 0.1) m, friction-scale (0, 1]'
+
+
 def require_point_with_body(parser, args) -> None:
     """Stop with a usage error when --body comes without --point: for the scripts whose model has
     no default point on a body (push_sweep.py takes the body's origin instead)."""

@@ -22,11 +22,12 @@ ascending order, each warm-started from the last trajectory found, then from res
   scripts/recovery_bound.py                        default cases, impulses 3 to 7 N*s in steps of 0.5
   scripts/recovery_bound.py --body link4 --point 0 0 1.05 --directions +x --impulses 3.5 4.5
   scripts/recovery_bound.py --max-tilt 0.5         the sole must stay flat as well
+  scripts/recovery_bound.py --max-tilt 0.5 --cop-margin 0.08   ... planned further from heel and toe
 
 Writes OUT/recovery_bound.md and OUT/recovery_bound.json: {"cases": [{"body", "point",
 "direction", "duration", "trials": [{"impulse", "planned", "recovered", "why",
 "max_tilt_deg", "arm_turns"}], "max_witnessed_impulse"}], "dt", "horizon", "reaction_delay", "finish",
-"max_foot_tilt_deg"}
+"max_foot_tilt_deg", "cop_margin", "friction_scale"}
 (impulses in N*s; arm_turns: the largest excursion of an arm joint in the plan, in turns).
 """
 from __future__ import annotations
@@ -36,7 +37,8 @@ import sys
 from pathlib import Path
 
 import _bootstrap
-from _cli import add_push_case_arguments, refuse_out_of_range, require_point_with_body
+from _cli import (CONE_MARGIN_RANGES, add_cone_margin_arguments, add_push_case_arguments, cone_margin_checks,
+                  refuse_out_of_range, require_point_with_body)
 
 ROOT = _bootstrap.ROOT
 DEFAULT_IMPULSES = (3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0)
@@ -55,6 +57,9 @@ def parse(argv=None):
                         'on the trajectory knows the push (default 0.02)')
     p.add_argument('--max-tilt', type=float, default=None, metavar='DEG',
                    help='stricter criterion: the sole must also stay flat, its tilt never above DEG')
+    # The defaults are asim_experiments.recovery_bound's COP_MARGIN and FRICTION_SCALE (the
+    # scripts parse before the project's packages are importable).
+    add_cone_margin_arguments(p, 0.05, 0.9, '; larger margins leave the replay more room to keep the sole flat')
     p.add_argument('--finish', choices=['standard', 'proposed', 'hold'], default='standard',
                    help='after the plan: that framework\'s controllers, or hold the last posture (default standard)')
     p.add_argument('--out', type=Path, default=ROOT / 'results' / 'recovery_bound',
@@ -66,8 +71,9 @@ def parse(argv=None):
         ('--horizon', args.horizon, args.duration + 0.5 <= args.horizon <= 10.0),
         ('--reaction-delay', args.reaction_delay, 0.0 <= args.reaction_delay <= args.duration),
         ('--max-tilt', args.max_tilt, args.max_tilt is None or 0.0 < args.max_tilt < 5.0),
+        *cone_margin_checks(args),
     ), args.impulses, 'duration (0, 1] s, dt (0, 0.05] s, horizon at least duration + 0.5 s and at most '
-       '10 s, reaction-delay [0, duration] s, max-tilt (0, 5) deg')
+       '10 s, reaction-delay [0, duration] s, max-tilt (0, 5) deg, ' + CONE_MARGIN_RANGES)
     require_point_with_body(p, args)
     return args
 

@@ -30,7 +30,8 @@ import sys
 from pathlib import Path
 
 import _bootstrap
-from _cli import add_push_case_arguments, refuse_out_of_range, require_point_with_body
+from _cli import (CONE_MARGIN_RANGES, add_cone_margin_arguments, add_push_case_arguments, cone_margin_checks,
+                  refuse_out_of_range, require_point_with_body)
 
 ROOT = _bootstrap.ROOT
 DEFAULT_IMPULSES = (3.5, 4.0, 4.5, 5.0, 5.5)
@@ -48,10 +49,7 @@ def parse(argv=None):
                    help='s after the push start at which the standard framework takes over (default 2.5)')
     p.add_argument('--max-tilt', type=float, default=None, metavar='DEG',
                    help='stricter criterion: the sole must also stay flat, its tilt never above DEG')
-    p.add_argument('--cop-margin', type=float, default=0.03, metavar='M',
-                   help='m of sole the plans keep from heel and toe (default 0.03; the witnesses keep 0.05)')
-    p.add_argument('--friction-scale', type=float, default=0.95, metavar='S',
-                   help='share of the friction coefficient the plans use (default 0.95; the witnesses use 0.9)')
+    add_cone_margin_arguments(p, 0.03, 0.95, '; the witnesses of recovery_bound.py: 0.05 m, 0.9')
     p.add_argument('--known-push-after', type=float, default=None, metavar='S',
                    help='the MPC knows the push\'s force and end from S s after it starts, as the witnesses of '
                         'recovery_bound.py do (default: it never knows it)')
@@ -69,15 +67,14 @@ def parse(argv=None):
         ('--horizon', args.horizon, args.replan_period < args.horizon <= 3.0),
         ('--handover', args.handover, args.duration <= args.handover <= 4.0),
         ('--max-tilt', args.max_tilt, args.max_tilt is None or 0.0 < args.max_tilt < 5.0),
-        ('--cop-margin', args.cop_margin, 0.0 <= args.cop_margin < 0.1),
-        ('--friction-scale', args.friction_scale, 0.0 < args.friction_scale <= 1.0),
+        *cone_margin_checks(args),
         ('--known-push-after', args.known_push_after,
          args.known_push_after is None or 0.0 <= args.known_push_after <= args.duration),
         ('--push-hold', args.push_hold, args.push_hold is None
          or (args.known_push_after is not None and 0.0 < args.push_hold <= args.horizon)),
     ), args.impulses, 'duration (0, 1] s, dt (0, 0.05] s, replan-period [dt, 0.1] s, horizon '
-       '(replan-period, 3] s, handover [duration, 4] s, max-tilt (0, 5) deg, cop-margin [0, 0.1) m, '
-       'friction-scale (0, 1], known-push-after [0, duration] s, push-hold (0, horizon] s with '
+       '(replan-period, 3] s, handover [duration, 4] s, max-tilt (0, 5) deg, ' + CONE_MARGIN_RANGES
+       + ', known-push-after [0, duration] s, push-hold (0, horizon] s with '
        'known-push-after')
     require_point_with_body(p, args)
     return args

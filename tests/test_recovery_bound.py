@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 
-from asim_experiments.recovery_bound import (AnchorModel, Push, RecoveryPlan, plan_recovery, planning_contact,  # noqa: E402
-                                             replay, standing_torque)
+from asim_experiments.recovery_bound import (COP_MARGIN, FRICTION_SCALE, AnchorModel, Push, RecoveryPlan,  # noqa: E402
+                                             plan_recovery, planning_contact, replay, standing_torque)
 from asim_interface import cwc  # noqa: E402
 from asim_interface.robot_models import template_and_contact  # noqa: E402
 from asim_description import robot  # noqa: E402
@@ -72,7 +72,7 @@ def test_a_planned_recovery_keeps_its_constraints_and_recovers_on_the_robot(cont
     anchor = AnchorModel(push, contact)
     plan = plan_recovery(anchor, push, contact, config.initial_posture, torque_limit=config.torque_limit,
                          min_com_height=0.75 * sim.nominal_com_z, rest_offset=0.05, dt=0.02, horizon=2.0,
-                         reaction_delay=0.04)
+                         reaction_delay=0.04, cop_margin=0.08, friction_scale=0.3)
     assert plan is not None
     # Not known for the first 40 ms: the standing torque, then the plan's own.
     standing = standing_torque(anchor, config.initial_posture)
@@ -81,7 +81,9 @@ def test_a_planned_recovery_keeps_its_constraints_and_recovers_on_the_robot(cont
     assert plan.blind == pytest.approx(0.04)
     assert np.all(np.abs(plan.tau) <= config.torque_limit + 1e-6)
     assert plan.v[:, -1] == pytest.approx(np.zeros(4), abs=1e-6)
-    a_w, b_w = cwc.wrench_rows(planning_contact(contact))
+    # It keeps to the cone of the margins it was given (with the default ones its braking
+    # would exceed this share of friction).
+    a_w, b_w = cwc.wrench_rows(planning_contact(contact, 0.08, 0.3))
     for k in range(plan.tau.shape[1]):
         force = push.force_x if k < 5 else 0.0
         tau, wrench, _ = (np.array(x).ravel()
@@ -99,7 +101,8 @@ def test_a_planned_recovery_keeps_its_constraints_and_recovers_on_the_robot(cont
 
 
 @pytest.mark.parametrize('option', [['--impulses', '-1'], ['--impulses', 'nan'], ['--dt', '0'],
-                                    ['--horizon', '0.3'], ['--reaction-delay', '0.2'], ['--body', 'link3']])
+                                    ['--horizon', '0.3'], ['--reaction-delay', '0.2'], ['--body', 'link3'],
+                                    ['--cop-margin', '0.2'], ['--friction-scale', '0']])
 def test_bad_options_are_refused(tmp_path, option):
     run = subprocess.run([sys.executable, str(SCRIPT), *option, '--out', str(tmp_path / 'out')],
                          capture_output=True, text=True, timeout=120)
@@ -118,6 +121,8 @@ def test_one_case_writes_its_table_and_json(tmp_path):
     (case,) = result['cases']
     assert case['max_witnessed_impulse'] == 1.5
     assert case['trials'][0]['planned'] and case['trials'][0]['recovered']
+    # The script's defaults are the module's margins.
+    assert (result['cop_margin'], result['friction_scale']) == (COP_MARGIN, FRICTION_SCALE)
     assert (out / 'recovery_bound.md').read_text().startswith('| body |')
 
 

@@ -212,10 +212,12 @@ def transcribe(opti, anchor: AnchorModel, contact, q_start, v_start, *, n: int, 
 def plan_recovery(anchor: AnchorModel, push: Push, contact, q0, *, torque_limit: float,
                   min_com_height: float, rest_offset: float, dt: float = 0.01,
                   horizon: float = 3.0, reaction_delay: float = 0.0,
-                  guess: RecoveryPlan | None = None) -> RecoveryPlan | None:
+                  guess: RecoveryPlan | None = None, cop_margin: float = COP_MARGIN,
+                  friction_scale: float = FRICTION_SCALE) -> RecoveryPlan | None:
     """The recovery trajectory from rest at q0 (module docstring), or None if IPOPT finds none.
     For the first `reaction_delay` s of the push the torque stays the standing one (the push is
-    not yet known); from then on the plan knows the push."""
+    not yet known); from then on the plan knows the push. It keeps to the cone of
+    planning_contact(contact, cop_margin, friction_scale)."""
     import casadi as ca
 
     n = int(round(horizon / dt))
@@ -226,7 +228,7 @@ def plan_recovery(anchor: AnchorModel, push: Push, contact, q0, *, torque_limit:
     n_blind = int(round(reaction_delay / dt))
     opti = ca.Opti()
     forces = [push.force_x if k < n_push else 0.0 for k in range(n)]
-    Q, V, A, taus, cost = transcribe(opti, anchor, planning_contact(contact), q0, 0, n=n, dt=dt,
+    Q, V, A, taus, cost = transcribe(opti, anchor, planning_contact(contact, cop_margin, friction_scale), q0, 0, n=n, dt=dt,
                                      forces=forces, torque_limit=torque_limit,
                                      min_com_height=min_com_height, fixed_steps=n_blind,
                                      fixed_torque=standing_torque(anchor, q0))

@@ -83,7 +83,8 @@ def run_case(case: dict, args, log) -> dict:
     anchor.check()
     limits = dict(torque_limit=config.torque_limit, rest_offset=criteria.max_com_offset,
                   min_com_height=config.thresholds.min_com_height_ratio * sim.nominal_com_z,
-                  dt=args.dt, horizon=args.horizon, reaction_delay=args.reaction_delay)
+                  dt=args.dt, horizon=args.horizon, reaction_delay=args.reaction_delay,
+                  cop_margin=args.cop_margin, friction_scale=args.friction_scale)
     for impulse in sorted(args.impulses):
         push = Push(case['body'], tuple(case['point']), sign * impulse / case['duration'], case['duration'])
         started = time.monotonic()
@@ -113,7 +114,8 @@ def write_outputs(rows, args) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / 'recovery_bound.json').write_text(json.dumps(
         dict(cases=rows, dt=args.dt, horizon=args.horizon, reaction_delay=args.reaction_delay,
-             finish=args.finish, max_foot_tilt_deg=args.max_tilt), indent=1) + '\n')
+             finish=args.finish, max_foot_tilt_deg=args.max_tilt,
+             cop_margin=args.cop_margin, friction_scale=args.friction_scale), indent=1) + '\n')
     lines = ['| body | point | direction | duration (s) | ' + ' | '.join(f'{j:g} N·s' for j in sorted(args.impulses))
              + ' | largest witnessed (N·s) |',
              '|---|---|---|---|' + '---|' * len(args.impulses) + '---|']
@@ -132,7 +134,8 @@ def write_outputs(rows, args) -> None:
     finish = ('the last posture held' if args.finish == 'hold'
               else f'then the {args.finish} framework\'s controllers')
     lines += ['', f'Trajectory of the fixed-foot model (knots {args.dt} s, standing torque for the first '
-              f'{args.reaction_delay} s of the push, rest {args.horizon} s after its start) replayed on the '
+              f'{args.reaction_delay} s of the push, rest {args.horizon} s after its start, the sole shortened by '
+              f'{args.cop_margin:g} m at heel and toe and {args.friction_scale:g} of the friction coefficient) replayed on the '
               f'MuJoCo robot, {finish}; recovered = not fallen{flat} and back at rest '
               f'4 s after the push, as in push_sweep.py. In brackets: the largest sole tilt in the replay '
               f'and the largest arm-joint excursion of the trajectory in turns.']
