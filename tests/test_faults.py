@@ -11,7 +11,8 @@ import time
 
 import numpy as np
 import pytest
-from asim_msgs.msg import AnchorReport, JointTorque, LipTrajectory, MomentumRate, PushEvent, RobotState
+from asim_msgs.msg import (AnchorReport, Certificate, JointTorque, LateTorque, LipTrajectory, MomentumRate, PushEvent,
+                           RobotState)
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -179,6 +180,35 @@ def test_watchdogs_hold_the_template_damp_the_joints_and_count_missing_answers(g
     assert graphs['sim'].proc.poll() is None
 
 
+def test_steps_taken_without_the_wbc_answer_restart_the_certified_bound(graph_factory):
+    domain = unique_domain_id()
+    graphs, probe, states, diagnostics = start_graph(
+        graph_factory, ['sim', 'mpc', 'interface', 'wbc'], domain, 'lockstep',
+        ('--set', 'sim.lockstep_timeout=0.05'))
+    late = probe.record(LateTorque, '/asim/late_torque', depth=20000)
+    certificates = probe.record(Certificate, '/asim/certificate', depth=20000)
+    probe.spin_until(lambda: states and stamp_ns(states[-1]) > 0.5e9, 120, '0.5 s of simulation')
+    # Lockstep with every node up: each step has its answer.
+    assert not late
+    kill_node(graphs['wbc'], 'wbc')
+    probe.spin_until(lambda: len(late) >= 20, 60, 'steps taken without the wbc')
+    first = stamp_ns(late[0])
+    # The sim held the wbc's last answer, older than the first state it did not answer.
+    assert not late[0].missing and ns_from_stamp(late[0].held_from) < first
+    probe.spin_until(lambda: certificates and stamp_ns(certificates[-1]) > first + 15e6, 30,
+                     'the certificates of those steps')
+    # Each certificate after such a step restarts the bound there; a report may reach the
+    # interface one certificate late (another process), so the first two are not judged.
+    after = [c for c in certificates if first + 2e6 < stamp_ns(c) <= stamp_ns(late[-1])]
+    assert len(after) >= 10
+    for c in after:
+        assert c.restart_reason == 'late torque' and ns_from_stamp(c.bound_start) == stamp_ns(c), stamp_ns(c)
+        assert c.holds
+    assert all(c.restart_reason != 'late torque' for c in certificates if stamp_ns(c) <= first)
+    probe.spin_until(lambda: int(latest_statuses(diagnostics).get('interface', {}).get('late_torque_steps', 0)) >= 10,
+                     30, 'the interface to count the late-torque steps')
+
+
 # -- malformed messages on every subscribed topic ---------------------------------------------------
 
 def malformed_messages(t_ns: int):
@@ -249,6 +279,9 @@ def malformed_messages(t_ns: int):
         return m
     out += [('/asim/anchor', anchor_report('relaxed', [math.nan, 0.0, 0.0]), 'NaN'),
             ('/asim/anchor', anchor_report('', [0.0] * 3), 'no stage')]
+    before_time = LateTorque()
+    before_time.header.stamp.sec = -1
+    out += [('/asim/late_torque', before_time, 'negative stamp')]
     return out
 
 

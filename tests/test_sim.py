@@ -8,7 +8,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from asim_msgs.msg import JointTorque, PushEvent, RobotState
+from asim_msgs.msg import JointTorque, LateTorque, PushEvent, RobotState
 from asim_msgs.srv import Push
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -143,6 +143,29 @@ def test_malformed_torque_is_dropped_never_applied(standing):
     probe.spin_until(lambda: len(topics['joints']) > n + 100, 10, 'joint states after the bad torques')
     assert all(e == 0.0 for m in topics['joints'][n:] for e in m.effort)
     probe.node.destroy_publisher(pub)
+
+
+def test_each_step_without_its_answer_is_announced_with_the_torque_applied(standing):
+    graph, probe, topics = standing
+    late = probe.record(LateTorque, '/asim/late_torque', depth=5000, history=False)
+    probe.spin_until(lambda: len(late) > 50, 10, 'late-torque reports')
+    # No controller, and no valid torque so far (the test above sent only bad ones): every step
+    # is announced, from the state it started from, as taken with zeros.
+    stamps = np.array([stamp_ns(m) for m in late])
+    assert np.all(np.diff(stamps) == PERIOD_NS) and np.all(stamps % PERIOD_NS == 0)
+    assert all(m.missing and ns_from_stamp(m.held_from) == 0 for m in late)
+    # An answer to a past state (zeros, so that the tests below still push an unactuated robot)
+    # is held from then on: the later steps are announced as taken with it.
+    state = topics['joints'][-1]
+    pub = probe.node.create_publisher(JointTorque, '/asim/joint_torque', 10)
+    msg = JointTorque(name=MOVING_JOINTS, effort=[0.0] * 4)
+    msg.header.stamp = state.header.stamp
+    pub.publish(msg)
+    probe.spin_until(lambda: not late[-1].missing, 10, 'a step taken with the held answer')
+    held = [m for m in late if not m.missing]
+    assert all(ns_from_stamp(m.held_from) == stamp_ns(state) < stamp_ns(m) for m in held)
+    probe.node.destroy_publisher(pub)
+    probe.stop_recording('/asim/late_torque')
 
 
 def test_push_changes_momentum_by_impulse_plus_contact_and_gravity(standing):

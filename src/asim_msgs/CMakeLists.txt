@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Certificate.msg"
   "msg/JointTorque.msg"
   "msg/AnchorReport.msg"
+  "msg/LateTorque.msg"
   "srv/Push.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )

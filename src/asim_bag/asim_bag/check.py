@@ -11,7 +11,7 @@ from asim_ros.messages import peek_stamp_ns
 # Topics with one publisher each in the graph, so that their sequence numbers must be gap-free.
 SINGLE_PUBLISHER_TOPICS = (topics.CLOCK, topics.JOINT_STATES, topics.ROBOT_STATE, topics.LIP_TRAJECTORY,
                            topics.MOMENTUM_RATE, topics.CERTIFICATE, topics.JOINT_TORQUE, topics.PUSH_EVENT,
-                           topics.ANCHOR)
+                           topics.ANCHOR, topics.LATE_TORQUE)
 
 
 def completeness(path: Path, control_period: float) -> dict:

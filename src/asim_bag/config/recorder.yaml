@@ -15,6 +15,7 @@ recorder:
       - /asim/certificate:asim_msgs/msg/Certificate
       - /asim/joint_torque:asim_msgs/msg/JointTorque
       - /asim/anchor:asim_msgs/msg/AnchorReport
+      - /asim/late_torque:asim_msgs/msg/LateTorque
       - /diagnostics:diagnostic_msgs/msg/DiagnosticArray
       - /asim/markers:visualization_msgs/msg/MarkerArray
     queue_depth: 5000           # per-topic reader queue (KEEP_LAST): 5 s of a 1 kHz topic

@@ -5,7 +5,8 @@ The guarantee holds while the task model really follows u_task, so the bound res
 V(t0) = V) whenever something outside the theory acts: at start-up, on a template reset, during
 a push and at its end, while a contact constraint is violated (the commanded u_task outside the
 exact CWC while the anchor sends no reports, or the anchor reporting a step that kept neither
-u_task nor the decay of V), and while the plan is stale.
+u_task nor the decay of V), while the plan is stale, and after a step that the sim took without
+the controller's answer to its state (late torque: it applied an older answer, or none).
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from .design import InterfaceDesign
 
-RESTART_REASONS = ('start', 'reset', 'push', 'contact', 'stale plan')
+RESTART_REASONS = ('start', 'reset', 'push', 'contact', 'stale plan', 'late torque')
 
 
 @dataclass(frozen=True)
@@ -58,27 +59,36 @@ class CertifiedBound:
 
 
 class UncertifiedSteps:
-    """The anchor's reports that its torque neither realised the interface's u_task nor kept
-    V's decay (the contact-consistent anchor, /asim/anchor): each restarts the bound, with reason 'contact', at
-    the first certificate of a later state, since the step from the reported state is the one
-    outside the theory. A report that arrives after that certificate restarts the next one."""
+    """Reports of steps outside the theory, each naming its state and why: the anchor's reports
+    that its torque neither realised the interface's u_task nor kept V's decay (the
+    contact-consistent anchor, /asim/anchor; reason 'contact'), and the sim's reports of steps it
+    took without the controller's answer to their state (/asim/late_torque; 'late torque'). Each
+    restarts the bound at the first certificate of a later state, since the step from the
+    reported state is the one outside the theory. A report that arrives after that certificate
+    restarts the next one."""
 
     # Reports of states not certified yet are few (the anchor answers what the interface sent);
     # beyond this many, the newest is kept in place of the rest, which keeps a restart pending.
     MAX_PENDING = 256
 
     def __init__(self):
-        self.pending: list[int] = []      # stamps (ns) of uncertified steps not yet restarted for
+        # (stamp ns, reason) of uncertified steps not yet restarted for
+        self.pending: list[tuple[int, str]] = []
 
-    def report(self, t_ns: int):
-        """The step from the state at `t_ns` did not keep the certificate."""
-        self.pending.append(int(t_ns))
+    def report(self, t_ns: int, reason: str = 'contact'):
+        """The step from the state at `t_ns` did not keep the certificate, for `reason` (one of
+        RESTART_REASONS)."""
+        if reason not in RESTART_REASONS:
+            raise ValueError(f'unknown restart reason {reason!r}')
+        self.pending.append((int(t_ns), reason))
         if len(self.pending) > self.MAX_PENDING:
             self.pending = [max(self.pending)]
 
-    def restart_due(self, t_ns: int) -> bool:
-        """Whether the certificate at `t_ns` must restart the bound (each report counts once)."""
-        due = any(s < t_ns for s in self.pending)
-        if due:
-            self.pending = [s for s in self.pending if s >= t_ns]
-        return due
+    def restart_due(self, t_ns: int) -> str:
+        """The reason the certificate at `t_ns` must restart the bound, '' if none: that of the
+        latest report of an earlier state (each report counts once)."""
+        due = [p for p in self.pending if p[0] < t_ns] if self.pending else None
+        if not due:
+            return ''
+        self.pending = [p for p in self.pending if p[0] >= t_ns]
+        return max(due)[1]

@@ -11,7 +11,8 @@ A plan older than `plan_timeout` is stale: the template is then held at rest whe
 The bound restarts where the theory does not apply: during a push (from /asim/push_event),
 after a step that the contact-consistent anchor reports it did not certify (/asim/anchor,
 certified false: neither the interface realised nor V's decay kept; on the first certificate of
-a later state; certificate.UncertifiedSteps), and, while no anchor reports come (the
+a later state; certificate.UncertifiedSteps), after a step that the sim took without the
+controller's answer to its state (/asim/late_torque, the same way), and, while no anchor reports come (the
 unconstrained anchor), when the commanded u_task leaves the exact contact wrench cone at the
 measured CoM, so that the anchor cannot realise it (the first knot of a plan is softened, see
 the MPC). The reports decide once they come: the decay stage may keep the certificate for a
@@ -23,7 +24,7 @@ import time
 from collections import deque
 
 import numpy as np
-from asim_msgs.msg import AnchorReport, Certificate, LipTrajectory, MomentumRate, PushEvent
+from asim_msgs.msg import AnchorReport, Certificate, LateTorque, LipTrajectory, MomentumRate, PushEvent
 from sensor_msgs.msg import JointState
 
 from asim_ros.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
@@ -40,7 +41,8 @@ from .parameters import declare_design
 from .plan import Plan, PlanBook, plan_ready_for
 from .robot_models import template_and_contact
 from .template import IX, lip_state
-from asim_ros.topics import ANCHOR, CERTIFICATE, JOINT_STATES, LIP_TRAJECTORY, MOMENTUM_RATE, PUSH_EVENT
+from asim_ros.topics import (ANCHOR, CERTIFICATE, JOINT_STATES, LATE_TORQUE, LIP_TRAJECTORY, MOMENTUM_RATE,
+                             PUSH_EVENT)
 
 
 class InterfaceNode(Composable):
@@ -74,7 +76,8 @@ class InterfaceNode(Composable):
         self.uncertified = UncertifiedSteps()
         self.anchor_reports = False     # set by the first report: the anchor says what it certified
         self.latest_ns = -1
-        self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0, 'uncertified_steps': 0}
+        self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0, 'uncertified_steps': 0,
+                       'late_torque_steps': 0}
         self.step_timer = StepTimer()
         self.diagnostics = Diagnostics(self, self.report)
         self.to_certify: deque = deque()
@@ -85,6 +88,8 @@ class InterfaceNode(Composable):
         self.create_subscription(PushEvent, PUSH_EVENT, self.on_push, STATE_QOS)
         # Every report counts: one lost would leave a bound standing over an uncertified step.
         self.create_subscription(AnchorReport, ANCHOR, self.on_anchor_report, STATE_QOS)
+        # So does every step the sim took without the controller's answer to its state.
+        self.create_subscription(LateTorque, LATE_TORQUE, self.on_late_torque, STATE_QOS)
         self.get_logger().info(
             f'interface ready: lambda={self.design.lam:.3f} 1/s, gamma gain {self.design.gamma_gain:.1e}, '
             f'K row l_x_dot = {np.array2string(self.design.K[1], precision=2)}')
@@ -137,6 +142,14 @@ class InterfaceNode(Composable):
         if not msg.certified:
             self.uncertified.report(stamp_ns(msg))
             self.counts['uncertified_steps'] += 1
+
+    def on_late_torque(self, msg: LateTorque):
+        t = stamp_ns(msg)
+        if t < 0:
+            self.drops.drop(LATE_TORQUE, 'negative stamp')
+            return
+        self.uncertified.report(t, 'late torque')
+        self.counts['late_torque_steps'] += 1
 
     # --- the interface ---------------------------------------------------------------------
     def process_pending(self):
@@ -210,7 +223,7 @@ class InterfaceNode(Composable):
     def certify(self, t: int, x_task: np.ndarray, x_lip: np.ndarray, u_task: np.ndarray, stale: bool,
                 plan: Plan):
         uncertified = self.uncertified.restart_due(t)   # consumed whatever else restarts the bound
-        restart = self.restart_reason(t, x_task, u_task, stale, plan) or ('contact' if uncertified else '')
+        restart = self.restart_reason(t, x_task, u_task, stale, plan) or uncertified
         self.plan_used_ns = plan.stamp_ns
         value = self.certifier.update(t / 1e9, x_task, x_lip, restart)
         self.counts['certificate_violations'] += int(not value.holds)

@@ -1,4 +1,5 @@
-"""The certificate's restart bookkeeping: the anchor's reports of uncertified steps."""
+"""The certificate's restart bookkeeping: the anchor's reports of uncertified steps and the sim's of
+steps taken without their answer."""
 import numpy as np
 import pytest
 
@@ -32,6 +33,22 @@ def test_reports_of_later_states_stay_pending():
     assert steps.restart_due(7 * MS)         # 5 and 6 consumed together
     assert not steps.restart_due(9 * MS)
     assert steps.restart_due(10 * MS)
+    assert steps.pending == []
+
+
+def test_each_report_restarts_with_its_reason():
+    steps = UncertifiedSteps()
+    steps.report(5 * MS)
+    assert steps.restart_due(6 * MS) == 'contact'
+    steps.report(6 * MS, 'late torque')
+    assert steps.restart_due(7 * MS) == 'late torque'
+    # Two causes for one restart: the latest state's names it.
+    steps.report(7 * MS, 'late torque')
+    steps.report(8 * MS)
+    assert steps.restart_due(9 * MS) == 'contact'
+    assert steps.restart_due(10 * MS) == ''
+    with pytest.raises(ValueError, match='unknown restart reason'):
+        steps.report(11 * MS, 'late')
     assert steps.pending == []
 
 

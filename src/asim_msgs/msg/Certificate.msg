@@ -8,4 +8,5 @@ float64 bound                     # certified bound at this time
 float64 lambda_rate               # 1/s, certified decay rate lambda
 bool holds                        # error <= V and V <= bound (both within tolerance)
 builtin_interfaces/Time bound_start  # t0: when the bound was last restarted
-string restart_reason             # why it restarted at t0 ("start", "push", "reset", "contact")
+string restart_reason             # why it restarted at t0 ("start", "push", "reset", "contact",
+                                  # "stale plan", "late torque")

@@ -15,6 +15,8 @@ CERTIFICATE = '/asim/certificate'
 JOINT_TORQUE = '/asim/joint_torque'
 # What the contact-consistent anchor did for each state (wbc.anchor: contact_consistent only).
 ANCHOR = '/asim/anchor'
+# Steps the sim took without the controller's answer to their state (late or missing).
+LATE_TORQUE = '/asim/late_torque'
 DIAGNOSTICS = '/diagnostics'
 MARKERS = '/asim/markers'
 # Written by the recorder into its bag, never published: what it could not record as it
@@ -41,6 +43,7 @@ TYPES = {
     CERTIFICATE: 'asim_msgs/msg/Certificate',
     JOINT_TORQUE: 'asim_msgs/msg/JointTorque',
     ANCHOR: 'asim_msgs/msg/AnchorReport',
+    LATE_TORQUE: 'asim_msgs/msg/LateTorque',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     MARKERS: 'visualization_msgs/msg/MarkerArray',
     RECORDING_GAPS: 'diagnostic_msgs/msg/DiagnosticArray',

@@ -4,7 +4,9 @@ Time: the node publishes /clock from the simulation. In `realtime` mode a contro
 at each wall-clock deadline with whatever torque has arrived (zero-order hold, late answers
 counted). In `lockstep` mode the next step waits until the torque answering the current state has
 arrived (up to `lockstep_timeout` of wall time; a missing answer is counted and the last torque is
-held), so a run is deterministic and as fast as the graph can go.
+held), so a run is deterministic and as fast as the graph can go. Each step taken without the
+answer to its state, late or missing, is announced on /asim/late_torque: the interface's
+certified bound does not cover it.
 """
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from collections import deque
 
 import numpy as np
 import rclpy
-from asim_msgs.msg import JointTorque, PushEvent, RobotState
+from asim_msgs.msg import JointTorque, LateTorque, PushEvent, RobotState
 from asim_msgs.srv import Push
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -28,8 +30,8 @@ from asim_ros.messages import (control_qos, PUBLISH_QOS, MalformedMessage, Throt
 from asim_ros.params import ParameterError, declare
 from .simulation import BalancerSim, SimConfig
 from .viewer import open_viewer
-from asim_ros.topics import (CLOCK, JOINT_STATES, JOINT_TORQUE, PUSH_EVENT, PUSH_PROBE_BODY, PUSH_SERVICE,
-                             RESET_SERVICE, ROBOT_STATE)
+from asim_ros.topics import (CLOCK, JOINT_STATES, JOINT_TORQUE, LATE_TORQUE, PUSH_EVENT, PUSH_PROBE_BODY,
+                             PUSH_SERVICE, RESET_SERVICE, ROBOT_STATE)
 
 # s of wall time the realtime loop may fall behind before it gives the time up.
 MAX_LAG = 0.005
@@ -168,6 +170,9 @@ class SimNode(Composable):
         self.joint_pub = self.create_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
         self.state_pub = self.create_publisher(RobotState, ROBOT_STATE, PUBLISH_QOS)
         self.push_pub = self.create_publisher(PushEvent, PUSH_EVENT, PUBLISH_QOS)
+        self._late_torque = LateTorque()
+        self._late_torque.header.frame_id = 'world'
+        self.late_pub = self.create_publisher(LateTorque, LATE_TORQUE, PUBLISH_QOS)
         self.torque_sub = self.create_subscription(JointTorque, JOINT_TORQUE, self.on_torque, control_qos(self.mode))
         self.create_service(Push, PUSH_SERVICE, self.on_push)
         self.create_service(Trigger, RESET_SERVICE, self.on_reset)
@@ -266,10 +271,12 @@ class SimNode(Composable):
             self.counters['answered'] += 1
         elif self.reset_due:
             pass                  # a reset step answers nothing
-        elif self.mode == 'lockstep' or self.torque.latest is None:
-            self.counters['missing'] += 1
         else:
-            self.counters['late'] += 1
+            if self.mode == 'lockstep' or self.torque.latest is None:
+                self.counters['missing'] += 1
+            else:
+                self.counters['late'] += 1
+            self.publish_late_torque()
         if self.torque.latest is not None:
             self.hold = self.torque.latest
         if self.reset_due:
@@ -300,6 +307,15 @@ class SimNode(Composable):
             # path: the torque of this step does not wait for it.
             self.publish_joint_state()
         self.diagnostics.maybe_publish(self.stamp_ns)
+
+    def publish_late_torque(self):
+        """/asim/late_torque for the step about to be taken from the current state without its
+        answer: the certified bound does not cover it (the interface restarts it)."""
+        msg = self._late_torque
+        set_stamp(msg.header.stamp, self.stamp_ns)
+        msg.missing = self.torque.latest is None
+        set_stamp(msg.held_from, 0 if msg.missing else self.torque.latest_stamp_ns)
+        self.late_pub.publish(msg)
 
     def publish_state(self):
         """The state after the last step: /joint_states (and /clock when due), then the ground
