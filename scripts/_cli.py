@@ -28,13 +28,13 @@ def refuse_out_of_range(parser, checks, impulses, ranges: str) -> None:
         parser.error('out of range: ' + ', '.join(bad) + f' ({ranges}, impulses (0, 50] N*s)')
 
 
-def add_cone_margin_arguments(parser, cop_margin: float, friction_scale: float, note: str = '') -> None:
+def add_cone_margin_arguments(parser, cop_margin: float, friction_scale: float, notes=('', '')) -> None:
     """--cop-margin and --friction-scale: the margins of the contact cone a plan keeps to
-    (asim_experiments.recovery_bound.planning_contact), with these defaults; `note` ends each help."""
+    (asim_experiments.recovery_bound.planning_contact), with these defaults; `notes` end their helps."""
     parser.add_argument('--cop-margin', type=float, default=cop_margin, metavar='M',
-                        help=f'm of sole the plans keep from heel and toe (default {cop_margin:g}{note})')
+                        help=f'm of sole the plans keep from heel and toe (default {cop_margin:g}{notes[0]})')
     parser.add_argument('--friction-scale', type=float, default=friction_scale, metavar='S',
-                        help=f'share of the friction coefficient the plans use (default {friction_scale:g}{note})')
+                        help=f'share of the friction coefficient the plans use (default {friction_scale:g}{notes[1]})')
 
 
 def cone_margin_checks(args) -> tuple:

@@ -59,7 +59,7 @@ def parse(argv=None):
                    help='stricter criterion: the sole must also stay flat, its tilt never above DEG')
     # The defaults are asim_experiments.recovery_bound's COP_MARGIN and FRICTION_SCALE (the
     # scripts parse before the project's packages are importable).
-    add_cone_margin_arguments(p, 0.05, 0.9, '; larger margins leave the replay more room to keep the sole flat')
+    add_cone_margin_arguments(p, 0.05, 0.9, ('; larger margins leave the replay more room to keep the sole flat', ''))
     p.add_argument('--finish', choices=['standard', 'proposed', 'hold'], default='standard',
                    help='after the plan: that framework\'s controllers, or hold the last posture (default standard)')
     p.add_argument('--out', type=Path, default=ROOT / 'results' / 'recovery_bound',

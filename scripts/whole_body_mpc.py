@@ -49,7 +49,7 @@ def parse(argv=None):
                    help='s after the push start at which the standard framework takes over (default 2.5)')
     p.add_argument('--max-tilt', type=float, default=None, metavar='DEG',
                    help='stricter criterion: the sole must also stay flat, its tilt never above DEG')
-    add_cone_margin_arguments(p, 0.03, 0.95, '; the witnesses of recovery_bound.py: 0.05 m, 0.9')
+    add_cone_margin_arguments(p, 0.03, 0.95, ('; the witnesses keep 0.05', '; the witnesses use 0.9'))
     p.add_argument('--known-push-after', type=float, default=None, metavar='S',
                    help='the MPC knows the push\'s force and end from S s after it starts, as the witnesses of '
                         'recovery_bound.py do (default: it never knows it)')
