@@ -188,23 +188,32 @@ def test_steps_taken_without_the_wbc_answer_restart_the_certified_bound(graph_fa
     late = probe.record(LateTorque, '/asim/late_torque', depth=20000)
     certificates = probe.record(Certificate, '/asim/certificate', depth=20000)
     probe.spin_until(lambda: states and stamp_ns(states[-1]) > 0.5e9, 120, '0.5 s of simulation')
-    # Lockstep with every node up: each step has its answer.
-    assert not late
+    killed_at = stamp_ns(states[-1])
     kill_node(graphs['wbc'], 'wbc')
-    probe.spin_until(lambda: len(late) >= 20, 60, 'steps taken without the wbc')
-    first = stamp_ns(late[0])
+
+    # (On a loaded machine an answer may miss the 50 ms before the kill too: those are announced
+    # as well, and judged by the last check.)
+    def since_kill():
+        return [m for m in late if stamp_ns(m) >= killed_at]
+    probe.spin_until(lambda: len(since_kill()) >= 20, 60, 'steps taken without the wbc')
+    gone = since_kill()
+    first, last = stamp_ns(gone[0]), stamp_ns(gone[-1])
     # The sim held the wbc's last answer, older than the first state it did not answer.
-    assert not late[0].missing and ns_from_stamp(late[0].held_from) < first
+    assert not gone[0].missing and ns_from_stamp(gone[0].held_from) < first
     probe.spin_until(lambda: certificates and stamp_ns(certificates[-1]) > first + 15e6, 30,
                      'the certificates of those steps')
     # Each certificate after such a step restarts the bound there; a report may reach the
     # interface one certificate late (another process), so the first two are not judged.
-    after = [c for c in certificates if first + 2e6 < stamp_ns(c) <= stamp_ns(late[-1])]
+    after = [c for c in certificates if first + 2e6 < stamp_ns(c) <= last]
     assert len(after) >= 10
     for c in after:
         assert c.restart_reason == 'late torque' and ns_from_stamp(c.bound_start) == stamp_ns(c), stamp_ns(c)
         assert c.holds
-    assert all(c.restart_reason != 'late torque' for c in certificates if stamp_ns(c) <= first)
+    # And no other certificate restarts for that reason: each one follows an announced step.
+    announced = {stamp_ns(m) for m in late}
+    for c in certificates:
+        if c.restart_reason == 'late torque' and ns_from_stamp(c.bound_start) == stamp_ns(c):
+            assert any(stamp_ns(c) - 5_000_000 <= s < stamp_ns(c) for s in announced), stamp_ns(c)
     probe.spin_until(lambda: int(latest_statuses(diagnostics).get('interface', {}).get('late_torque_steps', 0)) >= 10,
                      30, 'the interface to count the late-torque steps')
 

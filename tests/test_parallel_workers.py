@@ -82,6 +82,13 @@ def graph_processes(domains: range) -> list[int]:
     return found
 
 
+def command_line(pid: int) -> str:
+    try:
+        return (Path('/proc') / str(pid) / 'cmdline').read_bytes().replace(b'\0', b' ').decode()[:200]
+    except OSError:
+        return '(gone)'
+
+
 @pytest.mark.parametrize('how', ['ctrl-c', 'sigterm'])
 def test_a_stopped_sweep_leaves_no_graph_running(tmp_path, how):
     # Domains of their own (ASIM_DOMAIN_RANGE), so that what is left running can be found by them.
@@ -110,4 +117,10 @@ def test_a_stopped_sweep_leaves_no_graph_running(tmp_path, how):
             proc.wait()
     assert proc.returncode != 0, ''.join(seen) + rest
     assert not (out / 'random_pushes.json').exists()
-    assert graph_processes(domains) == [], ''.join(seen) + rest
+    # A node killed in the teardown may still be exiting as the sweep returns (a loaded machine
+    # once showed three); none may outlive it by more than a few seconds.
+    deadline = time.monotonic() + 5.0
+    while graph_processes(domains) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = {pid: command_line(pid) for pid in graph_processes(domains)}
+    assert not left, ''.join(seen) + rest + f'\nleft running: {left}'
