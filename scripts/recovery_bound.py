@@ -23,11 +23,12 @@ ascending order, each warm-started from the last trajectory found, then from res
   scripts/recovery_bound.py --body link4 --point 0 0 1.05 --directions +x --impulses 3.5 4.5
   scripts/recovery_bound.py --max-tilt 0.5         the sole must stay flat as well
   scripts/recovery_bound.py --max-tilt 0.5 --cop-margin 0.08   ... planned further from heel and toe
+  scripts/recovery_bound.py --mirror               each push as the mirror image of the opposite one's plan
 
 Writes OUT/recovery_bound.md and OUT/recovery_bound.json: {"cases": [{"body", "point",
 "direction", "duration", "trials": [{"impulse", "planned", "recovered", "why",
 "max_tilt_deg", "arm_turns"}], "max_witnessed_impulse"}], "dt", "horizon", "reaction_delay", "finish",
-"max_foot_tilt_deg", "cop_margin", "friction_scale"}
+"max_foot_tilt_deg", "cop_margin", "friction_scale", "mirror"}
 (impulses in N*s; arm_turns: the largest excursion of an arm joint in the plan, in turns).
 """
 from __future__ import annotations
@@ -60,6 +61,9 @@ def parse(argv=None):
     # The defaults are asim_experiments.recovery_bound's COP_MARGIN and FRICTION_SCALE (the
     # scripts parse before the project's packages are importable).
     add_cone_margin_arguments(p, 0.05, 0.9, ('; larger margins leave the replay more room to keep the sole flat', ''))
+    p.add_argument('--mirror', action='store_true',
+                   help='plan each push\'s mirror image (the other direction; the other arm for an arm) and '
+                        'replay the plan\'s mirror image: the robot is mirror-symmetric, IPOPT\'s local optima are not')
     p.add_argument('--finish', choices=['standard', 'proposed', 'hold'], default='standard',
                    help='after the plan: that framework\'s controllers, or hold the last posture (default standard)')
     p.add_argument('--out', type=Path, default=ROOT / 'results' / 'recovery_bound',

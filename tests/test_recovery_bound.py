@@ -56,6 +56,24 @@ def test_an_unknown_body_is_refused(contact):
         AnchorModel(Push('tail', (0.0, 0.0, 0.0), 1.0, 0.1), contact)
 
 
+def test_the_mirror_image_of_a_pushed_motion_is_the_mirror_push_s(contact):
+    # What --mirror relies on: a push on link5 at (x, y, z) and its image, on link4 at (-x, y, z)
+    # with the force reversed, need mirrored torques and a mirrored ground wrench.
+    arm5 = AnchorModel(Push('link5', (0.02, 0.0, 0.9), 0.0, 0.1), contact)
+    arm4 = AnchorModel(Push('link4', (-0.02, 0.0, 0.9), 0.0, 0.1), contact)
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q, v, a = rng.uniform(-2.0, 2.0, (3, 4))
+        force = rng.uniform(-30.0, 30.0)
+        tau, wrench, com = (np.array(x).ravel() for x in arm5.inverse_dynamics(q, v, a, force))
+        image = RecoveryPlan(0.01, q[:, None], v[:, None], a[:, None], tau[:, None]).mirrored()
+        tau_i, wrench_i, com_i = (np.array(x).ravel() for x in
+                                  arm4.inverse_dynamics(image.q[:, 0], image.v[:, 0], image.a[:, 0], -force))
+        assert tau_i == pytest.approx(image.tau[:, 0], abs=1e-9)
+        assert wrench_i == pytest.approx(wrench * [-1.0, 1.0, -1.0], abs=1e-9)
+        assert com_i == pytest.approx(com * [-1.0, 1.0], abs=1e-12)
+
+
 def test_reference_interpolates_and_holds_after_the_horizon():
     q = np.array([[0.0, 1.0, 2.0]])
     plan = RecoveryPlan(0.1, q, q * 10, np.ones((1, 2)), np.array([[3.0, 4.0]]))
@@ -124,6 +142,20 @@ def test_one_case_writes_its_table_and_json(tmp_path):
     # The script's defaults are the module's margins.
     assert (result['cop_margin'], result['friction_scale']) == (COP_MARGIN, FRICTION_SCALE)
     assert (out / 'recovery_bound.md').read_text().startswith('| body |')
+
+
+def test_a_mirrored_search_replays_the_image_of_the_opposite_push_plan(tmp_path):
+    out = tmp_path / 'out'
+    run = subprocess.run([sys.executable, str(SCRIPT), '--body', 'link4', '--point', '0', '0', '1.05',
+                          '--directions', '+x', '--impulses', '1.0', '--dt', '0.02', '--horizon', '2',
+                          '--mirror', '--out', str(out)], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout + run.stderr
+    result = json.loads((out / 'recovery_bound.json').read_text())
+    assert result['mirror'] is True
+    (case,) = result['cases']
+    # The plan of a -x push on the other arm (link5), mirrored, recovers the +x push on link4.
+    assert case['body'] == 'link4' and case['max_witnessed_impulse'] == 1.0
+    assert 'mirror image' in (out / 'recovery_bound.md').read_text()
 
 
 def test_an_unknown_body_is_refused_by_the_script(tmp_path):

@@ -29,6 +29,19 @@ FOOT_GEOM = 'foot_sole'
 GROUND_GEOM = 'ground'
 # Nominal posture: trunk (link2, link3) vertical, arms at -45 and +45 degrees from link3.
 NOMINAL_POSTURE = (0.0, 0.0, -np.pi / 4, np.pi / 4)
+# The robot is mirror-symmetric about the vertical plane through the foot origin (the sole
+# centred on it, the two arms alike and hinged at one point): in the mirror image (x -> -x) every
+# joint angle changes sign and the arms, joint3 and joint4, swap. Joint i of the image takes the
+# negated value of joint MIRROR_JOINTS[i]. The nominal posture is its own image. A point of a
+# body has its image on MIRROR_BODIES' body (itself if not named), its body-frame x negated.
+MIRROR_JOINTS = (0, 1, 3, 2)
+MIRROR_BODIES = {'link4': 'link5', 'link5': 'link4'}
+
+
+def mirrored(joint_values) -> np.ndarray:
+    """The mirror image of joint positions, velocities, accelerations or torques
+    (MIRROR_JOINTS): one row per actuated joint, any number of columns (a trajectory)."""
+    return -np.asarray(joint_values, dtype=float)[list(MIRROR_JOINTS)]
 
 
 @dataclass(frozen=True)

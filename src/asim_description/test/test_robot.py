@@ -77,3 +77,25 @@ def test_link_lengths_reach_from_the_joint_to_the_tip_of_the_box(models):
         assert np.allclose(tip, data.xpos[b] + data.xmat[b].reshape(3, 3) @ [0.0, 0.0, length], atol=1e-12)
     with pytest.raises(ValueError, match='unknown body'):
         robot.link_length('tail', mj)
+
+
+def test_the_mirror_image_of_a_motion_is_a_motion_of_the_robot(models):
+    # Inverse dynamics of the fixed-foot model and the CoM of the moving bodies: the image of a
+    # state needs the image of its torques, and its CoM is the image of the CoM (x -> -x).
+    _, _, _, fixed = models
+    data = fixed.createData()
+    rng = np.random.default_rng(3)
+    assert np.allclose(robot.mirrored(robot.NOMINAL_POSTURE), robot.NOMINAL_POSTURE)
+    sole = robot.sole_geometry()
+    assert sole.x_heel == -sole.x_toe
+    for _ in range(20):
+        q, v, a = rng.uniform(-3.0, 3.0, (3, 4))
+        tau = pin.rnea(fixed, data, q, v, a).copy()
+        com = pin.centerOfMass(fixed, data, q).copy()
+        image = pin.rnea(fixed, data, robot.mirrored(q), robot.mirrored(v), robot.mirrored(a))
+        assert image == pytest.approx(robot.mirrored(tau), abs=1e-9)
+        assert pin.centerOfMass(fixed, data, robot.mirrored(q)) == pytest.approx(com * [-1.0, 1.0, 1.0], abs=1e-12)
+    # A trajectory: one column per knot.
+    path = rng.uniform(-1.0, 1.0, (4, 5))
+    assert robot.mirrored(robot.mirrored(path)) == pytest.approx(path)
+    assert robot.mirrored(path)[3] == pytest.approx(-path[2])

@@ -64,6 +64,13 @@ class RecoveryPlan:
     tau: np.ndarray
     blind: float = 0.0
 
+    def mirrored(self) -> 'RecoveryPlan':
+        """The plan's mirror image (asim_description.robot.mirrored): a trajectory of the robot
+        for the mirror image of its push, from the nominal posture, which is its own image."""
+        from asim_description.robot import mirrored
+        return RecoveryPlan(self.dt, mirrored(self.q), mirrored(self.v), mirrored(self.a), mirrored(self.tau),
+                            self.blind)
+
     def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """(q, v, tau) at time t from the push start: q, v linear between knots, tau held;
         tau None after the horizon (hold the last posture)."""

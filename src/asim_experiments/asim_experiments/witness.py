@@ -73,13 +73,20 @@ def run_over_cases(args, run_case, write_outputs, name: str) -> int:
 
 
 def run_case(case: dict, args, log) -> dict:
+    from asim_description.robot import MIRROR_BODIES
     from asim_experiments.recovery_bound import AnchorModel, Push, plan_recovery, replay
 
     config, contact, criteria, sim, wbc_p = trial_setting(args.max_tilt)
     sign = 1.0 if case['direction'] == '+x' else -1.0
     trials, guess, best = [], None, None
+    # With --mirror the plans are those of the mirror-image push (the other direction, on the
+    # image of the point: the other arm for an arm), replayed as their mirror images: IPOPT's
+    # local optima differ between the two, the robot's motions do not (robot.MIRROR_JOINTS).
+    body, point, planned_sign = case['body'], tuple(case['point']), sign
+    if args.mirror:
+        body, point, planned_sign = MIRROR_BODIES.get(body, body), (-point[0], *point[1:]), -sign
     # The symbols depend on the push point only (the force is an argument): built once per case.
-    anchor = AnchorModel(Push(case['body'], tuple(case['point']), 0.0, case['duration']), contact)
+    anchor = AnchorModel(Push(body, point, 0.0, case['duration']), contact)
     anchor.check()
     limits = dict(torque_limit=config.torque_limit, rest_offset=criteria.max_com_offset,
                   min_com_height=config.thresholds.min_com_height_ratio * sim.nominal_com_z,
@@ -87,14 +94,17 @@ def run_case(case: dict, args, log) -> dict:
                   cop_margin=args.cop_margin, friction_scale=args.friction_scale)
     for impulse in sorted(args.impulses):
         push = Push(case['body'], tuple(case['point']), sign * impulse / case['duration'], case['duration'])
+        planned_push = Push(body, point, planned_sign * impulse / case['duration'], case['duration'])
         started = time.monotonic()
-        plan = plan_recovery(anchor, push, contact, config.initial_posture, guess=guess, **limits)
+        plan = plan_recovery(anchor, planned_push, contact, config.initial_posture, guess=guess, **limits)
         if plan is None and guess is not None:
-            plan = plan_recovery(anchor, push, contact, config.initial_posture, **limits)
+            plan = plan_recovery(anchor, planned_push, contact, config.initial_posture, **limits)
         trial = dict(impulse=impulse, planned=plan is not None, recovered=False, why='no trajectory found',
                      max_tilt_deg=None, arm_turns=None)
         if plan is not None:
             guess = plan
+            if args.mirror:
+                plan = plan.mirrored()
             ok, why, tilt = replay(plan, push, sim, criteria, wbc_p['posture_kp'], wbc_p['posture_kd'],
                                    anchor, contact.sole_centre, finishing_controller(args.finish, sim))
             trial.update(recovered=ok, why=why, max_tilt_deg=round(tilt, 3), arm_turns=round(arm_turns(plan), 2))
@@ -115,7 +125,7 @@ def write_outputs(rows, args) -> None:
     (args.out / 'recovery_bound.json').write_text(json.dumps(
         dict(cases=rows, dt=args.dt, horizon=args.horizon, reaction_delay=args.reaction_delay,
              finish=args.finish, max_foot_tilt_deg=args.max_tilt,
-             cop_margin=args.cop_margin, friction_scale=args.friction_scale), indent=1) + '\n')
+             cop_margin=args.cop_margin, friction_scale=args.friction_scale, mirror=args.mirror), indent=1) + '\n')
     lines = ['| body | point | direction | duration (s) | ' + ' | '.join(f'{j:g} N·s' for j in sorted(args.impulses))
              + ' | largest witnessed (N·s) |',
              '|---|---|---|---|' + '---|' * len(args.impulses) + '---|']
@@ -133,6 +143,8 @@ def write_outputs(rows, args) -> None:
     flat = '' if args.max_tilt is None else f', the sole never tilted more than {args.max_tilt}°'
     finish = ('the last posture held' if args.finish == 'hold'
               else f'then the {args.finish} framework\'s controllers')
+    if args.mirror:
+        finish = 'as the mirror image of the plan for the opposite push, ' + finish
     lines += ['', f'Trajectory of the fixed-foot model (knots {args.dt} s, standing torque for the first '
               f'{args.reaction_delay} s of the push, rest {args.horizon} s after its start, the sole shortened by '
               f'{args.cop_margin:g} m at heel and toe and {args.friction_scale:g} of the friction coefficient) replayed on the '
