@@ -44,10 +44,12 @@ def test_composed_nodes_keep_their_names_and_share_one_process(graph_factory, co
 
 
 @pytest.mark.parametrize('compose', ['control', 'none'])
-def test_no_node_outlives_a_killed_run_sh(graph_factory, compose):
+def test_no_node_outlives_a_killed_run_sh(graph_factory, compose, tmp_path):
     """SIGKILL to run.sh's process group in the middle of a realtime run (what a CI timeout or
     an OOM kill does): run.sh cannot stop anything, yet every node stops by itself."""
-    graph, probe = graph_factory('--mode', 'realtime', '--duration', '120', '--compose', compose)
+    # The whole graph, recorder included, its bag in the test's own folder.
+    graph, probe = graph_factory('--mode', 'realtime', '--duration', '120', '--compose', compose,
+                                 '--bag-dir', str(tmp_path / 'bags'))
     states = probe.record(RobotState, '/asim/robot_state', depth=5000)
     probe.spin_until(lambda: states and stamp_ns(states[-1]) >= 2e9, 120, '2 s of simulation')
     pids = set(graph.node_pids().values())
