@@ -59,6 +59,14 @@ def kill_node(graph, node: str):
     graph.wait(30)
 
 
+def start_watchdog_graph(graph_factory):
+    """The chain and the mpc, a process each, in lockstep with a short wait for a missing answer
+    (`lockstep_timeout` 50 ms), so that steps without a node's answer come quickly; as
+    start_graph."""
+    return start_graph(graph_factory, list(NODES), unique_domain_id(), 'lockstep',
+                       ('--set', 'sim.lockstep_timeout=0.05'))
+
+
 def never_fell(states):
     fallen = [m for m in states if m.fallen]
     assert not fallen, f'fell at {stamp_ns(fallen[0]) / 1e9:.3f} s: {fallen[0].fallen_reason}'
@@ -136,10 +144,7 @@ def test_a_killed_mpc_restarted_rejoins_and_the_robot_keeps_balancing(graph_fact
 
 
 def test_watchdogs_hold_the_template_damp_the_joints_and_count_missing_answers(graph_factory):
-    domain = unique_domain_id()
-    graphs, probe, states, diagnostics = start_graph(
-        graph_factory, ['sim', 'mpc', 'interface', 'wbc'], domain, 'lockstep',
-        ('--set', 'sim.lockstep_timeout=0.05'))
+    graphs, probe, states, diagnostics = start_watchdog_graph(graph_factory)
     torques = probe.record(JointTorque, '/asim/joint_torque', depth=20000)
     joints = probe.record(JointState, '/joint_states', depth=20000)
     commands = probe.record(MomentumRate, '/asim/momentum_rate', depth=20000)
@@ -181,10 +186,7 @@ def test_watchdogs_hold_the_template_damp_the_joints_and_count_missing_answers(g
 
 
 def test_steps_taken_without_the_wbc_answer_restart_the_certified_bound(graph_factory):
-    domain = unique_domain_id()
-    graphs, probe, states, diagnostics = start_graph(
-        graph_factory, ['sim', 'mpc', 'interface', 'wbc'], domain, 'lockstep',
-        ('--set', 'sim.lockstep_timeout=0.05'))
+    graphs, probe, states, diagnostics = start_watchdog_graph(graph_factory)
     late = probe.record(LateTorque, '/asim/late_torque', depth=20000)
     certificates = probe.record(Certificate, '/asim/certificate', depth=20000)
     probe.spin_until(lambda: states and stamp_ns(states[-1]) > 0.5e9, 120, '0.5 s of simulation')

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from asim_experiments.procfs import alive
+from asim_experiments.procfs import alive, command_line
 from asim_experiments.push_sweep import in_parallel
 from asim_experiments.harness import ROOT
 
@@ -80,13 +80,6 @@ def graph_processes(domains: range) -> list[int]:
         if any(f'ROS_DOMAIN_ID={d}'.encode() in env for d in domains) and alive(int(entry.name)):
             found.append(int(entry.name))
     return found
-
-
-def command_line(pid: int) -> str:
-    try:
-        return (Path('/proc') / str(pid) / 'cmdline').read_bytes().replace(b'\0', b' ').decode()[:200]
-    except OSError:
-        return '(gone)'
 
 
 @pytest.mark.parametrize('how', ['ctrl-c', 'sigterm'])

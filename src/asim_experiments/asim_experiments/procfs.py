@@ -6,22 +6,29 @@ import os
 from pathlib import Path
 
 from asim_ros.graph import COMPOSED_PROCESS
+from asim_ros.process import running
 
 _CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
 
 
 def alive(pid: int) -> bool:
-    """Whether process `pid` still runs. A zombie counts as gone: it has exited and only waits
-    for its parent to read its status."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
+    """Whether process `pid` still runs (asim_ros.process.running), a zombie counting as gone:
+    it has exited and only waits for its parent to read its status."""
+    if not running(pid):
         return False
     try:
         state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
     except OSError:                   # reaped meanwhile
         return False
     return state != 'Z'
+
+
+def command_line(pid: int) -> str:
+    """The command line of process `pid` (its first 200 characters), '(gone)' once it has exited."""
+    try:
+        return Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')[:200]
+    except OSError:
+        return '(gone)'
 
 
 def status_mb(pid: int, field: str) -> float:
