@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from asim_experiments.procfs import alive, command_line
+from asim_experiments.procfs import alive, command_line, processes_in_domains
 from asim_experiments.push_sweep import in_parallel
 from asim_experiments.harness import ROOT
 
@@ -68,20 +68,6 @@ def test_a_worker_that_dies_without_a_word_is_an_error():
         in_parallel(dies, [('x',)], time.monotonic())
 
 
-def graph_processes(domains: range) -> list[int]:
-    found = []
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            env = (entry / 'environ').read_bytes().split(b'\0')
-        except OSError:
-            continue
-        if any(f'ROS_DOMAIN_ID={d}'.encode() in env for d in domains) and alive(int(entry.name)):
-            found.append(int(entry.name))
-    return found
-
-
 @pytest.mark.parametrize('how', ['ctrl-c', 'sigterm'])
 def test_a_stopped_sweep_leaves_no_graph_running(tmp_path, how):
     # Domains of their own (ASIM_DOMAIN_RANGE), so that what is left running can be found by them.
@@ -98,7 +84,7 @@ def test_a_stopped_sweep_leaves_no_graph_running(tmp_path, how):
             seen.append(line)
             if '1/20' in line:
                 break
-        assert graph_processes(domains), ''.join(seen)
+        assert processes_in_domains(domains), ''.join(seen)
         if how == 'ctrl-c':           # a terminal's Ctrl-C goes to the whole foreground group
             os.killpg(proc.pid, signal.SIGINT)
         else:                         # a job runner's stop: the sweep's own process only
@@ -113,7 +99,7 @@ def test_a_stopped_sweep_leaves_no_graph_running(tmp_path, how):
     # A node killed in the teardown may still be exiting as the sweep returns (a loaded machine
     # once showed three); none may outlive it by more than a few seconds.
     deadline = time.monotonic() + 5.0
-    while graph_processes(domains) and time.monotonic() < deadline:
+    while processes_in_domains(domains) and time.monotonic() < deadline:
         time.sleep(0.1)
-    left = {pid: command_line(pid) for pid in graph_processes(domains)}
+    left = {pid: command_line(pid) for pid in processes_in_domains(domains)}
     assert not left, ''.join(seen) + rest + f'\nleft running: {left}'

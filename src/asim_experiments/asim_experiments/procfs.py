@@ -31,6 +31,24 @@ def command_line(pid: int) -> str:
         return '(gone)'
 
 
+def processes_in_domains(domains) -> list[int]:
+    """The pids of the live processes (this one aside) whose environment sets ROS_DOMAIN_ID to
+    one of `domains`: what a graph started on those domains left running. Processes of other
+    users, whose environment cannot be read, are not among them."""
+    wanted = {f'ROS_DOMAIN_ID={d}'.encode() for d in domains}
+    found = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            env = set((entry / 'environ').read_bytes().split(b'\0'))
+        except OSError:
+            continue
+        if env & wanted and alive(int(entry.name)):
+            found.append(int(entry.name))
+    return found
+
+
 def status_mb(pid: int, field: str) -> float:
     """A memory field of /proc/PID/status (VmRSS: resident now, VmHWM: peak resident), MB; NaN
     once the process is gone or when the field is missing."""

@@ -8,7 +8,8 @@ import threading
 import time
 
 from asim_experiments.bench import CpuWindow
-from asim_experiments.procfs import cpu_seconds, graph_processes, status_mb, thread_cpu_seconds
+from asim_experiments.procfs import (cpu_seconds, graph_processes, processes_in_domains, status_mb,
+                                     thread_cpu_seconds)
 
 
 def _spin(seconds: float, clock=time.process_time):
@@ -56,6 +57,18 @@ def test_composed_nodes_are_one_process():
     assert graph_processes({'sim': 10, 'interface': 10, 'wbc': 10, 'mpc': 11, 'recorder': 12}) == \
         {'control': 10, 'mpc': 11, 'recorder': 12}
     assert graph_processes({'sim': 10, 'wbc': 13}) == {'sim': 10, 'wbc': 13}
+
+
+def test_processes_are_found_by_their_domain():
+    # A domain id no graph of the tests uses, so that only this test's child carries it.
+    env = dict(os.environ, ROS_DOMAIN_ID='232')
+    child = subprocess.Popen([sys.executable, '-c', 'import sys; sys.stdin.read()'], stdin=subprocess.PIPE, env=env)
+    try:
+        assert processes_in_domains(range(232, 233)) == [child.pid]
+        assert child.pid not in processes_in_domains([231, 233])
+    finally:
+        child.communicate(timeout=10)     # closing its stdin ends it
+    assert processes_in_domains([232]) == []
 
 
 def test_memory_of_a_process_and_of_none():
