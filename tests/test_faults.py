@@ -190,34 +190,54 @@ def test_steps_taken_without_the_wbc_answer_restart_the_certified_bound(graph_fa
     late = probe.record(LateTorque, '/asim/late_torque', depth=20000)
     certificates = probe.record(Certificate, '/asim/certificate', depth=20000)
     probe.spin_until(lambda: states and stamp_ns(states[-1]) > 0.5e9, 120, '0.5 s of simulation')
-    killed_at = stamp_ns(states[-1])
-    kill_node(graphs['wbc'], 'wbc')
-
-    # (On a loaded machine an answer may miss the 50 ms before the kill too: those are announced
-    # as well, and judged by the last check.)
-    def since_kill():
-        return [m for m in late if stamp_ns(m) >= killed_at]
-    probe.spin_until(lambda: len(since_kill()) >= 20, 60, 'steps taken without the wbc')
-    gone = since_kill()
-    first, last = stamp_ns(gone[0]), stamp_ns(gone[-1])
-    # The sim held the wbc's last answer, older than the first state it did not answer.
-    assert not gone[0].missing and ns_from_stamp(gone[0].held_from) < first
-    probe.spin_until(lambda: certificates and stamp_ns(certificates[-1]) > first + 15e6, 30,
-                     'the certificates of those steps')
-    # Each certificate after such a step restarts the bound there; a report may reach the
-    # interface one certificate late (another process), so the first two are not judged.
-    after = [c for c in certificates if first + 2e6 < stamp_ns(c) <= last]
-    assert len(after) >= 10
-    for c in after:
+    # The wbc paused (SIGSTOP) for 20 steps of 50 ms without an answer, then resumed.
+    paused_at = stamp_ns(states[-1])
+    wbc = graphs['wbc'].node_pids()['wbc']
+    os.kill(wbc, signal.SIGSTOP)
+    try:
+        probe.spin_until(lambda: stamp_ns(states[-1]) > paused_at + 20e6, 60, 'steps taken without the wbc')
+    finally:
+        os.kill(wbc, signal.SIGCONT)
+    probe.spin_until(lambda: announced_runs(late)[-1][1] is not None, 60, 'the end of the run')
+    end = stamp_ns(announced_runs(late)[-1][1])
+    probe.spin_until(lambda: certificates and stamp_ns(certificates[-1]) > end + 20e6, 60, 'certificates after it')
+    # One run through the pause, held on the wbc's last answer, older than the first state it did
+    # not answer. (On a loaded machine an answer may miss its 50 ms at other times too: such runs
+    # are announced as well, and judged by the last check.)
+    begun, ended = next((b, e) for b, e in announced_runs(late) if e is not None and stamp_ns(e) > paused_at + 20e6)
+    first = stamp_ns(begun)
+    assert first <= paused_at + 2e6 and stamp_ns(ended) == end
+    assert begun.late and not begun.missing and ns_from_stamp(begun.held_from) < first
+    # Each certificate of a later state restarts the bound there, up to the run's end; the
+    # announcement may reach the interface one certificate late (another process), so the first
+    # two are not judged.
+    during = [c for c in certificates if first + 2e6 < stamp_ns(c) <= end]
+    assert len(during) >= 10
+    for c in during:
         assert c.restart_reason == 'late torque' and ns_from_stamp(c.bound_start) == stamp_ns(c), stamp_ns(c)
         assert c.holds
-    # And no other certificate restarts for that reason: each one follows an announced step.
-    announced = {stamp_ns(m) for m in late}
-    for c in certificates:
-        if c.restart_reason == 'late torque' and ns_from_stamp(c.bound_start) == stamp_ns(c):
-            assert any(stamp_ns(c) - 5_000_000 <= s < stamp_ns(c) for s in announced), stamp_ns(c)
-    probe.spin_until(lambda: int(latest_statuses(diagnostics).get('interface', {}).get('late_torque_steps', 0)) >= 10,
-                     30, 'the interface to count the late-torque steps')
+    # And no other certificate restarts for that reason: each one lies in an announced run, or
+    # just after its end (the end too may arrive a certificate late).
+    runs = [(stamp_ns(b), stamp_ns(e) if e is not None else 1 << 62) for b, e in announced_runs(late)]
+    restarted = [stamp_ns(c) for c in certificates
+                 if c.restart_reason == 'late torque' and ns_from_stamp(c.bound_start) == stamp_ns(c)]
+    for t in restarted:
+        assert any(b < t <= e + 5_000_000 for b, e in runs), (t, runs)
+    probe.spin_until(lambda: int(latest_statuses(diagnostics).get('interface', {}).get('late_torque_runs', 0)) >= 1,
+                     30, 'the interface to count the run')
+    never_fell(states)
+
+
+def announced_runs(late: list) -> list:
+    """[(the announcement that began a run, the one that ended it or None)] from /asim/late_torque;
+    [(None, None)] before the first."""
+    runs = []
+    for m in late:
+        if m.late and (not runs or runs[-1][1] is not None):
+            runs.append((m, None))
+        elif not m.late and runs and runs[-1][1] is None:
+            runs[-1] = (runs[-1][0], m)
+    return runs or [(None, None)]
 
 
 # -- malformed messages on every subscribed topic ---------------------------------------------------

@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 
 from asim_description import robot
 from asim_experiments.harness import ROOT, Probe, unique_domain_id
-from asim_ros.messages import ns_from_stamp, stamp_ns
+from asim_ros.messages import ns_from_stamp, stamp_from_ns, stamp_ns
 
 PERIOD_NS = 1_000_000
 MOVING_JOINTS = list(robot.ACTUATED_JOINTS)
@@ -145,25 +145,30 @@ def test_malformed_torque_is_dropped_never_applied(standing):
     probe.node.destroy_publisher(pub)
 
 
-def test_each_step_without_its_answer_is_announced_with_the_torque_applied(standing):
+def test_runs_of_steps_without_their_answer_are_announced_with_the_torque_applied(standing):
     graph, probe, topics = standing
-    late = probe.record(LateTorque, '/asim/late_torque', depth=5000, history=False)
-    probe.spin_until(lambda: len(late) > 50, 10, 'late-torque reports')
-    # No controller, and no valid torque so far (the test above sent only bad ones): every step
-    # is announced, from the state it started from, as taken with zeros.
-    stamps = np.array([stamp_ns(m) for m in late])
-    assert np.all(np.diff(stamps) == PERIOD_NS) and np.all(stamps % PERIOD_NS == 0)
-    assert all(m.missing and ns_from_stamp(m.held_from) == 0 for m in late)
+    # The sim keeps its announcements for late readers: this one gets them from the start.
+    late = probe.record(LateTorque, '/asim/late_torque', depth=5000)
+    probe.spin_until(lambda: late, 10, 'the first late-torque announcement')
+    # No controller, and no valid torque so far (the tests above sent only bad ones): one run,
+    # from the first step on, taken with zeros.
+    assert len(late) == 1, late
+    assert late[0].late and late[0].missing and ns_from_stamp(late[0].held_from) == 0
+    assert stamp_ns(late[0]) % PERIOD_NS == 0 and stamp_ns(late[0]) < stamp_ns(topics['joints'][0])
     # An answer to a past state (zeros, so that the tests below still push an unactuated robot)
-    # is held from then on: the later steps are announced as taken with it.
-    state = topics['joints'][-1]
+    # is held from then on: the run goes on, now with it.
+    past = stamp_ns(topics['joints'][-1])
     pub = probe.node.create_publisher(JointTorque, '/asim/joint_torque', 10)
     msg = JointTorque(name=MOVING_JOINTS, effort=[0.0] * 4)
-    msg.header.stamp = state.header.stamp
+    msg.header.stamp = stamp_from_ns(past)
     pub.publish(msg)
-    probe.spin_until(lambda: not late[-1].missing, 10, 'a step taken with the held answer')
-    held = [m for m in late if not m.missing]
-    assert all(ns_from_stamp(m.held_from) == stamp_ns(state) < stamp_ns(m) for m in held)
+    probe.spin_until(lambda: len(late) >= 2, 10, 'the run to go on with the held answer')
+    assert late[1].late and not late[1].missing and ns_from_stamp(late[1].held_from) == past < stamp_ns(late[1])
+    # Nothing more while the run lasts: not a message per step. (A run's end, at the first step
+    # that has its answer again, is tested with a paused wbc in test_faults.py.)
+    held_at = stamp_ns(topics['joints'][-1])
+    probe.spin_until(lambda: stamp_ns(topics['joints'][-1]) > held_at + 100 * PERIOD_NS, 10, '100 more steps')
+    assert len(late) == 2, late
     probe.node.destroy_publisher(pub)
     probe.stop_recording('/asim/late_torque')
 

@@ -58,37 +58,72 @@ class CertifiedBound:
         return CertificateValue(error, v, bound, bool(holds), self.start_time, self.reason)
 
 
+# The last state of a run of uncertified steps that is not over yet.
+_OPEN = 1 << 63
+
+
 class UncertifiedSteps:
     """Reports of steps outside the theory, each naming its state and why: the anchor's reports
     that its torque neither realised the interface's u_task nor kept V's decay (the
-    contact-consistent anchor, /asim/anchor; reason 'contact'), and the sim's reports of steps it
-    took without the controller's answer to their state (/asim/late_torque; 'late torque'). Each
-    restarts the bound at the first certificate of a later state, since the step from the
+    contact-consistent anchor, /asim/anchor; reason 'contact', a step at a time), and the sim's
+    reports of steps it took without the controller's answer to their state (/asim/late_torque;
+    'late torque', a run at a time: from its first state until the sim says it is over). Each
+    step restarts the bound at the first certificate of a later state, since the step from the
     reported state is the one outside the theory. A report that arrives after that certificate
     restarts the next one."""
 
     # Reports of states not certified yet are few (the anchor answers what the interface sent);
-    # beyond this many, the newest is kept in place of the rest, which keeps a restart pending.
+    # beyond this many they are merged into one from the newest, which keeps a restart pending.
     MAX_PENDING = 256
 
     def __init__(self):
-        # (stamp ns, reason) of uncertified steps not yet restarted for
-        self.pending: list[tuple[int, str]] = []
+        # (first, last state stamp in ns, reason) of uncertified steps not yet restarted for;
+        # last is _OPEN while a run lasts.
+        self.pending: list[tuple[int, int, str]] = []
 
     def report(self, t_ns: int, reason: str = 'contact'):
         """The step from the state at `t_ns` did not keep the certificate, for `reason` (one of
         RESTART_REASONS)."""
+        self._add(int(t_ns), int(t_ns), reason)
+
+    def begin_run(self, t_ns: int, reason: str) -> bool:
+        """The steps from the state at `t_ns` on do not keep the certificate, until end_run.
+        False when a run is open already: it goes on."""
+        if self.run_open:
+            return False
+        self._add(int(t_ns), _OPEN, reason)
+        return True
+
+    def end_run(self, t_ns: int, reason: str):
+        """The step from the state at `t_ns` keeps the certificate again: the open run's steps
+        were those from the states before it. With no run open (its beginning went unseen, as by
+        an interface started during it) the step just before is taken as outside the theory."""
+        if not self.run_open:
+            self.report(int(t_ns) - 1, reason)
+            return
+        self.pending = [(first, last if last != _OPEN else int(t_ns) - 1, why)
+                        for first, last, why in self.pending]
+        self.pending = [p for p in self.pending if p[0] <= p[1]]
+
+    @property
+    def run_open(self) -> bool:
+        return any(last == _OPEN for _, last, _ in self.pending)
+
+    def _add(self, first: int, last: int, reason: str):
         if reason not in RESTART_REASONS:
             raise ValueError(f'unknown restart reason {reason!r}')
-        self.pending.append((int(t_ns), reason))
+        self.pending.append((first, last, reason))
         if len(self.pending) > self.MAX_PENDING:
-            self.pending = [max(self.pending)]
+            newest = max(self.pending)
+            self.pending = [(newest[0], max(p[1] for p in self.pending), newest[2])]
 
     def restart_due(self, t_ns: int) -> str:
         """The reason the certificate at `t_ns` must restart the bound, '' if none: that of the
-        latest report of an earlier state (each report counts once)."""
+        latest report of an earlier state. Each step counts once: what is left of a report is
+        its steps from `t_ns` on."""
         due = [p for p in self.pending if p[0] < t_ns] if self.pending else None
         if not due:
             return ''
-        self.pending = [p for p in self.pending if p[0] >= t_ns]
-        return max(due)[1]
+        self.pending = [p for p in self.pending if p[0] >= t_ns] + [
+            (t_ns, last, why) for _, last, why in due if last >= t_ns]
+        return max(due)[2]

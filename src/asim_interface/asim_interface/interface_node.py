@@ -12,11 +12,11 @@ The bound restarts where the theory does not apply: during a push (from /asim/pu
 after a step that the contact-consistent anchor reports it did not certify (/asim/anchor,
 certified false: neither the interface realised nor V's decay kept; on the first certificate of
 a later state; certificate.UncertifiedSteps), after a step that the sim took without the
-controller's answer to its state (/asim/late_torque, the same way), and, while no anchor reports come (the
-unconstrained anchor), when the commanded u_task leaves the exact contact wrench cone at the
-measured CoM, so that the anchor cannot realise it (the first knot of a plan is softened, see
-the MPC). The reports decide once they come: the decay stage may keep the certificate for a
-command outside the cone.
+controller's answer to its state (/asim/late_torque, a run of them at a time, the same way),
+and, while no anchor reports come (the unconstrained anchor), when the commanded u_task leaves
+the exact contact wrench cone at the measured CoM, so that the anchor cannot realise it (the
+first knot of a plan is softened, see the MPC). The reports decide once they come: the decay
+stage may keep the certificate for a command outside the cone.
 """
 from __future__ import annotations
 
@@ -77,7 +77,7 @@ class InterfaceNode(Composable):
         self.anchor_reports = False     # set by the first report: the anchor says what it certified
         self.latest_ns = -1
         self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0, 'uncertified_steps': 0,
-                       'late_torque_steps': 0}
+                       'late_torque_runs': 0}
         self.step_timer = StepTimer()
         self.diagnostics = Diagnostics(self, self.report)
         self.to_certify: deque = deque()
@@ -148,8 +148,10 @@ class InterfaceNode(Composable):
         if t < 0:
             self.drops.drop(LATE_TORQUE, 'negative stamp')
             return
-        self.uncertified.report(t, 'late torque')
-        self.counts['late_torque_steps'] += 1
+        if not msg.late:
+            self.uncertified.end_run(t, 'late torque')
+        elif self.uncertified.begin_run(t, 'late torque'):
+            self.counts['late_torque_runs'] += 1
 
     # --- the interface ---------------------------------------------------------------------
     def process_pending(self):

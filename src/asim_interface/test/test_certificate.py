@@ -52,6 +52,41 @@ def test_each_report_restarts_with_its_reason():
     assert steps.pending == []
 
 
+def test_a_run_restarts_every_certificate_until_it_is_over():
+    steps = UncertifiedSteps()
+    assert steps.begin_run(5 * MS, 'late torque')
+    assert not steps.restart_due(5 * MS)
+    assert all(steps.restart_due(t * MS) == 'late torque' for t in (6, 7, 8))
+    assert not steps.begin_run(7 * MS, 'late torque')      # zeros, then a held answer: the same run
+    steps.end_run(10 * MS, 'late torque')                  # the step from 10 ms had its answer
+    assert steps.restart_due(10 * MS) == 'late torque'     # that of the step from 9 ms
+    assert not steps.restart_due(11 * MS)
+    assert steps.pending == []
+
+
+def test_a_run_over_before_its_certificates_restarts_once():
+    steps = UncertifiedSteps()
+    steps.begin_run(5 * MS, 'late torque')
+    steps.end_run(8 * MS, 'late torque')
+    steps.report(12 * MS)
+    assert steps.restart_due(9 * MS) == 'late torque'      # the steps from 5, 6 and 7 ms
+    assert not steps.restart_due(10 * MS)
+    assert steps.restart_due(13 * MS) == 'contact'
+    # A run that ends at once (the next step had its answer) is that one step.
+    steps.begin_run(20 * MS, 'late torque')
+    steps.end_run(21 * MS, 'late torque')
+    assert not steps.restart_due(20 * MS)
+    assert steps.restart_due(21 * MS) == 'late torque'
+    assert steps.pending == []
+
+
+def test_the_end_of_a_run_not_seen_beginning_restarts_the_next_certificate():
+    steps = UncertifiedSteps()
+    steps.end_run(8 * MS, 'late torque')
+    assert steps.restart_due(8 * MS) == 'late torque'
+    assert steps.pending == []
+
+
 def test_a_flood_of_reports_keeps_a_restart_pending():
     steps = UncertifiedSteps()
     for t in range(1000, 1000 + 2 * UncertifiedSteps.MAX_PENDING):
@@ -59,6 +94,11 @@ def test_a_flood_of_reports_keeps_a_restart_pending():
     assert len(steps.pending) <= UncertifiedSteps.MAX_PENDING
     assert steps.restart_due(10_000 * MS)
     assert not steps.restart_due(10_001 * MS)
+    # ... and an open run stays open.
+    steps.begin_run(20_000 * MS, 'late torque')
+    for t in range(1000, 1000 + 2 * UncertifiedSteps.MAX_PENDING):
+        steps.report(t * MS)
+    assert steps.run_open and steps.restart_due(30_000 * MS) and steps.restart_due(30_001 * MS)
 
 
 def test_a_contact_restart_starts_the_bound_at_the_current_v(template):

@@ -4,9 +4,9 @@ Time: the node publishes /clock from the simulation. In `realtime` mode a contro
 at each wall-clock deadline with whatever torque has arrived (zero-order hold, late answers
 counted). In `lockstep` mode the next step waits until the torque answering the current state has
 arrived (up to `lockstep_timeout` of wall time; a missing answer is counted and the last torque is
-held), so a run is deterministic and as fast as the graph can go. Each step taken without the
-answer to its state, late or missing, is announced on /asim/late_torque: the interface's
-certified bound does not cover it.
+held), so a run is deterministic and as fast as the graph can go. Steps taken without the
+answer to their state, late or missing, are announced on /asim/late_torque, a run of them at a
+time: the interface's certified bound does not cover them.
 """
 from __future__ import annotations
 
@@ -172,6 +172,9 @@ class SimNode(Composable):
         self.push_pub = self.create_publisher(PushEvent, PUSH_EVENT, PUBLISH_QOS)
         self._late_torque = LateTorque()
         self._late_torque.header.frame_id = 'world'
+        # The run of steps without their answer that the last /asim/late_torque announced:
+        # 'missing' (zeros applied), 'held' (an older answer), '' (none, or it is over).
+        self.late_run = ''
         self.late_pub = self.create_publisher(LateTorque, LATE_TORQUE, PUBLISH_QOS)
         self.torque_sub = self.create_subscription(JointTorque, JOINT_TORQUE, self.on_torque, control_qos(self.mode))
         self.create_service(Push, PUSH_SERVICE, self.on_push)
@@ -269,6 +272,8 @@ class SimNode(Composable):
         # answer missed its deadline and the last torque is held (late), or there never was one.
         if self.answered:
             self.counters['answered'] += 1
+            if self.late_run:
+                self.publish_late_torque('')
         elif self.reset_due:
             pass                  # a reset step answers nothing
         else:
@@ -276,7 +281,9 @@ class SimNode(Composable):
                 self.counters['missing'] += 1
             else:
                 self.counters['late'] += 1
-            self.publish_late_torque()
+            run = 'missing' if self.torque.latest is None else 'held'
+            if run != self.late_run:
+                self.publish_late_torque(run)
         if self.torque.latest is not None:
             self.hold = self.torque.latest
         if self.reset_due:
@@ -308,14 +315,18 @@ class SimNode(Composable):
             self.publish_joint_state()
         self.diagnostics.maybe_publish(self.stamp_ns)
 
-    def publish_late_torque(self):
-        """/asim/late_torque for the step about to be taken from the current state without its
-        answer: the certified bound does not cover it (the interface restarts it)."""
+    def publish_late_torque(self, run: str):
+        """/asim/late_torque for the step about to be taken from the current state: `run` 'missing'
+        or 'held' when a run of steps without their answer begins or goes from zeros to a held
+        answer there (the certified bound does not cover them: the interface restarts it), ''
+        when this step applies its answer again after such a run."""
         msg = self._late_torque
         set_stamp(msg.header.stamp, self.stamp_ns)
-        msg.missing = self.torque.latest is None
-        set_stamp(msg.held_from, 0 if msg.missing else self.torque.latest_stamp_ns)
+        msg.late = bool(run)
+        msg.missing = run == 'missing'
+        set_stamp(msg.held_from, self.torque.latest_stamp_ns if run == 'held' else 0)
         self.late_pub.publish(msg)
+        self.late_run = run
 
     def publish_state(self):
         """The state after the last step: /joint_states (and /clock when due), then the ground
