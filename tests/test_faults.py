@@ -198,15 +198,17 @@ def test_steps_taken_without_the_wbc_answer_restart_the_certified_bound(graph_fa
         probe.spin_until(lambda: stamp_ns(states[-1]) > paused_at + 20e6, 60, 'steps taken without the wbc')
     finally:
         os.kill(wbc, signal.SIGCONT)
-    probe.spin_until(lambda: announced_runs(late)[-1][1] is not None, 60, 'the end of the run')
-    end = stamp_ns(announced_runs(late)[-1][1])
-    probe.spin_until(lambda: certificates and stamp_ns(certificates[-1]) > end + 20e6, 60, 'certificates after it')
     # One run through the pause, held on the wbc's last answer, older than the first state it did
     # not answer. (On a loaded machine an answer may miss its 50 ms at other times too: such runs
     # are announced as well, and judged by the last check.)
-    begun, ended = next((b, e) for b, e in announced_runs(late) if e is not None and stamp_ns(e) > paused_at + 20e6)
-    first = stamp_ns(begun)
-    assert first <= paused_at + 2e6 and stamp_ns(ended) == end
+
+    def run_through_pause():
+        return next(((b, e) for b, e in announced_runs(late) if e is not None and stamp_ns(e) > paused_at + 20e6), None)
+    probe.spin_until(lambda: run_through_pause() is not None, 60, 'the end of the run')
+    begun, ended = run_through_pause()
+    first, end = stamp_ns(begun), stamp_ns(ended)
+    probe.spin_until(lambda: certificates and stamp_ns(certificates[-1]) > end + 20e6, 60, 'certificates after it')
+    assert first <= paused_at + 2e6
     assert begun.late and not begun.missing and ns_from_stamp(begun.held_from) < first
     # Each certificate of a later state restarts the bound there, up to the run's end; the
     # announcement may reach the interface one certificate late (another process), so the first
