@@ -14,6 +14,7 @@ import pytest
 from asim_msgs.msg import (AnchorReport, Certificate, JointTorque, LateTorque, LipTrajectory, MomentumRate, PushEvent,
                            RobotState)
 from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -228,6 +229,27 @@ def test_steps_taken_without_the_wbc_answer_restart_the_certified_bound(graph_fa
     probe.spin_until(lambda: int(latest_statuses(diagnostics).get('interface', {}).get('late_torque_runs', 0)) >= 1,
                      30, 'the interface to count the run')
     never_fell(states)
+
+
+def test_an_interface_started_during_a_run_of_late_steps_restarts_every_certificate(graph_factory):
+    # The sim alone, no wbc ever: from its first step on one run of steps taken with zeros. The
+    # robot stands at its nominal posture, an equilibrium without torque (friction 1 so that the
+    # sole does not creep meanwhile), when the interface joins.
+    domain = unique_domain_id()
+    _, probe = graph_factory('--only', 'sim', '--mode', 'realtime', '--set', 'all.friction=1.0', domain_id=domain)
+    late = probe.record(LateTorque, '/asim/late_torque', depth=100)
+    clock = probe.record(Clock, '/clock', depth=100)
+    probe.spin_until(lambda: late and clock and ns_from_stamp(clock[-1].clock) > 0.3e9, 60, 'the sim running alone')
+    assert len(late) == 1 and late[0].late and late[0].missing
+    # The planner and the interface join later; the interface has to learn of the run from the
+    # sim's history.
+    certificates = probe.record(Certificate, '/asim/certificate', depth=5000)
+    graph_factory('--only', 'mpc,interface', '--mode', 'realtime', '--set', 'all.friction=1.0', domain_id=domain)
+    probe.spin_until(lambda: len(certificates) > 100, 60, 'certificates')
+    later = certificates[1:]      # the first starts the bound (reason reset: the mpc's first plan)
+    assert all(ns_from_stamp(c.bound_start) == stamp_ns(c) for c in later)
+    assert sum(c.restart_reason == 'late torque' for c in later) >= 0.9 * len(later), \
+        {r: sum(c.restart_reason == r for c in later) for r in {c.restart_reason for c in later}}
 
 
 def announced_runs(late: list) -> list:

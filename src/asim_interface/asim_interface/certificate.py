@@ -96,8 +96,8 @@ class UncertifiedSteps:
 
     def end_run(self, t_ns: int, reason: str):
         """The step from the state at `t_ns` keeps the certificate again: the open run's steps
-        were those from the states before it. With no run open (its beginning went unseen, as by
-        an interface started during it) the step just before is taken as outside the theory."""
+        were those from the states before it. With no run open (its beginning went unseen) the
+        step just before is taken as outside the theory."""
         if not self.run_open:
             self.report(int(t_ns) - 1, reason)
             return

@@ -28,8 +28,8 @@ from asim_msgs.msg import AnchorReport, Certificate, LateTorque, LipTrajectory, 
 from sensor_msgs.msg import JointState
 
 from asim_ros.diagnostics import OK, WARN, Diagnostics, StepTimer, timer_values
-from asim_ros.messages import (control_qos, plan_qos, PUBLISH_QOS, STATE_QOS, DropCounter, MalformedMessage,
-                               finite, joint_vectors, set_stamp, stamp_ns, take_waiting)
+from asim_ros.messages import (control_qos, history_qos, plan_qos, PUBLISH_QOS, STATE_QOS, DropCounter,
+                               MalformedMessage, finite, joint_vectors, set_stamp, stamp_ns, take_waiting)
 from asim_ros.node_main import run_node
 from asim_ros.intra_process import Composable
 from asim_ros.params import ParameterError, declare
@@ -89,7 +89,10 @@ class InterfaceNode(Composable):
         # Every report counts: one lost would leave a bound standing over an uncertified step.
         self.create_subscription(AnchorReport, ANCHOR, self.on_anchor_report, STATE_QOS)
         # So does every step the sim took without the controller's answer to its state.
-        self.create_subscription(LateTorque, LATE_TORQUE, self.on_late_torque, STATE_QOS)
+        # Transient local: an interface started during a run of late steps still hears that it
+        # began (the sim announces runs, not steps). What the history holds from before the
+        # first certificate is dropped there (certify), since the bound starts at it anyway.
+        self.create_subscription(LateTorque, LATE_TORQUE, self.on_late_torque, history_qos(1000))
         self.get_logger().info(
             f'interface ready: lambda={self.design.lam:.3f} 1/s, gamma gain {self.design.gamma_gain:.1e}, '
             f'K row l_x_dot = {np.array2string(self.design.K[1], precision=2)}')
@@ -225,6 +228,8 @@ class InterfaceNode(Composable):
     def certify(self, t: int, x_task: np.ndarray, x_lip: np.ndarray, u_task: np.ndarray, stale: bool,
                 plan: Plan):
         uncertified = self.uncertified.restart_due(t)   # consumed whatever else restarts the bound
+        if self.certifier.start_time is None:
+            uncertified = ''                             # the bound starts here in any case
         restart = self.restart_reason(t, x_task, u_task, stale, plan) or uncertified
         self.plan_used_ns = plan.stamp_ns
         value = self.certifier.update(t / 1e9, x_task, x_lip, restart)
