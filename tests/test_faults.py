@@ -20,7 +20,7 @@ from sensor_msgs.msg import JointState
 
 from asim_experiments.harness import PROBE_NODE, ROOT, unique_domain_id
 from asim_ros.diagnostics import latest_statuses
-from asim_ros.messages import ns_from_stamp, stamp_from_ns, stamp_ns
+from asim_ros.messages import history_qos, ns_from_stamp, stamp_from_ns, stamp_ns
 from asim_description.robot import ACTUATED_JOINTS
 
 
@@ -345,7 +345,9 @@ def test_malformed_messages_on_every_topic_are_dropped_and_counted(graph_factory
     diagnostics = probe.record(DiagnosticArray, '/diagnostics', depth=1000)
     states = probe.record(RobotState, '/asim/robot_state', depth=20000)   # last: the sim waits for it
     probe.spin_until(lambda: states and stamp_ns(states[-1]) > 1.0e9, 120, '1 s of simulation')
-    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    # Transient local, as the graph's own publishers are: a writer that is not would not match the
+    # interface's transient-local reader of /asim/late_torque.
+    qos = history_qos(100)
     kinds = malformed_messages(0)
     publishers = {topic: probe.node.create_publisher(type(msg), topic, qos) for topic, msg, _ in kinds}
     probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in publishers.values()), 30,

@@ -88,7 +88,7 @@ class InterfaceNode(Composable):
         self.create_subscription(PushEvent, PUSH_EVENT, self.on_push, STATE_QOS)
         # Every report counts: one lost would leave a bound standing over an uncertified step.
         self.create_subscription(AnchorReport, ANCHOR, self.on_anchor_report, STATE_QOS)
-        # So does every step the sim took without the controller's answer to its state.
+        # So does every announcement of steps the sim took without the controller's answer.
         # Transient local: an interface started during a run of late steps still hears that it
         # began (the sim announces runs, not steps). What the history holds from before the
         # first certificate is dropped there (certify), since the bound starts at it anyway.
