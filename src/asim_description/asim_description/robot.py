@@ -44,6 +44,13 @@ def mirrored(joint_values) -> np.ndarray:
     return -np.asarray(joint_values, dtype=float)[list(MIRROR_JOINTS)]
 
 
+def mirrored_point(body: str, point) -> tuple[str, tuple[float, ...]]:
+    """The mirror image of a point given in a body's frame: (body of the image, its point)
+    (MIRROR_BODIES, body-frame x negated)."""
+    x, *rest = point
+    return MIRROR_BODIES.get(body, body), (-float(x), *(float(c) for c in rest))
+
+
 @dataclass(frozen=True)
 class SoleGeometry:
     """Sole extent along x relative to the foot origin O (sole centre)."""

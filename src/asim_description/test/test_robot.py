@@ -99,3 +99,6 @@ def test_the_mirror_image_of_a_motion_is_a_motion_of_the_robot(models):
     path = rng.uniform(-1.0, 1.0, (4, 5))
     assert robot.mirrored(robot.mirrored(path)) == pytest.approx(path)
     assert robot.mirrored(path)[3] == pytest.approx(-path[2])
+    # A point on an arm has its image on the other arm; one on the trunk stays on it.
+    assert robot.mirrored_point('link4', (0.02, 0.0, 0.9)) == ('link5', (-0.02, 0.0, 0.9))
+    assert robot.mirrored_point('link3', [0.0, 0.0, 1.0]) == ('link3', (-0.0, 0.0, 1.0))

@@ -73,7 +73,7 @@ def run_over_cases(args, run_case, write_outputs, name: str) -> int:
 
 
 def run_case(case: dict, args, log) -> dict:
-    from asim_description.robot import MIRROR_BODIES
+    from asim_description.robot import mirrored_point
     from asim_experiments.recovery_bound import AnchorModel, Push, plan_recovery, replay
 
     config, contact, criteria, sim, wbc_p = trial_setting(args.max_tilt)
@@ -84,7 +84,7 @@ def run_case(case: dict, args, log) -> dict:
     # local optima differ between the two, the robot's motions do not (robot.MIRROR_JOINTS).
     body, point, planned_sign = case['body'], tuple(case['point']), sign
     if args.mirror:
-        body, point, planned_sign = MIRROR_BODIES.get(body, body), (-point[0], *point[1:]), -sign
+        (body, point), planned_sign = mirrored_point(body, point), -sign
     # The symbols depend on the push point only (the force is an argument): built once per case.
     anchor = AnchorModel(Push(body, point, 0.0, case['duration']), contact)
     anchor.check()
