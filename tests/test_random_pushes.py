@@ -14,6 +14,8 @@ from asim_description.robot import link_length
 from asim_experiments.harness import ROOT
 
 SWEEP = ROOT / 'scripts' / 'push_sweep.py'
+COMPARE = ROOT / 'scripts' / 'compare_random_pushes.py'
+RESULTS = ROOT / 'results' / 'random_pushes'
 PUSH_FIELDS = {'index', 'body', 'point', 'direction', 'duration', 'impulse', 'force', 'height', 'frameworks'}
 OUTCOME_FIELDS = {'fell', 'max_tilt_deg', 'recovered', 'why'}
 
@@ -100,3 +102,22 @@ def test_random_push_options_without_random_are_refused(tmp_path):
     run = subprocess.run([sys.executable, str(SWEEP), '--seed', '3', '--out', str(tmp_path / 'out')],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 2 and '--seed' in run.stderr, run.stdout + run.stderr
+
+
+def test_the_committed_random_pushes_compare_as_the_readme_says(tmp_path):
+    # The README's p-values: the contact-consistent anchor against the standard framework on the
+    # 3-6 N*s pushes of seed 1 (the two frameworks' results in two folders of the same pushes).
+    out = tmp_path / 'c.json'
+    run = subprocess.run([sys.executable, str(COMPARE), str(RESULTS / 'impulses_3_6_release_lz_price/random_pushes.json'),
+                          str(RESULTS / 'impulses_3_6/random_pushes.json'), '--json', str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert '| flat_sole | 68 | 41 | 28 | 1 | 1.1e-07 |' in run.stdout, run.stdout
+    criteria = json.loads(out.read_text())['criteria']
+    assert (criteria['fall_threshold']['only_a'], criteria['fall_threshold']['only_b']) == (5, 0)
+    # Results of other pushes (another seed) are refused, and nothing is written.
+    other = tmp_path / 'other.json'
+    run = subprocess.run([sys.executable, str(COMPARE), str(RESULTS / 'impulses_3_6/random_pushes.json'),
+                          str(RESULTS / 'impulses_3_6_release_seed2/random_pushes.json'), '--json', str(other)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and 'do not hold the same pushes' in run.stderr and not other.exists()

@@ -57,6 +57,43 @@ def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float
     return lo, hi
 
 
+def mcnemar_p(only_a: int, only_b: int) -> float:
+    """Two-sided exact McNemar p-value of paired verdicts: `only_a` pushes recovered by A alone,
+    `only_b` by B alone (the binomial test of the discordant pairs at one half)."""
+    if only_a < 0 or only_b < 0:
+        raise ValueError(f'counts must be >= 0, got {only_a} {only_b}')
+    n = only_a + only_b
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(min(only_a, only_b) + 1)) / 2 ** n
+    return min(1.0, 2.0 * tail)
+
+
+PUSH_KEYS = ('body', 'point', 'direction', 'duration', 'impulse')
+
+
+def paired_comparison(a: dict, framework_a: str, b: dict, framework_b: str) -> dict:
+    """Verdicts of `framework_a` in the random-push result `a` (a random_pushes.json) against
+    those of `framework_b` in `b`, push by push: {criterion: {recovered_a, recovered_b, only_a,
+    only_b, p}} with the exact McNemar p. The two must hold the same pushes, in order."""
+    for result, fw in ((a, framework_a), (b, framework_b)):
+        if fw not in result['summary']:
+            raise ValueError(f'no framework {fw!r} in a result of {sorted(result["summary"])}')
+    pushes_a, pushes_b = a['pushes'], b['pushes']
+    if len(pushes_a) != len(pushes_b) or any(
+            [p[k] for k in PUSH_KEYS] != [q[k] for k in PUSH_KEYS] for p, q in zip(pushes_a, pushes_b)):
+        raise ValueError('the two results do not hold the same pushes (seed, ranges or count differ)')
+    out = {}
+    for c in CRITERIA:
+        va = [p['frameworks'][framework_a]['recovered'][c] for p in pushes_a]
+        vb = [q['frameworks'][framework_b]['recovered'][c] for q in pushes_b]
+        only_a = sum(x and not y for x, y in zip(va, vb))
+        only_b = sum(y and not x for x, y in zip(va, vb))
+        out[c] = dict(recovered_a=sum(va), recovered_b=sum(vb), only_a=only_a, only_b=only_b,
+                      p=mcnemar_p(only_a, only_b))
+    return out
+
+
 def check_range(name: str, lo: float, hi: float) -> None:
     if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
         raise ValueError(f'{name} must be finite with 0 < LO <= HI, got {lo} {hi}')

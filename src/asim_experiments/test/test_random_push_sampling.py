@@ -1,11 +1,13 @@
-"""The random-push benchmark's pieces without a graph: the seeded pushes and the Wilson interval."""
+"""The random-push benchmark's pieces without a graph: the seeded pushes, the Wilson interval and
+the paired comparison of two frameworks."""
 import math
 
 import pytest
 
 from asim_description import robot
 from asim_experiments.random_pushes import (DEFAULT_BODIES, DEFAULT_DURATION_RANGE, DEFAULT_IMPULSE_RANGE,
-                                            sample_pushes, summarise, wilson_interval)
+                                            mcnemar_p, paired_comparison, sample_pushes, summarise,
+                                            wilson_interval)
 
 LENGTHS = {b: robot.link_length(b) for b in DEFAULT_BODIES}
 DT = 0.001
@@ -97,3 +99,37 @@ def test_the_summary_counts_each_criterion():
     assert summary['fall_threshold']['recovered'] == 2 and summary['flat_sole']['recovered'] == 1
     assert summary['flat_sole']['pushes'] == 3 and summary['flat_sole']['rate'] == pytest.approx(1 / 3)
     assert summary['flat_sole']['ci95'] == list(wilson_interval(1, 3))
+
+
+def test_the_exact_mcnemar_p_of_known_counts():
+    assert mcnemar_p(0, 0) == 1.0 and mcnemar_p(3, 3) == 1.0
+    assert mcnemar_p(5, 0) == pytest.approx(2 / 32)          # 2 * 0.5^5
+    assert mcnemar_p(0, 5) == mcnemar_p(5, 0)
+    assert mcnemar_p(28, 1) == pytest.approx(2 * 30 / 2 ** 29)
+    with pytest.raises(ValueError):
+        mcnemar_p(-1, 2)
+
+
+def _result(pushes, verdicts):
+    """A random_pushes.json-like result: framework -> per push (fall threshold, flat sole)."""
+    return dict(summary={fw: {} for fw in verdicts}, pushes=[
+        dict(push, frameworks={fw: {'recovered': dict(fall_threshold=v[i][0], flat_sole=v[i][1])}
+                               for fw, v in verdicts.items()}) for i, push in enumerate(pushes)])
+
+
+def test_two_frameworks_are_compared_push_by_push():
+    pushes = sample_pushes(4, 3, LENGTHS, DT)
+    a = _result(pushes, {'proposed': [(1, 1), (1, 0), (0, 0), (1, 1)], 'standard': [(1, 0), (0, 0), (1, 0), (1, 1)]})
+    c = paired_comparison(a, 'proposed', a, 'standard')
+    assert c['fall_threshold'] == dict(recovered_a=3, recovered_b=3, only_a=1, only_b=1, p=1.0)
+    assert c['flat_sole'] == dict(recovered_a=2, recovered_b=1, only_a=1, only_b=0, p=1.0)
+    # Another file with the same pushes pairs the same way; other pushes or frameworks are refused.
+    b = _result(pushes, {'standard': [(0, 0)] * 4})
+    assert paired_comparison(a, 'proposed', b, 'standard')['fall_threshold']['only_a'] == 3
+    with pytest.raises(ValueError, match='same pushes'):
+        paired_comparison(a, 'proposed', _result(sample_pushes(4, 4, LENGTHS, DT), {'standard': [(0, 0)] * 4}),
+                          'standard')
+    with pytest.raises(ValueError, match='same pushes'):
+        paired_comparison(a, 'proposed', _result(pushes[:3], {'standard': [(0, 0)] * 3}), 'standard')
+    with pytest.raises(ValueError, match="no framework 'unconstrained'"):
+        paired_comparison(a, 'unconstrained', a, 'standard')
