@@ -269,13 +269,12 @@ class BalancerSim:
 
     # --- ground truth ----------------------------------------------------------------------
     def _other_body_on_ground(self) -> str | None:
-        d = self.data
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if self._ground_geom in (g1, g2):
-                other = g2 if g1 == self._ground_geom else g1
-                if other != self._sole_geom:
+        ground, sole = self._ground_geom, self._sole_geom
+        con = self.data.contact
+        for g1, g2 in zip(con.geom1.tolist(), con.geom2.tolist()):
+            if ground in (g1, g2):
+                other = g2 if g1 == ground else g1
+                if other != sole:
                     return self.model.body(self.model.geom_bodyid[other]).name
         return None
 
@@ -294,27 +293,29 @@ class BalancerSim:
     def contact_wrench(self) -> tuple[np.ndarray, float, bool]:
         """Total ground force on the sole (world [fx, fz]) and its moment about +y at the foot
         origin O, with whether the sole touches the ground. Scalar arithmetic over the few sole
-        contacts: it runs at every step, and numpy's per-call cost on 3-vectors was most of it."""
+        contacts, their fields read once as lists: it runs at every step, and numpy's per-call
+        cost on 3-vectors, or MuJoCo's per-contact struct views, were most of it."""
         d, m = self.data, self.model
         ox, _, oz = d.xpos[self._foot_body].tolist()
         sole, ground, f6 = self._sole_geom, self._ground_geom, self._force6
+        con = d.contact
+        geoms = zip(con.geom1.tolist(), con.geom2.tolist())
+        frames, points = con.frame.tolist(), con.pos.tolist()
         fx = fz = moment = 0.0
         touching = False
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
+        for i, (g1, g2) in enumerate(geoms):
             if not ((g1 == sole and g2 == ground) or (g1 == ground and g2 == sole)):
                 continue
             mujoco.mj_contactForce(m, d, i, f6)
             # The contact frame's rows are the normal (from geom1 to geom2) and two tangents:
             # the world force is frame^T f. It acts on geom2, so flip it when the sole is geom1.
-            n, t1, t2 = f6[0], f6[1], f6[2]
-            fr = c.frame.tolist()
+            n, t1, t2 = f6[:3].tolist()
+            fr = frames[i]
             wx = fr[0] * n + fr[3] * t1 + fr[6] * t2
             wz = fr[2] * n + fr[5] * t1 + fr[8] * t2
             if g1 == sole:
                 wx, wz = -wx, -wz
-            px, _, pz = c.pos.tolist()
+            px, _, pz = points[i]
             fx += wx
             fz += wz
             moment += (pz - oz) * wx - (px - ox) * wz
@@ -322,14 +323,17 @@ class BalancerSim:
         return np.array([fx, fz]), moment, touching
 
     def ground_truth(self) -> GroundTruth:
+        # Rows read with plain slices ([::2]: x and z): it runs at every step, and fancy
+        # indexing cost more than the physics would lead one to expect.
         d = self.data
-        foot = d.qpos[self._foot_qpos].copy()
-        foot_vel = d.qvel[self._foot_dof].copy()
-        com = d.subtree_com[self._moving_root][[0, 2]].copy()
-        com_total = d.subtree_com[self._foot_body][[0, 2]].copy()
-        l = self.moving_mass * d.subtree_linvel[self._moving_root][[0, 2]]  # noqa: E741 (the paper's l)
-        l_total = self.total_mass * d.subtree_linvel[self._foot_body][[0, 2]]
-        k = float(d.subtree_angmom[self._moving_root][1])
+        foot = d.qpos[self._foot_qpos]
+        foot_vel = d.qvel[self._foot_dof]
+        moving, whole = self._moving_root, self._foot_body
+        com = d.subtree_com[moving, ::2].copy()
+        com_total = d.subtree_com[whole, ::2].copy()
+        l = self.moving_mass * d.subtree_linvel[moving, ::2]  # noqa: E741 (the paper's l)
+        l_total = self.total_mass * d.subtree_linvel[whole, ::2]
+        k = float(d.subtree_angmom[moving, 1])
         force, moment, touching = self.contact_wrench()
         origin_x = float(d.xpos[self._foot_body][0])
         if touching and force[1] > 1e-6:

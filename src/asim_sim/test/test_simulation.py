@@ -60,6 +60,37 @@ def test_push_lasts_its_duration_and_moves_the_robot(sim):
     assert sim.ground_truth().l_total[0] > 0.2   # part of the 1 N*s impulse remains as momentum
 
 
+def test_contact_wrench_of_a_robot_held_still_carries_its_weight_under_its_com(sim):
+    # Posture held by a stiff PD until the robot is still: the sole then carries the whole
+    # weight, without friction, with its centre of pressure under the whole robot's CoM.
+    posture = np.asarray(robot.NOMINAL_POSTURE)
+    for _ in range(1500):
+        sim.step(400.0 * (posture - sim.joint_positions()) - 40.0 * sim.joint_velocities())
+    gt = sim.ground_truth()
+    weight = sim.total_mass * robot.GRAVITY
+    assert gt.in_contact and not gt.fallen
+    assert gt.contact_force[1] == pytest.approx(weight, rel=1e-3)
+    assert abs(gt.contact_force[0]) < 1e-3 * weight
+    assert gt.cop_x == pytest.approx(gt.com_total[0], abs=1e-4)
+    assert gt.cop_x == pytest.approx(gt.foot[0] - gt.contact_moment / gt.contact_force[1])
+    assert 0.0 < gt.cop_margin <= sim.sole.x_toe - sim.sole.x_heel
+
+
+def test_a_body_other_than_the_sole_on_the_ground_is_a_fall():
+    # With the tilt and height rules out of the way, an uncontrolled robot falls until a link
+    # touches the ground, which the sim names.
+    sim = BalancerSim(replace(SIM_CONFIG, thresholds=replace(SIM_CONFIG.thresholds,
+                                                             max_foot_tilt=1.55,
+                                                             min_com_height_ratio=1e-3)))
+    sim.start_push('link3', [100.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.1)
+    for _ in range(5000):
+        sim.step(np.zeros(4))
+        if sim.fallen:
+            break
+    assert sim.fallen_reason.endswith('touched the ground')
+    assert sim.fallen_reason.split()[0] in robot.BODIES
+
+
 def test_fall_thresholds():
     th = SIM_CONFIG.thresholds
     assert th.fall_reason(0.0, 1.9, 1.9, None) == ''
