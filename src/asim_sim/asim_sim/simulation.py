@@ -323,8 +323,8 @@ class BalancerSim:
         return np.array([fx, fz]), moment, touching
 
     def ground_truth(self) -> GroundTruth:
-        # Rows read with plain slices ([::2]: x and z): it runs at every step, and fancy
-        # indexing cost more than the physics would lead one to expect.
+        # It runs at every step: the x and z of a row are read by a plain slice ([::2]), cheaper
+        # than an index list; the foot's rows, taken by index arrays, are copies already.
         d = self.data
         foot = d.qpos[self._foot_qpos]
         foot_vel = d.qvel[self._foot_dof]
