@@ -19,6 +19,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from asim_experiments.harness import PROBE_NODE, ROOT, unique_domain_id
+from asim_ros.config import yaml_parameters
 from asim_ros.diagnostics import latest_statuses
 from asim_ros.messages import history_qos, ns_from_stamp, stamp_from_ns, stamp_ns
 from asim_description.robot import ACTUATED_JOINTS
@@ -58,6 +59,10 @@ def kill_node(graph, node: str):
     """kill -9 the node process (its run.sh then exits too)."""
     os.kill(graph.node_pids()[node], signal.SIGKILL)
     graph.wait(30)
+
+
+# The sim's control period (ns): one state a period.
+PERIOD_NS = int(round(yaml_parameters('sim')['control_period'] * 1e9))
 
 
 def start_watchdog_graph(graph_factory):
@@ -191,26 +196,34 @@ def test_steps_taken_without_the_wbc_answer_restart_the_certified_bound(graph_fa
     late = probe.record(LateTorque, '/asim/late_torque', depth=20000)
     certificates = probe.record(Certificate, '/asim/certificate', depth=20000)
     probe.spin_until(lambda: states and stamp_ns(states[-1]) > 0.5e9, 120, '0.5 s of simulation')
-    # The wbc paused (SIGSTOP) for 20 steps of 50 ms without an answer, then resumed.
+    # The wbc paused (SIGSTOP) until the sim has taken 20 steps of 50 ms without its answer, then
+    # resumed. The probe's view of the sim lags it, by several steps on a loaded machine, so the
+    # pause is judged by the run it opens, not by the state the probe had when it began. While
+    # the wbc is stopped no run can end.
     paused_at = stamp_ns(states[-1])
     wbc = graphs['wbc'].node_pids()['wbc']
+
+    def open_run():
+        begun, ended = announced_runs(late)[-1]
+        return begun if begun is not None and ended is None and stamp_ns(begun) >= paused_at else None
     os.kill(wbc, signal.SIGSTOP)
     try:
-        probe.spin_until(lambda: stamp_ns(states[-1]) > paused_at + 20e6, 60, 'steps taken without the wbc')
+        probe.spin_until(lambda: open_run() is not None and stamp_ns(states[-1]) > stamp_ns(open_run()) + 20e6,
+                         60, 'steps taken without the wbc')
+        begun = open_run()
     finally:
         os.kill(wbc, signal.SIGCONT)
-    # One run through the pause, held on the wbc's last answer, older than the first state it did
-    # not answer. (On a loaded machine an answer may miss its 50 ms at other times too: such runs
+    # That run starts at the first state the wbc did not answer, held on its answer to the state
+    # before: in lockstep the sim steps on from a state only with its answer or after the
+    # timeout. (On a loaded machine an answer may miss its 50 ms at other times too: such runs
     # are announced as well, and judged by the last check.)
-
-    def run_through_pause():
-        return next(((b, e) for b, e in announced_runs(late) if e is not None and stamp_ns(e) > paused_at + 20e6), None)
-    probe.spin_until(lambda: run_through_pause() is not None, 60, 'the end of the run')
-    begun, ended = run_through_pause()
+    probe.spin_until(lambda: announced_runs(late)[-1][0] is not begun or announced_runs(late)[-1][1] is not None,
+                     60, 'the end of the run')
+    ended = next(e for b, e in announced_runs(late) if b is begun)
     first, end = stamp_ns(begun), stamp_ns(ended)
+    assert end >= first + 20 * PERIOD_NS
     probe.spin_until(lambda: certificates and stamp_ns(certificates[-1]) > end + 20e6, 60, 'certificates after it')
-    assert first <= paused_at + 2e6
-    assert begun.late and not begun.missing and ns_from_stamp(begun.held_from) < first
+    assert begun.late and not begun.missing and ns_from_stamp(begun.held_from) == first - PERIOD_NS
     # Each certificate of a later state restarts the bound there, up to the run's end; the
     # announcement may reach the interface one certificate late (another process), so the first
     # two are not judged.
