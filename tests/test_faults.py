@@ -487,18 +487,14 @@ def test_a_killed_control_process_is_reported_and_a_restarted_one_rejoins(graph_
     probe.spin_until(lambda: len(states) > before and stamp_ns(states[-1]) >= 3e9, 120,
                      '3 s of the restarted simulation')
     new = states[before:]
-
-    def logs():
-        return f'\ncontrol process:\n{restarted.log()[-3000:]}\nmpc:\n{planner.log()[-3000:]}'
-    assert stamp_ns(new[0]) < 1e9, f'first state {stamp_ns(new[0]) / 1e9:.3f} s: not a new simulation' + logs()
-    fallen = [m for m in new if m.fallen]
-    assert not fallen, f'fell at {stamp_ns(fallen[0]) / 1e9:.3f} s: {fallen[0].fallen_reason}' + logs()
+    assert stamp_ns(new[0]) < 1e9, f'first state at {stamp_ns(new[0]) / 1e9:.3f} s: not a new simulation'
+    never_fell(new)
     drift = max(abs(m.com_x - new[0].com_x) for m in new)
-    assert drift < 0.05, f'the CoM moved {drift:.3f} m' + logs()
+    assert drift < 0.05, f'the CoM moved {drift:.3f} m'
     new_plans = plans[plans_before:]
     assert new_plans and new_plans[0].template_reset, (
         f'the mpc did not plan anew from the new sim: {len(new_plans)} plans since, the first at '
-        f'{stamp_ns(new_plans[0]) / 1e9 if new_plans else math.nan:.3f} s' + logs())
+        f'{stamp_ns(new_plans[0]) / 1e9 if new_plans else math.nan:.3f} s')
     probe.spin_until(lambda: int(latest_statuses(diagnostics).get('mpc', {}).get('sim_restarts', 0)) >= 1,
                      30, 'the mpc to count the restart')
     assert planner.proc.poll() is None and restarted.proc.poll() is None

@@ -81,7 +81,8 @@ class Graph:
                                      preexec_fn=_default_sigint)
 
     def log(self) -> str:
-        self._log.flush()
+        if not self._log.closed:       # stop() closes it; the file stays
+            self._log.flush()
         return self.log_path.read_text()
 
     def excerpt(self, lines: int = 40) -> str:
