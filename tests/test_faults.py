@@ -217,9 +217,11 @@ def test_steps_taken_without_the_wbc_answer_restart_the_certified_bound(graph_fa
     # before: in lockstep the sim steps on from a state only with its answer or after the
     # timeout. (On a loaded machine an answer may miss its 50 ms at other times too: such runs
     # are announced as well, and judged by the last check.)
-    probe.spin_until(lambda: announced_runs(late)[-1][0] is not begun or announced_runs(late)[-1][1] is not None,
-                     60, 'the end of the run')
-    ended = next(e for b, e in announced_runs(late) if b is begun)
+
+    def end_of_run():
+        return next(e for b, e in announced_runs(late) if b is begun)
+    probe.spin_until(lambda: end_of_run() is not None, 60, 'the end of the run')
+    ended = end_of_run()
     first, end = stamp_ns(begun), stamp_ns(ended)
     assert end >= first + 20 * PERIOD_NS
     probe.spin_until(lambda: certificates and stamp_ns(certificates[-1]) > end + 20e6, 60, 'certificates after it')
