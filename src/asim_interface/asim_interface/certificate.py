@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cwc import ContactParams, satisfies_exact_cwc
 from .design import InterfaceDesign
 
 RESTART_REASONS = ('start', 'reset', 'push', 'contact', 'stale plan', 'late torque')
@@ -127,3 +128,90 @@ class UncertifiedSteps:
         self.pending = [p for p in self.pending if p[0] >= t_ns] + [
             (t_ns, last, why) for _, last, why in due if last >= t_ns]
         return max(due)[2]
+
+
+class CertificateMonitor:
+    """The certificate along a run of the graph, and the rules for when its bound restarts.
+
+    It takes what the interface hears (pushes, the anchor's reports, the sim's late-torque
+    announcements) and, for each command it sent, the state and template it used. The interface
+    node only parses and publishes around it, so the rules are tested here without ROS. The
+    reasons, checked in this order:
+    - 'stale plan': the command held the template at rest for lack of a plan;
+    - 'reset': the first command on a plan that restarted the template (/asim/reset);
+    - 'push': a push acted over the step into this state;
+    - 'contact', while the anchor sends no reports (the unconstrained anchor): u_task outside the
+      exact CWC at the measured CoM, so that no torque realises it; once reports come, they
+      decide instead (the decay stage may certify a command outside the cone);
+    - the steps that UncertifiedSteps holds ('contact' from the anchor's reports, 'late
+      torque' from the sim's).
+    Reports of steps before the first certificate are dropped there: the bound starts at it
+    anyway."""
+
+    def __init__(self, design: InterfaceDesign, contact: ContactParams, *, tolerance: float, floor: float,
+                 contact_tolerance: float):
+        """`tolerance`, `floor`: CertifiedBound's. `contact_tolerance` (N): the slack of the CWC
+        check. All three are the interface node's parameters (config/interface.yaml)."""
+        self.bound = CertifiedBound(design, tolerance, floor)
+        self.contact = contact
+        self.contact_tolerance = contact_tolerance
+        self.uncertified = UncertifiedSteps()
+        self.pushes: list[tuple[int, int]] = []   # (start, end) of each push, ns
+        self.anchor_reports = False     # set by the first report: the anchor says what it certified
+        self.plan_used_ns = -1          # stamp of the plan the last certified command used
+
+    def push(self, start_ns: int, duration: float, now_ns: int):
+        """A push acts from `start_ns` for `duration` s; `now_ns`, the newest state, lets the
+        pushes that ended before it go."""
+        if not (np.isfinite(duration) and duration > 0):
+            raise ValueError('push duration is not a positive number')
+        start = int(start_ns)
+        self.pushes = [p for p in self.pushes if p[1] > now_ns] + [(start, start + int(duration * 1e9))]
+
+    def anchor_report(self, t_ns: int, certified: bool) -> bool:
+        """The anchor's report of the step from the state at `t_ns`; True when it did not keep
+        the certificate."""
+        self.anchor_reports = True
+        if not certified:
+            self.uncertified.report(t_ns)
+        return not certified
+
+    def late_torque(self, t_ns: int, late: bool) -> bool:
+        """The sim's announcement that its steps from the state at `t_ns` on were taken without
+        the controller's answer (`late`), or that they are answered again; True when a run of
+        late steps began."""
+        if t_ns < 0:
+            raise ValueError('negative stamp')
+        if not late:
+            self.uncertified.end_run(t_ns, 'late torque')
+            return False
+        return self.uncertified.begin_run(t_ns, 'late torque')
+
+    def restart_reason(self, t_ns: int, x_task: np.ndarray, u_task: np.ndarray, stale: bool, plan_ns: int,
+                       plan_reset: bool) -> str:
+        """Why the bound must restart at the state `t_ns` for reasons of this command (the
+        plan it used: its stamp `plan_ns`, and whether it restarted the template), '' while
+        the theory applies."""
+        if stale:
+            return 'stale plan'
+        if plan_reset and plan_ns != self.plan_used_ns:
+            return 'reset'
+        if any(start < t_ns <= end for start, end in self.pushes):
+            return 'push'
+        if self.anchor_reports:
+            return ''
+        if not satisfies_exact_cwc(x_task[[0, 1]], u_task[[1, 2]], u_task[0], self.contact,
+                                   self.contact_tolerance):
+            return 'contact'
+        return ''
+
+    def certify(self, t_ns: int, x_task: np.ndarray, x_lip: np.ndarray, u_task: np.ndarray, stale: bool,
+                plan_ns: int, plan_reset: bool) -> CertificateValue:
+        """The certificate of the command sent for the state at `t_ns`, in the order the
+        commands were sent."""
+        uncertified = self.uncertified.restart_due(t_ns)   # consumed whatever else restarts the bound
+        if self.bound.start_time is None:
+            uncertified = ''                                # the bound starts here in any case
+        restart = self.restart_reason(t_ns, x_task, u_task, stale, plan_ns, plan_reset) or uncertified
+        self.plan_used_ns = plan_ns
+        return self.bound.update(t_ns / 1e9, x_task, x_lip, restart)

@@ -8,15 +8,14 @@ on /asim/momentum_rate, and the certificate (error, V, bound) on /asim/certifica
 In lockstep mode a state waits for the plan of its replanning period, so runs are deterministic.
 A plan older than `plan_timeout` is stale: the template is then held at rest where it was.
 
-The bound restarts where the theory does not apply: during a push (from /asim/push_event),
-after a step that the contact-consistent anchor reports it did not certify (/asim/anchor,
-certified false: neither the interface realised nor V's decay kept; on the first certificate of
-a later state; certificate.UncertifiedSteps), after a step that the sim took without the
-controller's answer to its state (/asim/late_torque, a run of them at a time, the same way),
-and, while no anchor reports come (the unconstrained anchor), when the commanded u_task leaves
-the exact contact wrench cone at the measured CoM, so that the anchor cannot realise it (the
-first knot of a plan is softened, see the MPC). The reports decide once they come: the decay
-stage may keep the certificate for a command outside the cone.
+The bound restarts where the theory does not apply (certificate.CertificateMonitor has the
+rules): during a push (from /asim/push_event), after a step that the contact-consistent anchor
+reports it did not certify (/asim/anchor, certified false: neither the interface realised nor
+V's decay kept), after a step that the sim took without the controller's answer to its state
+(/asim/late_torque, a run of them at a time), and, while no anchor reports come (the
+unconstrained anchor), when the commanded u_task leaves the exact contact wrench cone at the
+measured CoM, so that the anchor cannot realise it (the first knot of a plan is softened, see
+the MPC).
 """
 from __future__ import annotations
 
@@ -35,8 +34,7 @@ from asim_ros.intra_process import Composable
 from asim_ros.params import ParameterError, declare
 
 from .centroidal import CentroidalModel
-from .certificate import CertifiedBound, UncertifiedSteps
-from .cwc import satisfies_exact_cwc
+from .certificate import CertificateMonitor
 from .parameters import declare_design
 from .plan import Plan, PlanBook, plan_ready_for
 from .robot_models import template_and_contact
@@ -57,24 +55,21 @@ class InterfaceNode(Composable):
         self.lockstep_plan_wait = declare(self, 'lockstep_plan_wait', float, 's', lambda v: v > 0)
         tolerance = declare(self, 'certificate_tolerance', float, '', lambda v: 0 <= v < 0.5)
         floor = declare(self, 'certificate_floor', float, '', lambda v: v >= 0)
-        self.contact_tolerance = declare(self, 'contact_tolerance', float, 'N', lambda v: v >= 0)
+        contact_tolerance = declare(self, 'contact_tolerance', float, 'N', lambda v: v >= 0)
         mu = declare(self, 'friction', float, '', lambda v: 0 < v <= 5)
-        self.template, self.contact = template_and_contact(mu=mu)
+        self.template, contact = template_and_contact(mu=mu)
         self.design = declare_design(self, self.template)
-        self.certifier = CertifiedBound(self.design, tolerance, floor)
+        self.monitor = CertificateMonitor(self.design, contact, tolerance=tolerance, floor=floor,
+                                          contact_tolerance=contact_tolerance)
         self.centroidal = CentroidalModel()
         self.drops = DropCounter(self.get_logger())
         self.plans = PlanBook()
         self.plan: Plan | None = None      # the plan the current state uses
-        self.plan_used_ns = -1
         self.held: tuple[np.ndarray, float] | None = None
         self.pending: dict[int, tuple[np.ndarray, float]] = {}    # states waiting for their plan
         self._command = MomentumRate()     # the last command sent once counts['commands'] > 0
         self._command.header.frame_id = 'foot'
         self._certificate = Certificate(lambda_rate=self.design.lam)
-        self.pushes: list[tuple[int, int]] = []   # (start, end) of each push, ns
-        self.uncertified = UncertifiedSteps()
-        self.anchor_reports = False     # set by the first report: the anchor says what it certified
         self.latest_ns = -1
         self.counts = {'commands': 0, 'stale_plan': 0, 'certificate_violations': 0, 'uncertified_steps': 0,
                        'late_torque_runs': 0}
@@ -91,7 +86,7 @@ class InterfaceNode(Composable):
         # So does every announcement of steps the sim took without the controller's answer.
         # Transient local: an interface started during a run of late steps still hears that it
         # began (the sim announces runs, not steps). What the history holds from before the
-        # first certificate is dropped there (certify), since the bound starts at it anyway.
+        # first certificate is dropped there, since the bound starts at it anyway.
         self.create_subscription(LateTorque, LATE_TORQUE, self.on_late_torque, history_qos(1000))
         self.get_logger().info(
             f'interface ready: lambda={self.design.lam:.3f} 1/s, gamma gain {self.design.gamma_gain:.1e}, '
@@ -131,30 +126,22 @@ class InterfaceNode(Composable):
         self.process_pending()
 
     def on_push(self, msg: PushEvent):
-        if not (np.isfinite(msg.duration) and msg.duration > 0):
-            self.drops.drop(PUSH_EVENT, 'push duration is not a positive number')
-            return
-        start = stamp_ns(msg)
-        self.pushes = [p for p in self.pushes if p[1] > self.latest_ns] + [(start, start + int(msg.duration * 1e9))]
+        try:
+            self.monitor.push(stamp_ns(msg), msg.duration, self.latest_ns)
+        except ValueError as exc:
+            self.drops.drop(PUSH_EVENT, str(exc))
 
     def on_anchor_report(self, msg: AnchorReport):
         if not (finite(*msg.u_task, *msg.u_task_interface) and msg.stage):
             self.drops.drop(ANCHOR, 'anchor report without a stage or with a non-finite momentum rate')
             return
-        self.anchor_reports = True
-        if not msg.certified:
-            self.uncertified.report(stamp_ns(msg))
-            self.counts['uncertified_steps'] += 1
+        self.counts['uncertified_steps'] += int(self.monitor.anchor_report(stamp_ns(msg), msg.certified))
 
     def on_late_torque(self, msg: LateTorque):
-        t = stamp_ns(msg)
-        if t < 0:
-            self.drops.drop(LATE_TORQUE, 'negative stamp')
-            return
-        if not msg.late:
-            self.uncertified.end_run(t, 'late torque')
-        elif self.uncertified.begin_run(t, 'late torque'):
-            self.counts['late_torque_runs'] += 1
+        try:
+            self.counts['late_torque_runs'] += int(self.monitor.late_torque(stamp_ns(msg), msg.late))
+        except ValueError as exc:
+            self.drops.drop(LATE_TORQUE, str(exc))
 
     # --- the interface ---------------------------------------------------------------------
     def process_pending(self):
@@ -208,31 +195,9 @@ class InterfaceNode(Composable):
         self.diagnostics.maybe_publish(stamp_ns(self._command))     # to_certify implies a command
 
     # --- the certificate -------------------------------------------------------------------
-    def restart_reason(self, t: int, x_task: np.ndarray, u_task: np.ndarray, stale: bool, plan: Plan) -> str:
-        """Why the bound must restart at t, or '' while the theory applies (`plan`: the one the
-        command at t used)."""
-        if stale:
-            return 'stale plan'
-        if plan.template_reset and plan.stamp_ns != self.plan_used_ns:
-            return 'reset'
-        # A push acting over the step into t is outside the theory.
-        if any(start < t <= end for start, end in self.pushes):
-            return 'push'
-        # Once the anchor reports, its reports say which steps kept the certificate.
-        if self.anchor_reports:
-            return ''
-        if not satisfies_exact_cwc(x_task[[0, 1]], u_task[[1, 2]], u_task[0], self.contact, self.contact_tolerance):
-            return 'contact'
-        return ''
-
     def certify(self, t: int, x_task: np.ndarray, x_lip: np.ndarray, u_task: np.ndarray, stale: bool,
                 plan: Plan):
-        uncertified = self.uncertified.restart_due(t)   # consumed whatever else restarts the bound
-        if self.certifier.start_time is None:
-            uncertified = ''                             # the bound starts here in any case
-        restart = self.restart_reason(t, x_task, u_task, stale, plan) or uncertified
-        self.plan_used_ns = plan.stamp_ns
-        value = self.certifier.update(t / 1e9, x_task, x_lip, restart)
+        value = self.monitor.certify(t, x_task, x_lip, u_task, stale, plan.stamp_ns, plan.template_reset)
         self.counts['certificate_violations'] += int(not value.holds)
         msg = self._certificate
         set_stamp(msg.header.stamp, t)

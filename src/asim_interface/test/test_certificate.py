@@ -1,9 +1,9 @@
 """The certificate's restart bookkeeping: the anchor's reports of uncertified steps and the sim's of
-steps taken without their answer."""
+steps taken without their answer, and the rules of the graph's certificate (CertificateMonitor)."""
 import numpy as np
 import pytest
 
-from asim_interface.certificate import CertifiedBound, UncertifiedSteps
+from asim_interface.certificate import CertificateMonitor, CertifiedBound, UncertifiedSteps
 from asim_interface.design import design_from_parameters
 from asim_ros.config import yaml_parameters
 
@@ -112,3 +112,86 @@ def test_a_contact_restart_starts_the_bound_at_the_current_v(template):
     assert later.start_time == 0.5 and later.bound == pytest.approx(later.v)
     with pytest.raises(ValueError, match='unknown restart reason'):
         bound.update(0.6, x_lip, x_lip, 'anchor')
+
+
+# --- CertificateMonitor: the rules the interface node certifies its commands by -------------
+@pytest.fixture
+def monitor(template, contact):
+    params = yaml_parameters('interface')
+    return CertificateMonitor(design_from_parameters(template, params), contact,
+                              tolerance=params['certificate_tolerance'], floor=params['certificate_floor'],
+                              contact_tolerance=params['contact_tolerance'])
+
+
+@pytest.fixture
+def at_rest(template):
+    """(x_task, x_lip, u_task) of the robot standing on the template: nothing to restart for."""
+    x = np.array([0.0, template.com_height, 0.0, 0.0, 0.0])
+    return x, x.copy(), np.zeros(3)
+
+
+BRAKING_BEYOND_FRICTION = np.array([0.0, -50.0, 0.0])   # l_x_dot far past mu * weight
+
+
+def certify(monitor, t_ms, state, *, stale=False, plan_ms=0, reset=False, u_task=None):
+    x_task, x_lip, u = state
+    return monitor.certify(t_ms * MS, x_task, x_lip, u if u_task is None else u_task, stale, plan_ms * MS, reset)
+
+
+def test_the_first_certificate_starts_the_bound_whatever_came_before(monitor, at_rest):
+    monitor.anchor_report(1 * MS, certified=False)
+    assert monitor.late_torque(2 * MS, late=True)
+    monitor.late_torque(5 * MS, late=False)       # the steps from 2, 3 and 4 ms were late
+    assert certify(monitor, 5, at_rest).reason == 'start'
+    # What was reported before the bound started does not restart it later ...
+    assert certify(monitor, 6, at_rest).start_time == 0.005
+    # ... but a step reported since does, at the next state.
+    monitor.anchor_report(6 * MS, certified=False)
+    value = certify(monitor, 7, at_rest)
+    assert (value.reason, value.start_time) == ('contact', 0.007)
+
+
+def test_a_push_restarts_every_certificate_of_the_steps_it_acts_over(monitor, at_rest):
+    certify(monitor, 1, at_rest)
+    monitor.push(10 * MS, 0.005, now_ns=1 * MS)
+    reasons = [certify(monitor, t, at_rest).reason for t in range(10, 17)]
+    assert reasons == ['start'] + ['push'] * 5 + ['push']   # 11..15 restart; 16 keeps the bound of 15
+    assert certify(monitor, 16, at_rest).start_time == 0.015
+    for bad in (float('nan'), float('inf'), 0.0, -0.1):
+        with pytest.raises(ValueError, match='positive'):
+            monitor.push(20 * MS, bad, now_ns=16 * MS)
+    assert monitor.pushes == [(10 * MS, 15 * MS)]          # a rejected push changes nothing
+
+
+def test_a_reset_plan_restarts_once_and_a_stale_plan_every_step(monitor, at_rest):
+    certify(monitor, 1, at_rest, plan_ms=0)
+    assert certify(monitor, 2, at_rest, plan_ms=2, reset=True).reason == 'reset'
+    assert certify(monitor, 3, at_rest, plan_ms=2, reset=True).start_time == 0.002
+    for t in (4, 5):
+        value = certify(monitor, t, at_rest, plan_ms=2, stale=True)
+        assert (value.reason, value.start_time) == ('stale plan', t / 1000)
+
+
+def test_without_anchor_reports_a_command_outside_the_cwc_restarts_and_with_them_the_reports_decide(
+        monitor, at_rest):
+    certify(monitor, 1, at_rest)
+    assert certify(monitor, 2, at_rest).start_time == 0.001
+    assert certify(monitor, 3, at_rest, u_task=BRAKING_BEYOND_FRICTION).reason == 'contact'
+    # The contact-consistent anchor certifies by its decay stage what lies outside the cone.
+    assert not monitor.anchor_report(3 * MS, certified=True)
+    assert certify(monitor, 4, at_rest, u_task=BRAKING_BEYOND_FRICTION).start_time == 0.003
+    assert monitor.anchor_report(4 * MS, certified=False)
+    assert certify(monitor, 5, at_rest).start_time == 0.005
+
+
+def test_a_run_of_late_torque_restarts_until_the_sim_answers_again(monitor, at_rest):
+    certify(monitor, 1, at_rest)
+    assert monitor.late_torque(2 * MS, late=True)
+    assert not monitor.late_torque(3 * MS, late=True)         # the same run goes on
+    reasons = [certify(monitor, t, at_rest).reason for t in (2, 3, 4)]
+    assert reasons == ['start', 'late torque', 'late torque']
+    monitor.late_torque(5 * MS, late=False)
+    assert certify(monitor, 5, at_rest).start_time == 0.005   # the step from 4 ms was late
+    assert certify(monitor, 6, at_rest).start_time == 0.005
+    with pytest.raises(ValueError, match='negative'):
+        monitor.late_torque(-1, late=True)
