@@ -8,14 +8,10 @@ on /asim/momentum_rate, and the certificate (error, V, bound) on /asim/certifica
 In lockstep mode a state waits for the plan of its replanning period, so runs are deterministic.
 A plan older than `plan_timeout` is stale: the template is then held at rest where it was.
 
-The bound restarts where the theory does not apply (certificate.CertificateMonitor has the
-rules): during a push (from /asim/push_event), after a step that the contact-consistent anchor
-reports it did not certify (/asim/anchor, certified false: neither the interface realised nor
-V's decay kept), after a step that the sim took without the controller's answer to its state
-(/asim/late_torque, a run of them at a time), and, while no anchor reports come (the
-unconstrained anchor), when the commanded u_task leaves the exact contact wrench cone at the
-measured CoM, so that the anchor cannot realise it (the first knot of a plan is softened, see
-the MPC).
+The bound restarts where the theory does not apply; certificate.CertificateMonitor holds the
+rules. The node feeds it the pushes (/asim/push_event), the contact-consistent anchor's reports
+(/asim/anchor) and the sim's announcements of steps taken without the controller's answer
+(/asim/late_torque), and each command it sends.
 """
 from __future__ import annotations
 
