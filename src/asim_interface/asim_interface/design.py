@@ -84,9 +84,8 @@ class InterfaceDesign:
 
     def output_error(self, x_task, x_lip) -> float:
         """||C1 x1 - C2 x2|| with C1 = C2 = I (mixed units, as the outputs)."""
-        c1, c2 = output_matrices()
-        y1 = c1 @ np.asarray(x_task, dtype=float)
-        y2 = c2 @ np.asarray(x_lip, dtype=float)
+        y1 = _C1 @ np.asarray(x_task, dtype=float)
+        y2 = _C2 @ np.asarray(x_lip, dtype=float)
         return float(np.linalg.norm(y1 - y2))
 
     def error_bound(self, v0: float, elapsed: float, u_lip_sup: float = 0.0) -> float:
@@ -101,6 +100,13 @@ class InterfaceDesign:
 def output_matrices() -> tuple[np.ndarray, np.ndarray]:
     """C1 and C2 of the reference design: the full state is the output."""
     return np.eye(STATE_DIM), np.eye(STATE_DIM)
+
+
+# The certificate evaluates the output error every control step: build C1 and C2 once, read-only,
+# rather than two identity matrices per call.
+_C1, _C2 = output_matrices()
+_C1.flags.writeable = False
+_C2.flags.writeable = False
 
 
 def matching_maps(template: LipTemplate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
